@@ -1,0 +1,325 @@
+"""Validated, frozen configuration of a formation scenario.
+
+A :class:`ScenarioConfig` is everything the simulator needs: the formation
+function, the leader path, the paper's gains, the time step, control limits,
+obstacles, starting poses, reward weights and the observation layout. Every
+field is checked when the config is built; a bad value raises
+:class:`ValueError` naming the dotted field and its allowed range.
+
+:func:`with_overrides` applies keyword overrides named after the fields
+(nested groups as dicts), refusing unknown keys. It is what
+``formation_envs.scenarios.get(name, **overrides)`` and every environment
+constructor use.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import validation as val
+from .formations import Formation
+from .paths import Path
+
+
+@dataclass(frozen=True)
+class Gains:
+    r"""The paper's gains (Sections II, III), all > 0.
+
+    Attributes:
+        gamma: :math:`\gamma`, speed gain of Algorithm III.1, :math:`v=\gamma\rho\cos\Delta\varphi` [1/s].
+        k: :math:`k`, heading gain, :math:`\omega = k\Delta\varphi + \dot\varphi_a` [1/s].
+        c: :math:`c`, reference speed scale, :math:`\dot{\tilde x}_{id} = -c\,e^{-\alpha\rho_i}\nabla_i F` [1/s per unit of F's gradient].
+        alpha: :math:`\alpha_i` (same for every robot), how much a reference waits for its robot [1/m].
+        c0: :math:`c_0`, the leader's top speed along its path [m/s].
+        alpha0: :math:`\alpha_0`, how much the leader waits for the formation [1/m].
+        eps: :math:`\varepsilon`, radius of the ball in which the bearing rate is blended
+            with the reference's heading rate [m].
+    """
+
+    gamma: float = 5.0
+    k: float = 2.0
+    c: float = 1.0
+    alpha: float = 1.0
+    c0: float = 0.3
+    alpha0: float = 1.0
+    eps: float = 0.05
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, val.positive(f"gains.{f.name}", getattr(self, f.name)))
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    r"""Weights (>= 0) of the named per-robot reward terms.
+
+    The reward of robot :math:`i` after a step is the sum of
+
+    ============================  ===================================================  =========
+    term                          value                                                range
+    ============================  ===================================================  =========
+    ``tracking``                  :math:`-w\,\rho_i` (distance to its reference)         ≤ 0
+    ``formation``                 :math:`-w\,F(x - x_0)` of the real robots (shared)     ≤ 0
+    ``progress``                  :math:`+w\,\Delta\ell_0/(c_0\,dt)`, leader's distance  [0, w]
+                                  along the path this step, 1 at full speed (shared)
+    ``control``                   :math:`-w\,(\hat v^2 + \hat\omega^2)/2`, normalised    [-w, 0]
+                                  controls (``v/v_max``; physical units if unlimited)
+    ``obstacle_collision``        :math:`-w` while robot :math:`i` overlaps an obstacle  {-w, 0}
+    ``robot_collision``           :math:`-w` while it overlaps another robot             {-w, 0}
+    ============================  ===================================================  =========
+    """
+
+    tracking: float = 1.0
+    formation: float = 1.0
+    progress: float = 1.0
+    control: float = 0.01
+    obstacle_collision: float = 10.0
+    robot_collision: float = 10.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            name = f"rewards.{f.name}"
+            object.__setattr__(self, f.name, val.nonnegative(name, getattr(self, f.name)))
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """What each robot observes (see :mod:`formation_envs.observations` for the layout).
+
+    Attributes:
+        n_neighbors: Number of nearest other robots observed; ``None`` = all
+            (``m - 1``, capped at 8). Must be ``<= m - 1``.
+        n_obstacles: Number of nearest obstacles observed (padded with empty
+            slots when fewer exist); ``None`` = all obstacles of the scenario.
+        position_clip: Relative positions are clipped to ``±position_clip`` [m].
+        velocity_clip: Velocities (and last controls of unlimited robots) to ``±velocity_clip`` [m/s or rad/s].
+        acceleration_clip: Accelerations to ``±acceleration_clip`` [m/s²].
+        dtype: ``"float32"`` (default, what RL libraries expect) or ``"float64"``
+            (bit-faithful observations, e.g. to reproduce :func:`simulate` exactly).
+    """
+
+    n_neighbors: int | None = None
+    n_obstacles: int | None = None
+    position_clip: float = 20.0
+    velocity_clip: float = 20.0
+    acceleration_clip: float = 200.0
+    dtype: str = "float32"
+
+    def __post_init__(self) -> None:
+        if self.n_neighbors is not None:
+            val.integer("observation.n_neighbors", self.n_neighbors, low=0)
+        if self.n_obstacles is not None:
+            val.integer("observation.n_obstacles", self.n_obstacles, low=0, high=64)
+        for name in ("position_clip", "velocity_clip", "acceleration_clip"):
+            object.__setattr__(
+                self, name, val.positive(f"observation.{name}", getattr(self, name))
+            )
+        val.choice("observation.dtype", self.dtype, ["float32", "float64"])
+
+
+def _obstacles(value: Any) -> tuple[tuple[float, float, float], ...]:
+    if value is None or (isinstance(value, (list, tuple)) and len(value) == 0):
+        return ()
+    arr = val.array("obstacles", value, (None, 3))
+    if np.any(arr[:, 2] < 0):
+        k = int(np.argmax(arr[:, 2] < 0))
+        raise ValueError(f"obstacles[{k}]: radius must be >= 0, got {arr[k, 2]:g}")
+    return val.as_tuple(arr)
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """A complete, validated scenario.
+
+    Attributes:
+        name: Scenario name (``formation_envs.scenarios.names()``).
+        formation: The formation constraint function :math:`F` (``m`` robots).
+        path: The leader's path :math:`p_0(s)`.
+        initial_poses: ``(m, 3)`` nominal starting poses (x [m], y [m], phi [rad]).
+        gains: The paper's gains (:class:`Gains`).
+        dt: Environment time step [s], controls are held constant over it.
+        substeps: RK4 substeps per step for the leader and reference dynamics.
+        v_max: Speed limit ``|v| <= v_max`` [m/s]; ``inf`` = unsaturated.
+        omega_max: Turn-rate limit ``|omega| <= omega_max`` [rad/s]; ``inf`` = unsaturated.
+        obstacles: Circular obstacles ``((x [m], y [m], radius [m]), ...)``.
+        obstacle_activation: The avoidance term acts within this distance of an
+            obstacle's surface [m] (centre distance ``d < radius + obstacle_activation``).
+        obstacle_gain: Scale :math:`\\kappa` of the avoidance weight
+            :math:`w_{oa}(d) = \\kappa/d^2` (paper: 1) [m²/s].
+        robot_radius: Body radius of each robot for collisions and clearances [m].
+        init_position_noise: Each start position is perturbed uniformly in
+            ``±init_position_noise`` per axis at reset [m].
+        init_heading_noise: Each start heading is perturbed uniformly in ``±init_heading_noise`` [rad].
+        max_cycles: Episode truncation length [steps].
+        terminate_on_collision: End the episode when any robot collides.
+        invalid_actions: ``"raise"`` refuses NaN/inf actions; ``"zero"`` replaces
+            them by 0 and counts them in ``info["invalid_actions"]``.
+        rewards: Reward weights (:class:`RewardWeights`).
+        observation: Observation options (:class:`ObservationConfig`).
+        description: One paragraph for the docs.
+    """
+
+    name: str
+    formation: Formation
+    path: Path
+    initial_poses: tuple[tuple[float, float, float], ...]
+    gains: Gains = field(default_factory=Gains)
+    dt: float = 0.05
+    substeps: int = 1
+    v_max: float = 2.0
+    omega_max: float = 4.0
+    obstacles: tuple[tuple[float, float, float], ...] = ()
+    obstacle_activation: float = 0.5
+    obstacle_gain: float = 0.3
+    robot_radius: float = 0.05
+    init_position_noise: float = 0.0
+    init_heading_noise: float = 0.0
+    max_cycles: int = 1000
+    terminate_on_collision: bool = False
+    invalid_actions: str = "raise"
+    rewards: RewardWeights = field(default_factory=RewardWeights)
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"name: expected a non-empty string, got {self.name!r}")
+        if not isinstance(self.formation, Formation):
+            raise ValueError("formation: expected a formation_envs.formations.Formation")
+        if not isinstance(self.path, Path):
+            raise ValueError("path: expected a formation_envs.paths.Path")
+        for name, cls in (("gains", Gains), ("rewards", RewardWeights),
+                          ("observation", ObservationConfig)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"{name}: expected a {cls.__name__}")
+        m = self.formation.m
+        poses = val.array("initial_poses", self.initial_poses, (m, 3))
+        set_ = object.__setattr__
+        set_(self, "initial_poses", val.as_tuple(poses))
+        set_(self, "dt", val.real("dt", self.dt, low=0.0, high=10.0, low_inclusive=False))
+        set_(self, "substeps", val.integer("substeps", self.substeps, low=1, high=1000))
+        set_(self, "v_max", val.positive("v_max", self.v_max, allow_inf=True))
+        set_(self, "omega_max", val.positive("omega_max", self.omega_max, allow_inf=True))
+        set_(self, "obstacles", _obstacles(self.obstacles))
+        set_(self, "obstacle_activation", val.nonnegative("obstacle_activation",
+                                                          self.obstacle_activation))
+        set_(self, "obstacle_gain", val.nonnegative("obstacle_gain", self.obstacle_gain))
+        set_(self, "robot_radius", val.nonnegative("robot_radius", self.robot_radius))
+        set_(self, "init_position_noise", val.nonnegative("init_position_noise",
+                                                          self.init_position_noise))
+        set_(self, "init_heading_noise", val.real("init_heading_noise", self.init_heading_noise,
+                                                  low=0.0, high=math.pi))
+        set_(self, "max_cycles", val.integer("max_cycles", self.max_cycles, low=1))
+        set_(self, "terminate_on_collision", val.boolean("terminate_on_collision",
+                                                         self.terminate_on_collision))
+        val.choice("invalid_actions", self.invalid_actions, ["raise", "zero"])
+        if not isinstance(self.description, str):
+            raise ValueError("description: expected a string")
+        nn = self.observation.n_neighbors
+        if nn is not None and nn > m - 1:
+            raise ValueError(f"observation.n_neighbors: must be in [0, m - 1 = {m - 1}], got {nn}")
+        self._check_start_clear(poses)
+
+    def _check_start_clear(self, poses: np.ndarray) -> None:
+        """Obstacles must not cover any start pose, even after the worst start noise."""
+        if not self.obstacles:
+            return
+        obs = np.asarray(self.obstacles)
+        margin = self.robot_radius + math.sqrt(2.0) * self.init_position_noise
+        d = np.linalg.norm(poses[:, None, :2] - obs[None, :, :2], axis=-1) - obs[None, :, 2]
+        if np.any(d <= margin):
+            i, k = np.unravel_index(int(np.argmin(d - margin)), d.shape)
+            raise ValueError(
+                f"obstacles[{k}]: covers the start of robot {i} (clearance {d[i, k]:.3g} m must "
+                f"exceed robot_radius + sqrt(2) * init_position_noise = {margin:.3g} m)"
+            )
+
+    # -- derived quantities ------------------------------------------------------------------
+
+    @property
+    def m(self) -> int:
+        """Number of robots."""
+        return self.formation.m
+
+    @property
+    def n_obstacles(self) -> int:
+        return len(self.obstacles)
+
+    @property
+    def n_neighbors(self) -> int:
+        """Observed neighbours per robot."""
+        nn = self.observation.n_neighbors
+        return min(self.m - 1, 8) if nn is None else nn
+
+    @property
+    def n_observed_obstacles(self) -> int:
+        """Obstacle slots per robot observation."""
+        no = self.observation.n_obstacles
+        return self.n_obstacles if no is None else no
+
+    @property
+    def action_scale(self) -> np.ndarray:
+        """``(2,)`` physical controls at normalised action ±1: ``(v_max, omega_max)``.
+
+        Raises:
+            ValueError: if a limit is infinite (the environments' normalised
+                action space needs finite limits).
+        """
+        if not (math.isfinite(self.v_max) and math.isfinite(self.omega_max)):
+            raise ValueError(
+                "v_max / omega_max: the environments map actions in [-1, 1] onto the control "
+                f"limits, which must be finite (got v_max = {self.v_max}, omega_max = "
+                f"{self.omega_max}); unsaturated runs are available through simulate()"
+            )
+        return np.array([self.v_max, self.omega_max])
+
+
+# ----------------------------------------------------------------------------------------------
+# Overrides
+# ----------------------------------------------------------------------------------------------
+
+
+def _replace(obj: Any, overrides: Mapping[str, Any], prefix: str) -> Any:
+    """``dataclasses.replace`` with nested dicts, refusing unknown keys."""
+    if not dataclasses.is_dataclass(obj):
+        raise ValueError(f"{prefix}: cannot be overridden field by field; pass a whole object")
+    fields = {f.name: f for f in dataclasses.fields(obj) if f.init}
+    changes: dict[str, Any] = {}
+    for key, value in overrides.items():
+        dotted = f"{prefix}.{key}" if prefix else key
+        if key not in fields:
+            allowed = ", ".join(sorted(fields))
+            raise ValueError(f"{dotted}: unknown configuration key (allowed: {allowed})")
+        current = getattr(obj, key)
+        if isinstance(value, Mapping) and dataclasses.is_dataclass(current):
+            changes[key] = _replace(current, value, dotted)
+        else:
+            changes[key] = value
+    try:
+        return dataclasses.replace(obj, **changes)
+    except TypeError as exc:  # e.g. a dataclass without defaults given a partial dict
+        raise ValueError(f"{prefix or 'config'}: {exc}") from exc
+
+
+def with_overrides(config: ScenarioConfig, **overrides: Any) -> ScenarioConfig:
+    """A new validated config with fields replaced.
+
+    Keyword names are the config's fields; nested groups (``gains``,
+    ``rewards``, ``observation``, and the dataclass-valued ``path`` and
+    ``formation``) may be given as dicts of their own fields, or as whole
+    objects. Changing the number of robots via ``formation`` without new
+    ``initial_poses`` is refused by validation.
+
+    Example:
+        ``with_overrides(cfg, gains={"gamma": 5.0}, dt=0.01, obstacles=[(1.5, 0.0, 0.2)])``
+
+    Raises:
+        ValueError: unknown key or invalid value (message names the dotted field).
+    """
+    return _replace(config, overrides, "")

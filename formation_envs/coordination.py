@@ -1,0 +1,287 @@
+r"""Coordination (paper, Section II): the virtual leader and the virtual references.
+
+The leader moves along its path :math:`p_0` and each robot's reference
+descends the formation function in the (translating) leader frame:
+
+.. math::
+
+    \dot s_0 = \frac{c_0\,e^{-\alpha_0\rho_0}}{\lVert p_0'(s_0)\rVert},\qquad
+    \frac{d\tilde x_{id}}{dt} = -c\,e^{-\alpha\rho_i}\,\nabla_i F(\tilde x_d),\qquad
+    \rho_i = \lVert x_i - p_0(s_0) - \tilde x_{id}\rVert,\quad \rho_0=\sum_i\rho_i .
+
+Along any trajectory :math:`dF/dt = -\sum_i c\,e^{-\alpha\rho_i}\lVert\nabla_iF\rVert^2 \le 0`
+(Theorem II.1). The leader stops at the end of its path (:math:`\dot s_0 = 0`
+for :math:`s_0 \ge L`). The distance it has travelled, :math:`\ell_0` with
+:math:`\dot\ell_0 = c_0 e^{-\alpha_0\rho_0}`, is integrated alongside (for the
+progress reward).
+
+Over one environment step the robots follow exact arcs (zero-order-hold
+controls, :mod:`formation_envs.dynamics`), so the robot positions inside the
+step are known in closed form; the leader and references are integrated with
+classical RK4 over ``substeps`` substeps, evaluating the robot positions exactly
+at every stage time. A *descent safeguard* keeps Theorem II.1 true under any
+time step: where a step would increase :math:`F(\tilde x_d)` (beyond rounding,
+:data:`DESCENT_RTOL`), that env's step is redone with twice as many substeps,
+up to :data:`MAX_REFINEMENTS` times; if it still fails the references are held
+for that step (counted as a rejection). With the shipped scenarios no step is
+ever refined (a tested property), so the safeguard only guards odd user settings.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import Gains
+from .dynamics import ArcCoefficients, arc_displacement
+from .formations import Formation
+from .paths import MIN_PATH_SPEED, Path
+
+#: A step is accepted when ``F_new <= F_old + DESCENT_RTOL * (1 + F_old)``.
+DESCENT_RTOL = 1e-12
+#: Maximum number of substep doublings of the descent safeguard.
+MAX_REFINEMENTS = 6
+
+
+class RobotArcs:
+    """Positions of unicycles under zero-order-hold controls, at any time inside a step.
+
+    Args:
+        pose: ``(B, m, 3)`` poses at the start of the step.
+        controls: ``(B, m, 2)`` held controls (v [m/s], omega [rad/s]).
+    """
+
+    def __init__(self, pose: np.ndarray, controls: np.ndarray) -> None:
+        self.xy = pose[..., :2]
+        self.trig = ArcCoefficients(pose[..., 2])
+        self.v = controls[..., 0]
+        self.omega = controls[..., 1]
+        self._cache: dict[float, np.ndarray] = {}
+
+    def position(self, tau: float) -> np.ndarray:
+        """``(B, m, 2)`` robot positions [m] at time ``tau`` [s] after the step's start."""
+        if tau == 0.0:
+            return self.xy
+        out = self._cache.get(tau)
+        if out is None:
+            dx, dy = arc_displacement(self.trig, self.v, self.omega, tau)
+            out = self.xy + np.stack([dx, dy], axis=-1)
+            self._cache[tau] = out
+        return out
+
+    def subset(self, idx: np.ndarray) -> RobotArcs:
+        """The arcs of the envs ``idx`` only."""
+        sub = RobotArcs.__new__(RobotArcs)
+        sub.xy = self.xy[idx]
+        sub.trig = ArcCoefficients.__new__(ArcCoefficients)
+        sub.trig.cos, sub.trig.sin = self.trig.cos[idx], self.trig.sin[idx]
+        sub.v, sub.omega = self.v[idx], self.omega[idx]
+        sub._cache = {}
+        return sub
+
+
+@dataclass
+class Rates:
+    """The coordination variables and their time derivatives at one state (all batched).
+
+    Attributes:
+        s0_dot: ``(B,)`` :math:`\\dot s_0`.
+        arc_dot: ``(B,)`` leader speed along the path [m/s].
+        xt_dot: ``(B, m, 2)`` :math:`d\\tilde x_{id}/dt` [m/s].
+        p0, dp0: ``(B, 2)`` leader position [m] and :math:`dp_0/ds`.
+        ddp0: ``(B, 2)`` :math:`d^2p_0/ds^2` (only when evaluated with ``order=2``).
+        delta: ``(B, m, 2)`` reference minus robot position [m].
+        rho: ``(B, m)`` tracking errors :math:`\\rho_i` [m].
+        wait: ``(B, m)`` :math:`c\\,e^{-\\alpha\\rho_i}`.
+        F: ``(B,)`` :math:`F(\\tilde x_d)`.
+        grad: ``(B, m, 2)`` :math:`\\nabla F(\\tilde x_d)`.
+    """
+
+    s0_dot: np.ndarray
+    arc_dot: np.ndarray
+    xt_dot: np.ndarray
+    p0: np.ndarray
+    dp0: np.ndarray
+    ddp0: np.ndarray | None
+    delta: np.ndarray
+    rho: np.ndarray
+    wait: np.ndarray
+    F: np.ndarray
+    grad: np.ndarray
+
+    def take(self, idx: np.ndarray) -> Rates:
+        """The rates of the envs ``idx`` only."""
+        return Rates(**{k: (None if v is None else v[idx]) for k, v in vars(self).items()})
+
+    def put(self, idx: np.ndarray, other: Rates) -> None:
+        """Overwrite the envs ``idx`` with ``other`` (in place)."""
+        for k, v in vars(self).items():
+            if v is not None:
+                v[idx] = getattr(other, k)
+
+
+class Coordination:
+    """The leader and reference dynamics of one scenario.
+
+    Args:
+        path: Leader path.
+        formation: Formation function.
+        gains: The paper's gains (uses ``c, alpha, c0, alpha0``).
+    """
+
+    def __init__(self, path: Path, formation: Formation, gains: Gains) -> None:
+        self.path = path
+        self.formation = formation
+        self.gains = gains
+        self.length = float(path.length)
+
+    def rates(self, s0: np.ndarray, xt: np.ndarray, robot_xy: np.ndarray, order: int = 1) -> Rates:
+        """Evaluate the coordination right-hand side.
+
+        Args:
+            s0: ``(B,)`` leader path parameters.
+            xt: ``(B, m, 2)`` references in the leader frame [m].
+            robot_xy: ``(B, m, 2)`` robot positions [m].
+            order: 2 also evaluates :math:`p_0''` (for accelerations).
+        """
+        g = self.gains
+        derivs = self.path.evaluate(s0, order=order)
+        p0, dp0 = derivs[0], derivs[1]
+        delta = p0[:, None, :] + xt - robot_xy
+        rho = np.sqrt(np.einsum("bik,bik->bi", delta, delta))
+        moving = s0 < self.length
+        arc_dot = g.c0 * np.exp(-g.alpha0 * rho.sum(axis=1)) * moving
+        speed = np.maximum(np.sqrt(np.einsum("bk,bk->b", dp0, dp0)), MIN_PATH_SPEED)
+        F, grad = self.formation.value_and_gradient(xt)
+        wait = g.c * np.exp(-g.alpha * rho)
+        return Rates(
+            s0_dot=arc_dot / speed,
+            arc_dot=arc_dot,
+            xt_dot=-wait[..., None] * grad,
+            p0=p0,
+            dp0=dp0,
+            ddp0=derivs[2] if order >= 2 else None,
+            delta=delta,
+            rho=rho,
+            wait=wait,
+            F=F,
+            grad=grad,
+        )
+
+    def _rk4(
+        self,
+        s0: np.ndarray,
+        arc: np.ndarray,
+        xt: np.ndarray,
+        k1: Rates,
+        arcs: RobotArcs,
+        dt: float,
+        substeps: int,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        h = dt / substeps
+        for j in range(substeps):
+            t = j * h
+            r1 = k1 if j == 0 else self.rates(s0, xt, arcs.position(t))
+            mid = arcs.position(t + 0.5 * h)
+            r2 = self.rates(s0 + 0.5 * h * r1.s0_dot, xt + 0.5 * h * r1.xt_dot, mid)
+            r3 = self.rates(s0 + 0.5 * h * r2.s0_dot, xt + 0.5 * h * r2.xt_dot, mid)
+            r4 = self.rates(s0 + h * r3.s0_dot, xt + h * r3.xt_dot, arcs.position(t + h))
+            w = h / 6.0
+            s0 = s0 + w * (r1.s0_dot + 2.0 * (r2.s0_dot + r3.s0_dot) + r4.s0_dot)
+            arc = arc + w * (r1.arc_dot + 2.0 * (r2.arc_dot + r3.arc_dot) + r4.arc_dot)
+            xt = xt + w * (r1.xt_dot + 2.0 * (r2.xt_dot + r3.xt_dot) + r4.xt_dot)
+        return np.minimum(s0, self.length), arc, xt
+
+    def integrate(
+        self,
+        s0: np.ndarray,
+        arc: np.ndarray,
+        xt: np.ndarray,
+        k1: Rates,
+        arcs: RobotArcs,
+        dt: float,
+        substeps: int,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Rates, np.ndarray]:
+        """Advance leader and references over one step with the descent safeguard.
+
+        Args:
+            s0, arc, xt: State at the step's start (``(B,)``, ``(B,)``, ``(B, m, 2)``).
+            k1: :meth:`rates` at that state (reused as the first RK4 stage).
+            arcs: Robot motion over the step.
+            dt: Step length [s].
+            substeps: RK4 substeps.
+
+        Returns:
+            ``(s0, arc, xt, rates, refinements)``: the new state, the rates at it
+            (``order=2``), and per env the number of substep doublings used
+            (``-1`` where the references had to be held).
+        """
+        n = s0.shape[0]
+        s0_new, arc_new, xt_new = self._rk4(s0, arc, xt, k1, arcs, dt, substeps)
+        end = arcs.position(dt)
+        rates = self.rates(s0_new, xt_new, end, order=2)
+        refinements = np.zeros(n, dtype=np.int64)
+        tol = k1.F + DESCENT_RTOL * (1.0 + k1.F)
+        bad = np.flatnonzero(rates.F > tol)
+        level = 0
+        while bad.size and level < MAX_REFINEMENTS:
+            level += 1
+            sub_arcs = arcs.subset(bad)
+            s_b, a_b, x_b = self._rk4(
+                s0[bad], arc[bad], xt[bad], k1.take(bad), sub_arcs, dt, substeps << level
+            )
+            r_b = self.rates(s_b, x_b, end[bad], order=2)
+            ok = r_b.F <= tol[bad]
+            if level == MAX_REFINEMENTS:  # give up: hold the references, keep the leader
+                x_b = np.where(ok[:, None, None], x_b, xt[bad])
+                r_b = self.rates(s_b, x_b, end[bad], order=2)
+                refinements[bad[~ok]] = -1
+                ok[:] = True
+            good = bad[ok]
+            s0_new[good], arc_new[good], xt_new[good] = s_b[ok], a_b[ok], x_b[ok]
+            rates.put(good, r_b.take(np.flatnonzero(ok)))
+            refinements[good] = np.maximum(refinements[good], level)
+            bad = bad[~ok]
+        return s0_new, arc_new, xt_new, rates, refinements
+
+    def reference_kinematics(
+        self, rates: Rates, xt: np.ndarray, robot_vel: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        r"""World-frame velocity and acceleration of every reference.
+
+        .. math::
+
+            \dot x_{id} &= p_0'\dot s_0 + \dot{\tilde x}_{id} \\
+            \ddot x_{id} &= p_0''\dot s_0^2 + p_0'\ddot s_0 + \ddot{\tilde x}_{id},\quad
+            \ddot s_0 = \dot s_0\Big(-\alpha_0\dot\rho_0 - \frac{p_0'\cdot p_0''}{\lVert p_0'\rVert^2}\dot s_0\Big),\\
+            \ddot{\tilde x}_{id} &= c\,e^{-\alpha\rho_i}\big(\alpha\dot\rho_i\nabla_iF - (\nabla^2F\,\dot{\tilde x}_d)_i\big),
+            \quad \dot\rho_i = \frac{\Delta_i\cdot(\dot x_{id}-\dot x_i)}{\rho_i}
+
+        where the robots' velocities :math:`\dot x_i` are those of their last
+        applied controls (``robot_vel``), and :math:`\dot\rho_i = 0` at :math:`\rho_i = 0`.
+
+        Args:
+            rates: :meth:`rates` evaluated with ``order=2``.
+            xt: ``(B, m, 2)`` references in the leader frame.
+            robot_vel: ``(B, m, 2)`` robot velocities [m/s].
+
+        Returns:
+            ``(velocity (B, m, 2) [m/s], acceleration (B, m, 2) [m/s²])``.
+        """
+        g = self.gains
+        lead_vel = rates.dp0 * rates.s0_dot[:, None]
+        vel = lead_vel[:, None, :] + rates.xt_dot
+        rel = vel - robot_vel
+        num = np.einsum("bik,bik->bi", rates.delta, rel)
+        rho_dot = np.divide(num, rates.rho, out=np.zeros_like(num), where=rates.rho > 0)
+        dp0, ddp0 = rates.dp0, rates.ddp0
+        speed2 = np.maximum(np.einsum("bk,bk->b", dp0, dp0), MIN_PATH_SPEED**2)
+        s0_ddot = rates.s0_dot * (
+            -g.alpha0 * rho_dot.sum(axis=1)
+            - np.einsum("bk,bk->b", dp0, ddp0) * rates.s0_dot / speed2
+        )
+        lead_acc = ddp0 * (rates.s0_dot**2)[:, None] + dp0 * s0_ddot[:, None]
+        hv = self.formation.hvp(xt, rates.xt_dot)
+        xt_ddot = rates.wait[..., None] * (g.alpha * rho_dot[..., None] * rates.grad - hv)
+        return vel, lead_acc[:, None, :] + xt_ddot

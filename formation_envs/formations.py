@@ -1,0 +1,564 @@
+r"""Formation constraint functions :math:`F` with analytic derivatives.
+
+:math:`F(\tilde x)` takes the robots' positions in the leader frame,
+:math:`\tilde x_i = x_i - x_0` (a translating frame: it does not rotate with the
+path), and is zero exactly on the desired formation (paper, Definition II.1).
+Every formation is batched over a leading axis: positions ``x`` have shape
+``(B, m, 2)`` [m], :meth:`Formation.value` returns ``(B,)``,
+:meth:`Formation.gradient` returns :math:`\nabla F` ``(B, m, 2)`` and
+:meth:`Formation.hvp` the Hessian-vector product
+:math:`(\nabla^2 F)\,V` ``(B, m, 2)`` (used by the expert for the reference's
+acceleration).
+
+Available forms:
+
+* :class:`RigidFormation` — the rigid-body form of Section IV,
+
+  .. math::
+
+      F = \sum_i \sum_{j \ne i} \frac{\tau_{ij}}{2}\big(\lVert\tilde x_i-\tilde x_j\rVert^2-d_{ij}^2\big)^2
+          + \sum_i \frac{\tau_i}{2}\big(\lVert\tilde x_i\rVert^2-d_i^2\big)^2 ,
+
+  of which :func:`example_iv1` (the paper's triangle) is a special case;
+* :class:`OffsetFormation` — absolute offsets :math:`F=\sum_i w_i\lVert\tilde x_i-a_i\rVert^2`;
+* :class:`CallableFormation` — any user-supplied :math:`F` with its gradient;
+* :func:`preset` — either form built from a named shape (polygon, line, wedge, ...).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import validation as val
+
+
+class Formation(ABC):
+    """Base class: a formation constraint function of ``m`` planar points."""
+
+    m: int
+
+    @abstractmethod
+    def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(F (B,), grad F (B, m, 2))`` at leader-frame positions ``x`` ``(B, m, 2)`` [m]."""
+
+    @abstractmethod
+    def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Hessian-vector product :math:`(\\nabla^2F(x))\\,v`, shape ``(B, m, 2)``."""
+
+    def value(self, x: np.ndarray) -> np.ndarray:
+        """``F(x)``, shape ``(B,)``."""
+        return self.value_and_gradient(x)[0]
+
+    def gradient(self, x: np.ndarray) -> np.ndarray:
+        """:math:`\\nabla F(x)`, shape ``(B, m, 2)``."""
+        return self.value_and_gradient(x)[1]
+
+    @property
+    def scale(self) -> float:
+        """A characteristic size of the formation [m] (for plots and tolerances)."""
+        return 1.0
+
+
+# ----------------------------------------------------------------------------------------------
+# Rigid-body form (Section IV)
+# ----------------------------------------------------------------------------------------------
+
+#: Relative tolerance of the realisability checks on distances.
+REALISABILITY_TOL = 1e-3
+
+
+def _check_realisable(m: int, dist: np.ndarray, known: np.ndarray) -> None:
+    """Refuse distance sets that no planar point set can realise.
+
+    ``dist``/``known`` are ``(n, n)`` over the robots and, as the last node, the
+    leader. Checks the triangle inequality on every fully specified triple and,
+    when every distance is specified, that the points embed in the plane
+    (classical multidimensional scaling: the Gram matrix must be positive
+    semidefinite of rank <= 2).
+    """
+    n = dist.shape[0]
+    scale = max(float(dist.max()), 1e-12)
+    tol = REALISABILITY_TOL * scale
+
+    def label(i: int) -> str:
+        return "leader" if i == m else f"robot {i}"
+
+    for a, b, c in itertools.combinations(range(n), 3):
+        if known[a, b] and known[b, c] and known[a, c]:
+            for (p, q), r in (((a, b), c), ((b, c), a), ((a, c), b)):
+                if dist[p, q] > dist[p, r] + dist[r, q] + tol:
+                    raise ValueError(
+                        "formation: distances violate the triangle inequality: "
+                        f"d({label(p)}, {label(q)}) = {dist[p, q]:.4g} > "
+                        f"d({label(p)}, {label(r)}) + d({label(r)}, {label(q)}) = "
+                        f"{dist[p, r] + dist[r, q]:.4g}; no point set realises this shape"
+                    )
+    off = ~np.eye(n, dtype=bool)
+    if np.all(known[off]) and n >= 3:
+        sq = dist**2
+        j = np.eye(n) - 1.0 / n
+        gram = -0.5 * j @ sq @ j
+        eig = np.linalg.eigvalsh(gram)
+        tol_g = REALISABILITY_TOL * scale**2 * n
+        if eig[0] < -tol_g or np.sum(eig > tol_g) > 2:
+            raise ValueError(
+                "formation: the specified distances cannot be realised by points in the "
+                f"plane (Gram eigenvalues {np.round(eig, 6).tolist()}: need >= 0 and at most 2 "
+                "nonzero); check distances and leader_distances"
+            )
+
+
+@dataclass(frozen=True)
+class RigidFormation(Formation):
+    r"""The rigid-body formation of Section IV (orientation free).
+
+    .. math::
+
+        F(\tilde x) = \sum_{i<j} \tau_{ij}\big(\lVert\tilde x_i-\tilde x_j\rVert^2-d_{ij}^2\big)^2
+                    + \sum_i \frac{\tau_i}{2}\big(\lVert\tilde x_i\rVert^2-d_i^2\big)^2
+
+    (the paper's double sum over ordered pairs with weight :math:`\tau_{ij}/2`
+    counts each unordered pair twice). Gradient:
+
+    .. math::
+
+        \nabla_i F = 4\sum_{j\ne i}\tau_{ij} e_{ij}(\tilde x_i-\tilde x_j) + 2\tau_i q_i \tilde x_i,
+        \quad e_{ij}=\lVert\tilde x_i-\tilde x_j\rVert^2-d_{ij}^2,\; q_i=\lVert\tilde x_i\rVert^2-d_i^2.
+
+    Pairs with :math:`\tau_{ij} = 0` are left out of the computation. The
+    distances must describe a realisable planar shape (checked where the given
+    distances fully specify a triangle or the whole point set).
+
+    Args:
+        distances: ``(m, m)`` symmetric inter-robot distances :math:`d_{ij}` [m].
+        weights: ``(m, m)`` symmetric weights :math:`\tau_{ij} \ge 0` [1/m^2 ... dimensionless].
+        leader_distances: ``(m,)`` robot-to-leader distances :math:`d_i` [m].
+        leader_weights: ``(m,)`` weights :math:`\tau_i \ge 0`.
+    """
+
+    distances: tuple[tuple[float, ...], ...]
+    weights: tuple[tuple[float, ...], ...]
+    leader_distances: tuple[float, ...]
+    leader_weights: tuple[float, ...]
+    m: int = field(init=False)
+    _i: np.ndarray = field(init=False, repr=False, compare=False)
+    _j: np.ndarray = field(init=False, repr=False, compare=False)
+    _d2: np.ndarray = field(init=False, repr=False, compare=False)
+    _tau: np.ndarray = field(init=False, repr=False, compare=False)
+    _inc: np.ndarray = field(init=False, repr=False, compare=False)
+    _dl2: np.ndarray = field(init=False, repr=False, compare=False)
+    _taul: np.ndarray = field(init=False, repr=False, compare=False)
+    _has_leader: bool = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        d = val.array("formation.distances", self.distances, (None, None))
+        m = d.shape[0]
+        if m < 1 or d.shape != (m, m):
+            raise ValueError(f"formation.distances: expected a square (m, m) array, got {d.shape}")
+        w = val.array("formation.weights", self.weights, (m, m))
+        dl = val.array("formation.leader_distances", self.leader_distances, (m,))
+        wl = val.array("formation.leader_weights", self.leader_weights, (m,))
+        for name, arr in (("distances", d), ("weights", w), ("leader_distances", dl),
+                          ("leader_weights", wl)):
+            if np.any(arr < 0):
+                raise ValueError(f"formation.{name}: entries must be >= 0")
+        off = ~np.eye(m, dtype=bool)
+        if not np.allclose(d, d.T, rtol=0, atol=1e-12) or not np.allclose(w, w.T, rtol=0, atol=0):
+            raise ValueError("formation.distances / formation.weights: must be symmetric")
+        if not (np.any(w[off] > 0) or np.any(wl > 0)):
+            raise ValueError("formation.weights / formation.leader_weights: at least one must be > 0")
+        known = np.zeros((m + 1, m + 1), dtype=bool)
+        known[:m, :m] = (w > 0) & off
+        known[:m, m] = known[m, :m] = wl > 0
+        full = np.zeros((m + 1, m + 1))
+        full[:m, :m] = d
+        full[:m, m] = full[m, :m] = dl
+        if np.any(wl > 0):
+            _check_realisable(m, full, known)
+        else:
+            _check_realisable(m, d, known[:m, :m])
+        iu, ju = np.nonzero(np.triu(w > 0, 1))
+        inc = np.zeros((m, iu.size))
+        inc[iu, np.arange(iu.size)] = 1.0
+        inc[ju, np.arange(iu.size)] = -1.0
+        for name, value in (
+            ("distances", val.as_tuple(d)), ("weights", val.as_tuple(w)),
+            ("leader_distances", val.as_tuple(dl)), ("leader_weights", val.as_tuple(wl)),
+            ("m", m), ("_i", iu), ("_j", ju), ("_d2", d[iu, ju] ** 2), ("_tau", w[iu, ju]),
+            ("_inc", inc), ("_dl2", dl**2), ("_taul", wl), ("_has_leader", bool(np.any(wl > 0))),
+        ):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_points(
+        cls, points: np.ndarray, pair_weight: float = 1.0, leader_weight: float = 2.0
+    ) -> RigidFormation:
+        """The rigid formation whose zero set contains ``points`` ``(m, 2)`` (leader at the origin).
+
+        All pairs get weight ``pair_weight`` and every robot-leader term
+        ``leader_weight`` (``0`` leaves the formation free to drift off the leader).
+        """
+        pts = val.array("formation.points", points, (None, 2))
+        m = pts.shape[0]
+        pair_weight = val.nonnegative("formation.pair_weight", pair_weight)
+        leader_weight = val.nonnegative("formation.leader_weight", leader_weight)
+        dist = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+        w = np.full((m, m), pair_weight)
+        np.fill_diagonal(w, 0.0)
+        return cls(
+            distances=val.as_tuple(dist),
+            weights=val.as_tuple(w),
+            leader_distances=val.as_tuple(np.linalg.norm(pts, axis=1)),
+            leader_weights=val.as_tuple(np.full(m, leader_weight)),
+        )
+
+    @property
+    def scale(self) -> float:
+        return float(max(np.sqrt(self._d2.max(initial=0.0)), np.sqrt(self._dl2.max()), 1e-3))
+
+    def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        diff = x[:, self._i] - x[:, self._j]  # (B, P, 2)
+        e = np.einsum("bpk,bpk->bp", diff, diff) - self._d2
+        te = self._tau * e
+        value = np.einsum("bp,bp->b", te, e)
+        grad = self._inc @ ((4.0 * te)[..., None] * diff)
+        if self._has_leader:
+            q = np.einsum("bik,bik->bi", x, x) - self._dl2
+            tq = self._taul * q
+            value = value + 0.5 * np.einsum("bi,bi->b", tq, q)
+            grad = grad + (2.0 * tq)[..., None] * x
+        return value, grad
+
+    def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        diff = x[:, self._i] - x[:, self._j]
+        dv = v[:, self._i] - v[:, self._j]
+        e = np.einsum("bpk,bpk->bp", diff, diff) - self._d2
+        de = 2.0 * np.einsum("bpk,bpk->bp", diff, dv)
+        out = self._inc @ (4.0 * self._tau[:, None] * (de[..., None] * diff + e[..., None] * dv))
+        if self._has_leader:
+            q = np.einsum("bik,bik->bi", x, x) - self._dl2
+            dq = 2.0 * np.einsum("bik,bik->bi", x, v)
+            out = out + 2.0 * self._taul[:, None] * (dq[..., None] * x + q[..., None] * v)
+        return out
+
+
+def example_iv1() -> RigidFormation:
+    r"""The paper's Example IV.1: equilateral triangle of side 1 centred on the leader.
+
+    .. math::
+
+        F = \sum_{(i,j)} (\lVert\tilde x_i-\tilde x_j\rVert^2 - 1)^2
+          + \sum_i (\lVert\tilde x_i\rVert^2 - 1/3)^2
+
+    i.e. :class:`RigidFormation` with :math:`d_{ij}=1, \tau_{ij}=1,
+    d_i=1/\sqrt3, \tau_i=2`.
+    """
+    ones = np.ones((3, 3)) - np.eye(3)
+    return RigidFormation(
+        distances=val.as_tuple(ones),
+        weights=val.as_tuple(ones),
+        leader_distances=(math.sqrt(1.0 / 3.0),) * 3,
+        leader_weights=(2.0, 2.0, 2.0),
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# Absolute offsets
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class OffsetFormation(Formation):
+    r"""Absolute offsets :math:`F = \sum_i w_i \lVert\tilde x_i - a_i\rVert^2`.
+
+    Strictly convex with a single zero (shape *and* orientation fixed, in the
+    non-rotating leader frame). :math:`\nabla_i F = 2 w_i(\tilde x_i - a_i)`,
+    :math:`(\nabla^2F)V = 2 w_i V_i`.
+
+    Args:
+        offsets: ``(m, 2)`` desired positions :math:`a_i` relative to the leader [m].
+        weights: ``(m,)`` weights :math:`w_i > 0`; defaults to ones.
+    """
+
+    offsets: tuple[tuple[float, float], ...]
+    weights: tuple[float, ...] | None = None
+    m: int = field(init=False)
+    _a: np.ndarray = field(init=False, repr=False, compare=False)
+    _w: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        a = val.array("formation.offsets", self.offsets, (None, 2))
+        m = a.shape[0]
+        if m < 1:
+            raise ValueError("formation.offsets: need at least one robot")
+        w = np.ones(m) if self.weights is None else val.array("formation.weights", self.weights, (m,))
+        if np.any(w <= 0):
+            raise ValueError("formation.weights: every weight must be > 0")
+        object.__setattr__(self, "offsets", val.as_tuple(a))
+        object.__setattr__(self, "weights", val.as_tuple(w))
+        object.__setattr__(self, "m", m)
+        object.__setattr__(self, "_a", a)
+        object.__setattr__(self, "_w", w[:, None])
+
+    @property
+    def scale(self) -> float:
+        return float(max(np.linalg.norm(self._a, axis=1).max(), 1e-3))
+
+    def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r = x - self._a
+        wr = self._w * r
+        return np.einsum("bik,bik->b", wr, r), 2.0 * wr
+
+    def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return 2.0 * self._w * v
+
+
+# ----------------------------------------------------------------------------------------------
+# User-supplied F
+# ----------------------------------------------------------------------------------------------
+
+FormationFunction = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class CallableFormation(Formation):
+    r"""A user-supplied formation function with its gradient.
+
+    Args:
+        m: Number of robots.
+        value_fn: ``x (B, m, 2) -> F (B,)``, :math:`F \ge 0`.
+        gradient_fn: ``x (B, m, 2) -> grad F (B, m, 2)``.
+        hvp_fn: Optional ``(x, v) -> (\nabla^2 F) v``. Without it the
+            Hessian-vector product (needed only for the reference's
+            acceleration inside the expert's ε-ball) is a central difference of
+            ``gradient_fn`` along ``v``.
+        check_gradient: Compare ``gradient_fn`` with central finite differences
+            of ``value_fn`` at construction and refuse a mismatch.
+        scale: Characteristic size [m] (used for the probe points).
+    """
+
+    m: int
+    value_fn: FormationFunction
+    gradient_fn: FormationFunction
+    hvp_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    check_gradient: bool = True
+    scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "m", val.integer("formation.m", self.m, low=1))
+        object.__setattr__(self, "scale", val.positive("formation.scale", self.scale))
+        for name in ("value_fn", "gradient_fn"):
+            if not callable(getattr(self, name)):
+                raise ValueError(f"formation.{name}: expected a callable")
+        if self.hvp_fn is not None and not callable(self.hvp_fn):
+            raise ValueError("formation.hvp_fn: expected a callable or None")
+        rng = np.random.default_rng(12345)
+        x = rng.normal(scale=self.scale, size=(4, self.m, 2))
+        try:
+            f, g = self.value_and_gradient(x)
+            hv = self.hvp(x, rng.normal(size=x.shape))
+        except Exception as exc:
+            raise ValueError(f"formation: evaluating the user-supplied functions failed: {exc}") from exc
+        if f.shape != (4,) or g.shape != x.shape or hv.shape != x.shape:
+            raise ValueError(
+                "formation: user functions must return F (B,) and gradients (B, m, 2); got "
+                f"{f.shape}, {g.shape}, {hv.shape} for B = 4, m = {self.m}"
+            )
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(g)) and np.all(f >= 0)):
+            raise ValueError("formation: F must be finite and >= 0, its gradient finite")
+        if val.boolean("formation.check_gradient", self.check_gradient):
+            fd = finite_difference_gradient(self.value, x)
+            err = np.abs(fd - g).max() / max(np.abs(fd).max(), 1e-8)
+            if err > 1e-4:
+                raise ValueError(
+                    f"formation.gradient_fn: disagrees with finite differences of value_fn "
+                    f"(relative error {err:.2e} > 1e-4)"
+                )
+
+    def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        f = np.asarray(self.value_fn(x), dtype=np.float64)
+        g = np.asarray(self.gradient_fn(x), dtype=np.float64)
+        return f, g
+
+    def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        if self.hvp_fn is not None:
+            return np.asarray(self.hvp_fn(x, v), dtype=np.float64)
+        vnorm = np.sqrt(np.einsum("bik,bik->b", v, v))[:, None, None]
+        h = 1e-6 * (1.0 + np.abs(x).max(axis=(1, 2), keepdims=True))
+        step = np.divide(h, vnorm, out=np.zeros_like(vnorm), where=vnorm > 0)
+        gp = np.asarray(self.gradient_fn(x + step * v), dtype=np.float64)
+        gm = np.asarray(self.gradient_fn(x - step * v), dtype=np.float64)
+        inv = np.divide(1.0, 2.0 * step, out=np.zeros_like(step), where=step > 0)
+        return (gp - gm) * inv
+
+
+def hessian(formation: Formation, x: np.ndarray) -> np.ndarray:
+    """Dense Hessian ``(2m, 2m)`` of ``formation`` at one configuration ``x`` ``(m, 2)``,
+    assembled column by column from :meth:`Formation.hvp`."""
+    x = np.asarray(x, dtype=np.float64)[None]
+    n = x.size
+    basis = np.eye(n).reshape(n, *x.shape[1:])
+    cols = formation.hvp(np.repeat(x, n, axis=0), basis)
+    h = cols.reshape(n, n).T
+    return 0.5 * (h + h.T)
+
+
+def stiffness(formation: Formation, x: np.ndarray) -> float:
+    """Largest Hessian eigenvalue of ``formation`` at ``x`` ``(m, 2)``.
+
+    The reference dynamics are a gradient flow, so ``c * dt * stiffness`` must stay
+    below RK4's real-axis stability limit (about 2.78) for one substep to descend.
+    """
+    return float(np.linalg.eigvalsh(hessian(formation, x)).max())
+
+
+def finite_difference_gradient(
+    value: FormationFunction, x: np.ndarray, h: float = 1e-6
+) -> np.ndarray:
+    """Central finite differences of a batched scalar function ``(B, m, 2) -> (B,)``."""
+    g = np.zeros_like(x)
+    for i in range(x.shape[1]):
+        for k in range(2):
+            xp, xm = x.copy(), x.copy()
+            xp[:, i, k] += h
+            xm[:, i, k] -= h
+            g[:, i, k] = (value(xp) - value(xm)) / (2 * h)
+    return g
+
+
+# ----------------------------------------------------------------------------------------------
+# Shapes
+# ----------------------------------------------------------------------------------------------
+
+
+def _centred(points: np.ndarray) -> np.ndarray:
+    return points - points.mean(axis=0)
+
+
+def regular_polygon(m: int, side: float = 1.0) -> np.ndarray:
+    """``(m, 2)`` vertices of a regular m-gon of the given side [m], first vertex ahead (+x)."""
+    m = val.integer("formation.m", m, low=1)
+    side = val.positive("formation.scale", side)
+    if m == 1:
+        return np.zeros((1, 2))
+    if m == 2:
+        return np.array([[0.0, 0.5 * side], [0.0, -0.5 * side]])
+    radius = side / (2.0 * math.sin(math.pi / m))
+    ang = 2.0 * math.pi * np.arange(m) / m
+    return radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+
+
+def line(m: int, spacing: float = 1.0) -> np.ndarray:
+    """Line abreast: ``m`` robots side by side (along y), ``spacing`` [m] apart."""
+    m = val.integer("formation.m", m, low=1)
+    spacing = val.positive("formation.scale", spacing)
+    return _centred(np.stack([np.zeros(m), -spacing * np.arange(m)], axis=1))
+
+
+def column(m: int, spacing: float = 1.0) -> np.ndarray:
+    """Column (file): ``m`` robots one behind the other (along x), ``spacing`` [m] apart."""
+    m = val.integer("formation.m", m, low=1)
+    spacing = val.positive("formation.scale", spacing)
+    return _centred(np.stack([-spacing * np.arange(m), np.zeros(m)], axis=1))
+
+
+def wedge(m: int, spacing: float = 1.0, angle: float = math.radians(40)) -> np.ndarray:
+    """V / wedge: a tip robot ahead and arms trailing at ``angle`` [rad] off the rear axis."""
+    m = val.integer("formation.m", m, low=1)
+    spacing = val.positive("formation.scale", spacing)
+    angle = val.real("formation.angle", angle, low=0.0, high=math.pi / 2, low_inclusive=False)
+    pts = [np.zeros(2)]
+    for k in range(1, m):
+        rank = (k + 1) // 2
+        side = 1.0 if k % 2 else -1.0
+        pts.append(rank * spacing * np.array([-math.cos(angle), side * math.sin(angle)]))
+    return _centred(np.array(pts))
+
+
+def grid(rows: int, cols: int, spacing: float = 1.0) -> np.ndarray:
+    """A ``rows x cols`` rectangular grid, ``spacing`` [m] apart."""
+    rows = val.integer("formation.rows", rows, low=1)
+    cols = val.integer("formation.cols", cols, low=1)
+    spacing = val.positive("formation.scale", spacing)
+    r, c = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+    return _centred(spacing * np.stack([-r.ravel(), c.ravel()], axis=1).astype(float))
+
+
+def square(side: float = 1.0) -> np.ndarray:
+    """Four robots on the corners of a square of the given side [m], axis-aligned."""
+    return grid(2, 2, side)
+
+
+def diamond(side: float = 1.0) -> np.ndarray:
+    """Four robots on a square rotated 45 degrees (one ahead, one behind, two abreast)."""
+    return regular_polygon(4, side)
+
+
+def _grid_like(m: int, spacing: float) -> np.ndarray:
+    cols = math.ceil(math.sqrt(m))
+    return grid(math.ceil(m / cols), cols, spacing)[:m]
+
+
+SHAPES: dict[str, Callable[[int, float], np.ndarray]] = {
+    "polygon": regular_polygon,
+    "line": line,
+    "column": column,
+    "wedge": lambda m, scale: wedge(m, scale),
+    "grid": _grid_like,
+    "square": lambda m, scale: square(scale) if m == 4 else _bad_count("square", m, 4),
+    "diamond": lambda m, scale: diamond(scale) if m == 4 else _bad_count("diamond", m, 4),
+}
+
+
+def _bad_count(shape: str, m: int, want: int) -> np.ndarray:
+    raise ValueError(f"formation.m: shape {shape!r} needs m = {want}, got {m}")
+
+
+def shape_points(shape: str, m: int, scale: float = 1.0) -> np.ndarray:
+    """Points ``(m, 2)`` of a named shape (keys of :data:`SHAPES`), centroid at the origin."""
+    val.choice("formation.shape", shape, list(SHAPES))
+    return _centred(np.asarray(SHAPES[shape](m, scale), dtype=np.float64))
+
+
+def rigid_with_stiffness(
+    points: np.ndarray, target_stiffness: float = 20.0, leader_ratio: float = 2.0
+) -> RigidFormation:
+    """The rigid formation of ``points`` with weights scaled so that the Hessian's
+    largest eigenvalue at the formation is ``target_stiffness`` (pair weights equal,
+    leader weights ``leader_ratio`` times the pair weight, as in Example IV.1)."""
+    target_stiffness = val.positive("formation.target_stiffness", target_stiffness)
+    unit = RigidFormation.from_points(points, pair_weight=1.0, leader_weight=leader_ratio)
+    k = target_stiffness / stiffness(unit, points)
+    return RigidFormation.from_points(points, pair_weight=k, leader_weight=leader_ratio * k)
+
+
+def preset(
+    shape: str,
+    m: int,
+    scale: float = 1.0,
+    kind: str = "rigid",
+    pair_weight: float = 1.0,
+    leader_weight: float = 2.0,
+) -> Formation:
+    """A formation built from a named shape.
+
+    Args:
+        shape: One of :data:`SHAPES` (``polygon``, ``line``, ``column``, ``wedge``,
+            ``grid``, ``square``, ``diamond``).
+        m: Number of robots.
+        scale: Side length / spacing [m].
+        kind: ``"rigid"`` (Section IV form, orientation free) or ``"offset"``
+            (absolute offsets, orientation fixed in the leader frame).
+        pair_weight, leader_weight: Weights of the rigid form.
+    """
+    pts = shape_points(shape, m, scale)
+    val.choice("formation.kind", kind, ["rigid", "offset"])
+    if kind == "offset":
+        return OffsetFormation(offsets=val.as_tuple(pts))
+    return RigidFormation.from_points(pts, pair_weight=pair_weight, leader_weight=leader_weight)

@@ -1,0 +1,318 @@
+"""The batched closed-loop simulator: one implementation behind every environment view.
+
+:class:`FormationSim` holds ``B`` independent copies of a scenario as arrays
+with a leading batch axis (poses ``(B, m, 3)``, references ``(B, m, 2)``, leader
+parameter ``(B,)``, ...) and advances them together: exact unicycle arcs under
+zero-order-hold controls (:mod:`~formation_envs.dynamics`), RK4 leader and
+reference dynamics (:mod:`~formation_envs.coordination`), then observations,
+rewards and episode flags. Any subset of the batch can be reset by mask, each
+index with its own random generator, so a batch of ``B`` equals ``B`` single
+simulators seeded alike. No Python loop runs over envs or robots in
+:meth:`FormationSim.step`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import ScenarioConfig
+from .coordination import Coordination, Rates, RobotArcs
+from .dynamics import saturate, wrap_angle
+from .expert import ExpertParams, expert_controls
+from .observations import Geometry, ObservationLayout, observe
+from .rewards import reward_terms
+
+
+@dataclass
+class Derived:
+    """Quantities derived from the current state (cached after every step/reset)."""
+
+    rates: Rates
+    ref_vel: np.ndarray  # (B, m, 2) world velocity of each reference [m/s]
+    ref_acc: np.ndarray  # (B, m, 2) world acceleration [m/s^2]
+    geometry: Geometry
+    F_robots: np.ndarray  # (B,) F(x - x0)
+
+    def take(self, idx: np.ndarray) -> Derived:
+        return Derived(self.rates.take(idx), self.ref_vel[idx], self.ref_acc[idx],
+                       self.geometry.take(idx), self.F_robots[idx])
+
+    def put(self, idx: np.ndarray, other: Derived) -> None:
+        self.rates.put(idx, other.rates)
+        self.ref_vel[idx] = other.ref_vel
+        self.ref_acc[idx] = other.ref_acc
+        for k in vars(self.geometry):
+            getattr(self.geometry, k)[idx] = getattr(other.geometry, k)
+        self.F_robots[idx] = other.F_robots
+
+
+@dataclass
+class StepResult:
+    """What one batched step produced.
+
+    Attributes:
+        reward: ``(B, m)`` total reward per robot.
+        terms: Reward terms by name, each ``(B, m)``.
+        terminated: ``(B,)`` episode ended (leader at the path's end, or a
+            collision when ``terminate_on_collision``).
+        truncated: ``(B,)`` time limit ``max_cycles`` reached (and not terminated).
+        refinements: ``(B,)`` substep doublings used by the descent safeguard
+            (``-1``: references held).
+    """
+
+    reward: np.ndarray
+    terms: dict[str, np.ndarray]
+    terminated: np.ndarray
+    truncated: np.ndarray
+    refinements: np.ndarray
+
+
+class FormationSim:
+    """``B`` copies of one scenario, stepped together.
+
+    Args:
+        config: The validated scenario.
+        num_envs: Batch size ``B``.
+        seed: Seed of env 0; env ``i`` is seeded ``seed + i`` (``None``: fresh entropy).
+
+    Attributes:
+        pose: ``(B, m, 3)`` robot poses (x [m], y [m], phi [rad] in ``[-pi, pi)``).
+        xt: ``(B, m, 2)`` virtual references in the leader frame [m].
+        s0: ``(B,)`` leader path parameter.
+        arc: ``(B,)`` distance the leader has travelled along its path [m].
+        controls: ``(B, m, 2)`` controls applied over the last step (v [m/s], omega [rad/s]).
+        steps: ``(B,)`` steps since the last reset.
+        invalid_actions: ``(B,)`` non-finite action entries replaced this episode
+            (``invalid_actions="zero"`` only).
+    """
+
+    def __init__(self, config: ScenarioConfig, num_envs: int = 1, seed: int | None = None):
+        if not isinstance(config, ScenarioConfig):
+            raise ValueError("config: expected a ScenarioConfig (see formation_envs.scenarios.get)")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs: expected an integer >= 1, got {num_envs!r}")
+        self.config = config
+        self.num_envs = b = int(num_envs)
+        self.m = m = config.m
+        self.coordination = Coordination(config.path, config.formation, config.gains)
+        self.layout = ObservationLayout.from_config(config)
+        self.expert_params = ExpertParams.from_config(config)
+        self.obstacles = np.asarray(config.obstacles, dtype=np.float64).reshape(-1, 3)
+        self.initial_poses = np.asarray(config.initial_poses, dtype=np.float64)
+        self.effort_scale = np.array([
+            config.v_max if math.isfinite(config.v_max) else 1.0,
+            config.omega_max if math.isfinite(config.omega_max) else 1.0,
+        ])
+        self.pose = np.zeros((b, m, 3))
+        self.xt = np.zeros((b, m, 2))
+        self.s0 = np.zeros(b)
+        self.arc = np.zeros(b)
+        self.controls = np.zeros((b, m, 2))
+        self.steps = np.zeros(b, dtype=np.int64)
+        self.invalid_actions = np.zeros(b, dtype=np.int64)
+        self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(b)]
+        self.derived: Derived
+        self.reset(seeds=None if seed is None else [seed + i for i in range(b)])
+
+    # -- reset -----------------------------------------------------------------------------
+
+    def seed(self, seeds: Sequence[int | None], idx: np.ndarray | None = None) -> None:
+        """Reseed the generators of envs ``idx`` (default: all) with ``seeds``."""
+        idx = np.arange(self.num_envs) if idx is None else np.asarray(idx)
+        if len(seeds) != len(idx):
+            raise ValueError(f"seeds: expected {len(idx)} seeds, got {len(seeds)}")
+        for i, s in zip(idx, seeds):
+            if s is not None:
+                if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
+                    raise ValueError(f"seed: expected a non-negative integer or None, got {s!r}")
+                self._rngs[int(i)] = np.random.default_rng(int(s))
+
+    def reset(
+        self, mask: np.ndarray | None = None, seeds: Sequence[int | None] | None = None
+    ) -> None:
+        """Start new episodes in the envs selected by ``mask`` (``(B,)`` bool; default all).
+
+        Each selected env draws its start from its own generator: positions
+        ``initial_poses + U(-n_p, n_p)`` per axis, headings ``+ U(-n_h, n_h)``;
+        its references start on the robots (``rho = 0``) and its leader at ``s0 = 0``.
+
+        Args:
+            mask: Which envs to reset.
+            seeds: Optional seeds, one per selected env (``None`` entries keep the
+                env's generator running).
+        """
+        idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        if seeds is not None:
+            self.seed(seeds, idx)
+        if idx.size == 0:
+            return
+        cfg = self.config
+        noise = np.zeros((idx.size, self.m, 3))
+        if cfg.init_position_noise > 0 or cfg.init_heading_noise > 0:
+            bound = np.array([cfg.init_position_noise] * 2 + [cfg.init_heading_noise])
+            for row, i in enumerate(idx):
+                noise[row] = self._rngs[int(i)].uniform(-1.0, 1.0, size=(self.m, 3)) * bound
+        pose = self.initial_poses + noise
+        pose[..., 2] = wrap_angle(pose[..., 2])
+        s0 = np.zeros(idx.size)
+        p0 = self.coordination.path.evaluate(s0, order=0)[0]
+        self.pose[idx] = pose
+        self.xt[idx] = pose[..., :2] - p0[:, None, :]
+        self.s0[idx] = 0.0
+        self.arc[idx] = 0.0
+        self.controls[idx] = 0.0
+        self.steps[idx] = 0
+        self.invalid_actions[idx] = 0
+        rates = self.coordination.rates(s0, self.xt[idx], pose[..., :2], order=2)
+        derived = self._derive(rates, self.pose[idx], self.xt[idx], self.controls[idx])
+        if idx.size == self.num_envs:
+            self.derived = derived
+        else:
+            self.derived.put(idx, derived)
+
+    def _derive(
+        self, rates: Rates, pose: np.ndarray, xt: np.ndarray, controls: np.ndarray
+    ) -> Derived:
+        heading = pose[..., 2]
+        robot_vel = controls[..., :1] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+        ref_vel, ref_acc = self.coordination.reference_kinematics(rates, xt, robot_vel)
+        geometry = Geometry.of(pose[..., :2], self.obstacles, self.config.robot_radius)
+        F_robots = self.config.formation.value(pose[..., :2] - rates.p0[:, None, :])
+        return Derived(rates, ref_vel, ref_acc, geometry, F_robots)
+
+    # -- step ------------------------------------------------------------------------------
+
+    def check_controls(self, controls: np.ndarray) -> np.ndarray:
+        """Validate a ``(B, m, 2)`` control array; handle non-finite entries per config.
+
+        Raises:
+            ValueError: wrong shape, or NaN/inf with ``invalid_actions="raise"``.
+        """
+        u = np.asarray(controls, dtype=np.float64)
+        want = (self.num_envs, self.m, 2)
+        if u.shape != want:
+            raise ValueError(f"controls: expected shape {want}, got {u.shape}")
+        finite = np.isfinite(u)
+        if not finite.all():
+            if self.config.invalid_actions == "raise":
+                b, i, k = np.argwhere(~finite)[0]
+                raise ValueError(
+                    f"action: non-finite value {u[b, i, k]} for robot_{i} (env {b}, "
+                    f"component {'v' if k == 0 else 'omega'}); set invalid_actions='zero' "
+                    "to replace such entries by 0 instead"
+                )
+            self.invalid_actions += (~finite).sum(axis=(1, 2))
+            u = np.where(finite, u, 0.0)
+        return u
+
+    def step(self, controls: np.ndarray) -> StepResult:
+        """Advance every env by one step of ``dt`` with zero-order-hold controls.
+
+        Args:
+            controls: ``(B, m, 2)`` physical controls (v [m/s], omega [rad/s]);
+                they are saturated to the control limits.
+        """
+        cfg = self.config
+        u = saturate(self.check_controls(controls), cfg.v_max, cfg.omega_max)
+        arcs = RobotArcs(self.pose, u)
+        arc_before = self.arc
+        s0, arc, xt, rates, refinements = self.coordination.integrate(
+            self.s0, self.arc, self.xt, self.derived.rates, arcs, cfg.dt, cfg.substeps
+        )
+        pose = np.empty_like(self.pose)
+        pose[..., :2] = arcs.position(cfg.dt)
+        pose[..., 2] = wrap_angle(self.pose[..., 2] + u[..., 1] * cfg.dt)
+        self.pose, self.xt, self.s0, self.arc, self.controls = pose, xt, s0, arc, u
+        self.steps = self.steps + 1
+        self.derived = d = self._derive(rates, pose, xt, u)
+
+        obstacle_hit = (
+            d.geometry.obstacle_clearance.min(axis=2) < 0.0
+            if self.obstacles.shape[0]
+            else np.zeros((self.num_envs, self.m), dtype=bool)
+        )
+        robot_hit = (
+            d.geometry.robot_dist.min(axis=2) < 2.0 * cfg.robot_radius
+            if self.m > 1
+            else np.zeros((self.num_envs, self.m), dtype=bool)
+        )
+        un = u / self.effort_scale
+        terms = reward_terms(
+            cfg.rewards,
+            rho=rates.rho,
+            formation_error=d.F_robots,
+            progress=(arc - arc_before) / (cfg.gains.c0 * cfg.dt),
+            effort=0.5 * np.einsum("bik,bik->bi", un, un),
+            obstacle_hit=obstacle_hit,
+            robot_hit=robot_hit,
+        )
+        reward = sum(terms.values())
+        terminated = s0 >= self.coordination.length
+        if cfg.terminate_on_collision:
+            terminated = terminated | obstacle_hit.any(axis=1) | robot_hit.any(axis=1)
+        truncated = (self.steps >= cfg.max_cycles) & ~terminated
+        return StepResult(reward, terms, terminated, truncated, refinements)
+
+    # -- read-outs -------------------------------------------------------------------------
+
+    def observe(self) -> np.ndarray:
+        """``(B, m, D)`` float64 observations of the current state (layout: :attr:`layout`)."""
+        d = self.derived
+        return observe(
+            self.config,
+            self.layout,
+            pose=self.pose,
+            last_controls=self.controls,
+            s0=self.s0,
+            leader_xy=d.rates.p0,
+            ref_delta=d.rates.delta,
+            ref_vel=d.ref_vel,
+            ref_acc=d.ref_acc,
+            geometry=d.geometry,
+            obstacles=self.obstacles,
+        )
+
+    def expert(self, observations: np.ndarray | None = None) -> np.ndarray:
+        """Algorithm III.1 controls ``(B, m, 2)`` [m/s, rad/s] from the observations."""
+        obs = self.observe() if observations is None else observations
+        return expert_controls(self.layout.unpack(obs), self.expert_params)
+
+    @property
+    def leader_xy(self) -> np.ndarray:
+        """``(B, 2)`` leader positions [m]."""
+        return self.derived.rates.p0
+
+    @property
+    def refs_world(self) -> np.ndarray:
+        """``(B, m, 2)`` virtual references in the world frame [m]."""
+        return self.derived.rates.p0[:, None, :] + self.xt
+
+    def metrics(self) -> dict[str, np.ndarray]:
+        """Per-env read-outs of the current state.
+
+        Returns a dict with ``rho (B, m)`` [m], ``F_refs (B,)``, ``F_robots (B,)``,
+        ``grad_norm (B,)``, ``leader_s (B,)``, ``heading_error (B, m)`` [rad]
+        (bearing of the reference minus heading, wrapped), and, when defined,
+        ``clearance (B, m)`` (nearest obstacle surface minus robot radius [m])
+        and ``separation (B, m)`` (distance to the nearest other robot [m]).
+        """
+        d = self.derived
+        r = d.rates
+        bearing = np.arctan2(r.delta[..., 1], r.delta[..., 0])
+        out = {
+            "rho": r.rho,
+            "F_refs": r.F,
+            "F_robots": d.F_robots,
+            "grad_norm": np.sqrt(np.einsum("bik,bik->b", r.grad, r.grad)),
+            "leader_s": self.s0,
+            "heading_error": wrap_angle(bearing - self.pose[..., 2]),
+        }
+        if self.obstacles.shape[0]:
+            out["clearance"] = d.geometry.min_clearance
+        if self.m > 1:
+            out["separation"] = d.geometry.min_separation
+        return out
