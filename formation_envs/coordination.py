@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import Gains
-from .dynamics import ArcCoefficients, arc_displacement
+from .dynamics import ZohArcs
 from .formations import Formation
 from .paths import MIN_PATH_SPEED, Path
 
@@ -44,41 +44,33 @@ DESCENT_RTOL = 1e-12
 MAX_REFINEMENTS = 6
 
 
-class RobotArcs:
-    """Positions of unicycles under zero-order-hold controls, at any time inside a step.
+def sqnorm(a: np.ndarray) -> np.ndarray:
+    """Squared Euclidean norm over a last axis of length 2."""
+    x, y = a[..., 0], a[..., 1]
+    return x * x + y * y
+
+
+class RobotMotion:
+    """The robots' zero-order-hold motion over one step (shared by every RK4 stage).
 
     Args:
-        pose: ``(B, m, 3)`` poses at the start of the step.
+        xy: ``(B, m, 2)`` positions at the step's start [m].
+        cos, sin: ``(B, m)`` cos/sin of the headings at the step's start.
         controls: ``(B, m, 2)`` held controls (v [m/s], omega [rad/s]).
+        dt: Step length [s].
     """
 
-    def __init__(self, pose: np.ndarray, controls: np.ndarray) -> None:
-        self.xy = pose[..., :2]
-        self.trig = ArcCoefficients(pose[..., 2])
-        self.v = controls[..., 0]
-        self.omega = controls[..., 1]
-        self._cache: dict[float, np.ndarray] = {}
+    def __init__(
+        self, xy: np.ndarray, cos: np.ndarray, sin: np.ndarray, controls: np.ndarray, dt: float
+    ) -> None:
+        self.xy, self.cos, self.sin, self.controls, self.dt = xy, cos, sin, controls, dt
 
-    def position(self, tau: float) -> np.ndarray:
-        """``(B, m, 2)`` robot positions [m] at time ``tau`` [s] after the step's start."""
-        if tau == 0.0:
-            return self.xy
-        out = self._cache.get(tau)
-        if out is None:
-            dx, dy = arc_displacement(self.trig, self.v, self.omega, tau)
-            out = self.xy + np.stack([dx, dy], axis=-1)
-            self._cache[tau] = out
-        return out
-
-    def subset(self, idx: np.ndarray) -> RobotArcs:
-        """The arcs of the envs ``idx`` only."""
-        sub = RobotArcs.__new__(RobotArcs)
-        sub.xy = self.xy[idx]
-        sub.trig = ArcCoefficients.__new__(ArcCoefficients)
-        sub.trig.cos, sub.trig.sin = self.trig.cos[idx], self.trig.sin[idx]
-        sub.v, sub.omega = self.v[idx], self.omega[idx]
-        sub._cache = {}
-        return sub
+    def arcs(self, substeps: int, idx: np.ndarray | None = None) -> ZohArcs:
+        """Positions at the ``2 * substeps`` half-substep times (of the envs ``idx``)."""
+        xy, cos, sin, u = self.xy, self.cos, self.sin, self.controls
+        if idx is not None:
+            xy, cos, sin, u = xy[idx], cos[idx], sin[idx], u[idx]
+        return ZohArcs(xy, cos, sin, u[..., 0], u[..., 1], self.dt, samples=2 * substeps)
 
 
 @dataclass
@@ -135,6 +127,7 @@ class Coordination:
         self.formation = formation
         self.gains = gains
         self.length = float(path.length)
+        self._ones = np.ones(formation.m)
 
     def rates(self, s0: np.ndarray, xt: np.ndarray, robot_xy: np.ndarray, order: int = 1) -> Rates:
         """Evaluate the coordination right-hand side.
@@ -148,17 +141,18 @@ class Coordination:
         g = self.gains
         derivs = self.path.evaluate(s0, order=order)
         p0, dp0 = derivs[0], derivs[1]
-        delta = p0[:, None, :] + xt - robot_xy
-        rho = np.sqrt(np.einsum("bik,bik->bi", delta, delta))
-        moving = s0 < self.length
-        arc_dot = g.c0 * np.exp(-g.alpha0 * rho.sum(axis=1)) * moving
-        speed = np.maximum(np.sqrt(np.einsum("bk,bk->b", dp0, dp0)), MIN_PATH_SPEED)
+        delta = xt - robot_xy
+        delta += p0[:, None, :]
+        rho = np.sqrt(sqnorm(delta))
+        arc_dot = g.c0 * np.exp(-g.alpha0 * (rho @ self._ones))
+        arc_dot *= s0 < self.length
+        speed = np.maximum(np.sqrt(sqnorm(dp0)), MIN_PATH_SPEED)
         F, grad = self.formation.value_and_gradient(xt)
         wait = g.c * np.exp(-g.alpha * rho)
         return Rates(
             s0_dot=arc_dot / speed,
             arc_dot=arc_dot,
-            xt_dot=-wait[..., None] * grad,
+            xt_dot=grad * (-wait)[..., None],
             p0=p0,
             dp0=dp0,
             ddp0=derivs[2] if order >= 2 else None,
@@ -175,18 +169,18 @@ class Coordination:
         arc: np.ndarray,
         xt: np.ndarray,
         k1: Rates,
-        arcs: RobotArcs,
+        arcs: ZohArcs,
         dt: float,
         substeps: int,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         h = dt / substeps
+        pos = arcs.positions  # index j: time j * h / 2
         for j in range(substeps):
-            t = j * h
-            r1 = k1 if j == 0 else self.rates(s0, xt, arcs.position(t))
-            mid = arcs.position(t + 0.5 * h)
-            r2 = self.rates(s0 + 0.5 * h * r1.s0_dot, xt + 0.5 * h * r1.xt_dot, mid)
-            r3 = self.rates(s0 + 0.5 * h * r2.s0_dot, xt + 0.5 * h * r2.xt_dot, mid)
-            r4 = self.rates(s0 + h * r3.s0_dot, xt + h * r3.xt_dot, arcs.position(t + h))
+            r1 = k1 if j == 0 else self.rates(s0, xt, pos[2 * j])
+            mid = pos[2 * j + 1]
+            r2 = self.rates(s0 + 0.5 * h * r1.s0_dot, xt + (0.5 * h) * r1.xt_dot, mid)
+            r3 = self.rates(s0 + 0.5 * h * r2.s0_dot, xt + (0.5 * h) * r2.xt_dot, mid)
+            r4 = self.rates(s0 + h * r3.s0_dot, xt + h * r3.xt_dot, pos[2 * j + 2])
             w = h / 6.0
             s0 = s0 + w * (r1.s0_dot + 2.0 * (r2.s0_dot + r3.s0_dot) + r4.s0_dot)
             arc = arc + w * (r1.arc_dot + 2.0 * (r2.arc_dot + r3.arc_dot) + r4.arc_dot)
@@ -199,39 +193,64 @@ class Coordination:
         arc: np.ndarray,
         xt: np.ndarray,
         k1: Rates,
-        arcs: RobotArcs,
-        dt: float,
+        motion: RobotMotion,
         substeps: int,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Rates, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Rates, ZohArcs, np.ndarray]:
         """Advance leader and references over one step with the descent safeguard.
 
         Args:
             s0, arc, xt: State at the step's start (``(B,)``, ``(B,)``, ``(B, m, 2)``).
             k1: :meth:`rates` at that state (reused as the first RK4 stage).
-            arcs: Robot motion over the step.
-            dt: Step length [s].
+            motion: The robots' motion over the step.
             substeps: RK4 substeps.
 
         Returns:
-            ``(s0, arc, xt, rates, refinements)``: the new state, the rates at it
-            (``order=2``), and per env the number of substep doublings used
-            (``-1`` where the references had to be held).
+            ``(s0, arc, xt, rates, arcs, refinements)``: the new state, the rates
+            at it (``order=2``), the robots' arcs over the step, and per env the
+            number of substep doublings used (``-1`` where the references had to
+            be held).
         """
-        n = s0.shape[0]
-        s0_new, arc_new, xt_new = self._rk4(s0, arc, xt, k1, arcs, dt, substeps)
-        end = arcs.position(dt)
-        rates = self.rates(s0_new, xt_new, end, order=2)
-        refinements = np.zeros(n, dtype=np.int64)
+        dt = motion.dt
+        arcs = motion.arcs(substeps)
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging trial is rejected below
+            s0_new, arc_new, xt_new = self._rk4(s0, arc, xt, k1, arcs, dt, substeps)
+            end = arcs.positions[-1]
+            rates = self.rates(s0_new, xt_new, end, order=2)
+        refinements = np.zeros(s0.shape[0], dtype=np.int64)
         tol = k1.F + DESCENT_RTOL * (1.0 + k1.F)
-        bad = np.flatnonzero(rates.F > tol)
+        bad = np.flatnonzero(~(rates.F <= tol))  # NaN counts as an increase
+        if bad.size:
+            self._refine(bad, s0, arc, xt, k1, motion, substeps, tol, end,
+                         (s0_new, arc_new, xt_new), rates, refinements)
+        return s0_new, arc_new, xt_new, rates, arcs, refinements
+
+    def _refine(
+        self,
+        bad: np.ndarray,
+        s0: np.ndarray,
+        arc: np.ndarray,
+        xt: np.ndarray,
+        k1: Rates,
+        motion: RobotMotion,
+        substeps: int,
+        tol: np.ndarray,
+        end: np.ndarray,
+        new: tuple[np.ndarray, np.ndarray, np.ndarray],
+        rates: Rates,
+        refinements: np.ndarray,
+    ) -> None:
+        """Redo the rejected envs ``bad`` with 2, 4, ... times the substeps (in place)."""
+        s0_new, arc_new, xt_new = new
+        dt = motion.dt
         level = 0
         while bad.size and level < MAX_REFINEMENTS:
             level += 1
-            sub_arcs = arcs.subset(bad)
-            s_b, a_b, x_b = self._rk4(
-                s0[bad], arc[bad], xt[bad], k1.take(bad), sub_arcs, dt, substeps << level
-            )
-            r_b = self.rates(s_b, x_b, end[bad], order=2)
+            n = substeps << level
+            with np.errstate(over="ignore", invalid="ignore"):
+                s_b, a_b, x_b = self._rk4(
+                    s0[bad], arc[bad], xt[bad], k1.take(bad), motion.arcs(n, bad), dt, n
+                )
+                r_b = self.rates(s_b, x_b, end[bad], order=2)
             ok = r_b.F <= tol[bad]
             if level == MAX_REFINEMENTS:  # give up: hold the references, keep the leader
                 x_b = np.where(ok[:, None, None], x_b, xt[bad])
@@ -243,7 +262,6 @@ class Coordination:
             rates.put(good, r_b.take(np.flatnonzero(ok)))
             refinements[good] = np.maximum(refinements[good], level)
             bad = bad[~ok]
-        return s0_new, arc_new, xt_new, rates, refinements
 
     def reference_kinematics(
         self, rates: Rates, xt: np.ndarray, robot_vel: np.ndarray
@@ -273,13 +291,14 @@ class Coordination:
         lead_vel = rates.dp0 * rates.s0_dot[:, None]
         vel = lead_vel[:, None, :] + rates.xt_dot
         rel = vel - robot_vel
-        num = np.einsum("bik,bik->bi", rates.delta, rel)
+        prod = rates.delta * rel
+        num = prod[..., 0] + prod[..., 1]
         rho_dot = np.divide(num, rates.rho, out=np.zeros_like(num), where=rates.rho > 0)
         dp0, ddp0 = rates.dp0, rates.ddp0
-        speed2 = np.maximum(np.einsum("bk,bk->b", dp0, dp0), MIN_PATH_SPEED**2)
+        speed2 = np.maximum(sqnorm(dp0), MIN_PATH_SPEED**2)
+        curv = dp0 * ddp0
         s0_ddot = rates.s0_dot * (
-            -g.alpha0 * rho_dot.sum(axis=1)
-            - np.einsum("bk,bk->b", dp0, ddp0) * rates.s0_dot / speed2
+            -g.alpha0 * (rho_dot @ self._ones) - (curv[:, 0] + curv[:, 1]) * rates.s0_dot / speed2
         )
         lead_acc = ddp0 * (rates.s0_dot**2)[:, None] + dp0 * s0_ddot[:, None]
         hv = self.formation.hvp(xt, rates.xt_dot)

@@ -16,10 +16,11 @@ length :math:`\tau` [s]. The solution is the circular arc
     \varphi(\tau) &= \varphi + \theta, \qquad \theta = \omega\tau
 
 with :math:`S(\theta) = \sin\theta/\theta` and :math:`C(\theta) = (1-\cos\theta)/\theta`.
-Both are evaluated through the half angle :math:`h = \theta/2`,
-:math:`S = \operatorname{sinc}(h)\cos h`, :math:`C = \operatorname{sinc}(h)\sin h`,
-which is exact to rounding for every :math:`\theta`, including the straight-line
-limit :math:`\omega \to 0` (no cancellation in :math:`1 - \cos\theta`).
+Equivalently the robot moves along the chord of length
+:math:`v\tau\,\operatorname{sinc}(h)` in the mid-arc direction
+:math:`\varphi + h`, :math:`h = \theta/2`. That form is exact to rounding for
+every :math:`\theta`, including the straight-line limit :math:`\omega \to 0`
+(no cancellation in :math:`1 - \cos\theta`; :math:`\operatorname{sinc}(0) = 1`).
 
 All functions take arrays with any leading batch shape ``(..., )`` and never loop
 in Python.
@@ -34,14 +35,15 @@ TWO_PI = 2.0 * np.pi
 
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
     """Wrap angles [rad] to ``[-pi, pi)``."""
-    return np.mod(np.asarray(angle) + np.pi, TWO_PI) - np.pi
+    angle = np.asarray(angle, dtype=np.float64)
+    return angle - TWO_PI * np.floor((angle + np.pi) * (1.0 / TWO_PI))
 
 
 def saturate(controls: np.ndarray, v_max: float, omega_max: float) -> np.ndarray:
     """Clip controls ``(..., 2)`` = (v [m/s], omega [rad/s]) to ``|v| <= v_max``, ``|omega| <= omega_max``.
 
     Infinite limits leave the corresponding control untouched (the paper's
-    unsaturated law).
+    unsaturated law). Always returns a new array.
     """
     out = np.array(controls, dtype=np.float64, copy=True)
     if np.isfinite(v_max):
@@ -51,47 +53,56 @@ def saturate(controls: np.ndarray, v_max: float, omega_max: float) -> np.ndarray
     return out
 
 
-def _sinc_half(h: np.ndarray) -> np.ndarray:
-    """sin(h)/h with the removable singularity at 0 filled in (1)."""
-    sh = np.sin(h)
-    out = np.ones_like(h)
-    np.divide(sh, h, out=out, where=h != 0.0)
-    return out
+class ZohArcs:
+    r"""Exact unicycle positions at ``samples`` equally spaced times of one step.
 
-
-class ArcCoefficients:
-    """Trigonometric factors of one heading, reused for several arc times.
+    The half angles :math:`h_j = j\,\omega\,dt/(2K)` of the ``K = samples``
+    sample times share one ``sin``/``cos`` evaluation (angle-addition
+    recurrence), so a step costs two trigonometric calls whatever ``K``.
 
     Args:
-        heading: Headings :math:`\\varphi` [rad], any shape.
+        xy: ``(..., 2)`` positions at the step's start [m].
+        cos, sin: ``(...)`` cos/sin of the headings at the step's start.
+        v, omega: ``(...)`` held controls [m/s], [rad/s].
+        dt: Step length [s].
+        samples: Number ``K`` of sample times ``j * dt / K``, ``j = 1..K``.
+
+    Attributes:
+        positions: ``K + 1`` arrays ``(..., 2)``; index ``j`` is time ``j * dt / K``.
+        end_cos, end_sin: cos/sin of the heading at the step's end.
     """
 
-    __slots__ = ("cos", "sin")
-
-    def __init__(self, heading: np.ndarray) -> None:
-        self.cos = np.cos(heading)
-        self.sin = np.sin(heading)
-
-
-def arc_displacement(
-    trig: ArcCoefficients, v: np.ndarray, omega: np.ndarray, tau: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Displacement ``(dx, dy)`` [m] after ``tau`` [s] of constant ``(v, omega)``.
-
-    Args:
-        trig: cos/sin of the initial heading (see :class:`ArcCoefficients`).
-        v: Linear speed [m/s], same shape as the heading.
-        omega: Angular speed [rad/s], same shape.
-        tau: Elapsed time [s] (a Python float, >= 0).
-    """
-    h = 0.5 * tau * omega
-    sinc = _sinc_half(h)
-    vs = v * tau * sinc
-    s_cos = vs * np.cos(h)  # v*tau*S(theta)
-    s_sin = vs * np.sin(h)  # v*tau*C(theta)
-    dx = trig.cos * s_cos - trig.sin * s_sin
-    dy = trig.sin * s_cos + trig.cos * s_sin
-    return dx, dy
+    def __init__(
+        self,
+        xy: np.ndarray,
+        cos: np.ndarray,
+        sin: np.ndarray,
+        v: np.ndarray,
+        omega: np.ndarray,
+        dt: float,
+        samples: int = 1,
+    ) -> None:
+        tau1 = dt / samples
+        h1 = (0.5 * tau1) * omega
+        s1, c1 = np.sin(h1), np.cos(h1)
+        nonzero = h1 != 0.0
+        self.positions: list[np.ndarray] = [xy]
+        sj, cj = s1, c1
+        for j in range(1, samples + 1):
+            if j > 1:
+                sj, cj = sj * c1 + cj * s1, cj * c1 - sj * s1
+            # chord length v*tau*sinc(h) along the mid-arc heading phi + h
+            sinc = np.divide(sj, j * h1, out=np.ones_like(h1), where=nonzero)
+            chord = (v * (j * tau1)) * sinc
+            dir_c = cos * cj - sin * sj
+            dir_s = sin * cj + cos * sj
+            pos = np.empty(xy.shape)
+            pos[..., 0] = xy[..., 0] + chord * dir_c
+            pos[..., 1] = xy[..., 1] + chord * dir_s
+            self.positions.append(pos)
+        # heading at the end: phi + 2 h_K, i.e. rotate the mid-arc direction once more by h_K
+        self.end_cos = dir_c * cj - dir_s * sj
+        self.end_sin = dir_s * cj + dir_c * sj
 
 
 def unicycle_step(pose: np.ndarray, controls: np.ndarray, dt: float) -> np.ndarray:
@@ -105,14 +116,15 @@ def unicycle_step(pose: np.ndarray, controls: np.ndarray, dt: float) -> np.ndarr
     Returns:
         ``(..., 3)`` new pose, heading wrapped to ``[-pi, pi)``.
     """
-    pose = np.asarray(pose, dtype=np.float64)
-    controls = np.asarray(controls, dtype=np.float64)
-    trig = ArcCoefficients(pose[..., 2])
-    dx, dy = arc_displacement(trig, controls[..., 0], controls[..., 1], dt)
-    out = np.empty(np.broadcast_shapes(pose.shape, controls.shape[:-1] + (3,)))
-    out[..., 0] = pose[..., 0] + dx
-    out[..., 1] = pose[..., 1] + dy
-    out[..., 2] = wrap_angle(pose[..., 2] + controls[..., 1] * dt)
+    pose, controls = np.broadcast_arrays(
+        np.asarray(pose, dtype=np.float64)[..., :3],
+        np.asarray(controls, dtype=np.float64)[..., [0, 1, 1]],
+    )
+    phi, v, omega = pose[..., 2], controls[..., 0], controls[..., 1]
+    arcs = ZohArcs(pose[..., :2], np.cos(phi), np.sin(phi), v, omega, dt)
+    out = np.empty(pose.shape)
+    out[..., :2] = arcs.positions[-1]
+    out[..., 2] = wrap_angle(phi + omega * dt)
     return out
 
 

@@ -111,28 +111,31 @@ def blended_bearing_rate(
         ref_acc: The reference's acceleration :math:`a` ``(..., 2)`` [m/s²].
         eps: Blend radius :math:`\varepsilon` [m].
     """
-    rho = np.sqrt(np.einsum("...k,...k->...", ref_pos, ref_pos))
+    rho = np.sqrt(ref_pos[..., 0] ** 2 + ref_pos[..., 1] ** 2)
     x = rho / eps
     inside = x < 1.0
     far = 1.0 / np.maximum(rho, eps) ** 2
     coef = np.where(inside, (3.0 - 2.0 * np.minimum(x, 1.0)) / eps**2, far)
     bearing_part = cross2(ref_pos, rel_vel) * coef  # = S(x) * phi_dot_d
-    speed2 = np.maximum(np.einsum("...k,...k->...", ref_vel, ref_vel), REF_SPEED_EPS**2)
+    speed2 = np.maximum(ref_vel[..., 0] ** 2 + ref_vel[..., 1] ** 2, REF_SPEED_EPS**2)
     phi_dot_r = cross2(ref_vel, ref_acc) / speed2
     return bearing_part + (1.0 - smoothstep(x)) * phi_dot_r
 
 
-def avoidance_turn_rate(obstacles: np.ndarray, params: ExpertParams) -> np.ndarray:
+def avoidance_turn_rate(
+    centres: np.ndarray, radius: np.ndarray, present: np.ndarray, params: ExpertParams
+) -> np.ndarray:
     r"""Summed avoidance term :math:`\sum w_{oa}(d)\,\operatorname{wrap}(\varphi_{oa}-\varphi)`.
 
     Args:
-        obstacles: ``(..., n_ob, 4)`` slots (centre x, y in the body frame [m],
-            radius [m], present flag).
+        centres: ``(..., n_ob, 2)`` obstacle centres in the body frame [m].
+        radius: ``(..., n_ob)`` radii [m].
+        present: ``(..., n_ob)`` 1 for real obstacles, 0 for empty slots.
         params: Expert constants.
     """
-    if obstacles.shape[-2] == 0 or params.obstacle_gain == 0.0:
-        return np.zeros(obstacles.shape[:-2])
-    ox, oy, radius, present = (obstacles[..., j] for j in range(4))
+    if centres.shape[-2] == 0 or params.obstacle_gain == 0.0:
+        return np.zeros(centres.shape[:-2])
+    ox, oy = centres[..., 0], centres[..., 1]
     d = np.maximum(np.sqrt(ox * ox + oy * oy), OBSTACLE_D_MIN)
     active = (present > 0.5) & (d < radius + params.obstacle_activation)
     away = wrap_angle(np.pi + np.arctan2(oy, ox))
@@ -145,8 +148,8 @@ def expert_controls(features: Mapping[str, np.ndarray], params: ExpertParams) ->
 
     Args:
         features: Named observation views (``ObservationLayout.unpack``) with at
-            least ``ref_pos``, ``ref_vel``, ``ref_acc`` ``(..., 2)`` and
-            ``obstacles`` ``(..., n_ob, 4)``.
+            least ``ref_pos``, ``ref_vel``, ``ref_acc`` ``(..., 2)``, ``obstacles``
+            ``(..., n_ob, 2)``, ``obstacle_radius`` and ``obstacle_present`` ``(..., n_ob)``.
         params: Expert constants.
 
     Returns:
@@ -155,7 +158,6 @@ def expert_controls(features: Mapping[str, np.ndarray], params: ExpertParams) ->
     r = np.asarray(features["ref_pos"], dtype=np.float64)
     u = np.asarray(features["ref_vel"], dtype=np.float64)
     a = np.asarray(features["ref_acc"], dtype=np.float64)
-    obstacles = np.asarray(features["obstacles"], dtype=np.float64)
     v = params.gamma * r[..., 0]
     rel_vel = u.copy()
     rel_vel[..., 0] -= v
@@ -163,7 +165,12 @@ def expert_controls(features: Mapping[str, np.ndarray], params: ExpertParams) ->
     omega = (
         params.k * dphi
         + blended_bearing_rate(r, rel_vel, u, a, params.eps)
-        + avoidance_turn_rate(obstacles, params)
+        + avoidance_turn_rate(
+            np.asarray(features["obstacles"], dtype=np.float64),
+            np.asarray(features["obstacle_radius"], dtype=np.float64),
+            np.asarray(features["obstacle_present"], dtype=np.float64),
+            params,
+        )
     )
     out = np.stack([v, omega], axis=-1)
     if np.isfinite(params.v_max):

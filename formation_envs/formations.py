@@ -147,14 +147,11 @@ class RigidFormation(Formation):
     leader_distances: tuple[float, ...]
     leader_weights: tuple[float, ...]
     m: int = field(init=False)
-    _i: np.ndarray = field(init=False, repr=False, compare=False)
-    _j: np.ndarray = field(init=False, repr=False, compare=False)
-    _d2: np.ndarray = field(init=False, repr=False, compare=False)
-    _tau: np.ndarray = field(init=False, repr=False, compare=False)
-    _inc: np.ndarray = field(init=False, repr=False, compare=False)
-    _dl2: np.ndarray = field(init=False, repr=False, compare=False)
-    _taul: np.ndarray = field(init=False, repr=False, compare=False)
-    _has_leader: bool = field(init=False, repr=False, compare=False)
+    _dt: np.ndarray = field(init=False, repr=False, compare=False)
+    _d: np.ndarray = field(init=False, repr=False, compare=False)
+    _d2e: np.ndarray = field(init=False, repr=False, compare=False)
+    _we: np.ndarray = field(init=False, repr=False, compare=False)
+    _ones: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         d = val.array("formation.distances", self.distances, (None, None))
@@ -169,7 +166,7 @@ class RigidFormation(Formation):
             if np.any(arr < 0):
                 raise ValueError(f"formation.{name}: entries must be >= 0")
         off = ~np.eye(m, dtype=bool)
-        if not np.allclose(d, d.T, rtol=0, atol=1e-12) or not np.allclose(w, w.T, rtol=0, atol=0):
+        if not np.allclose(d, d.T, rtol=0, atol=1e-12) or not np.array_equal(w, w.T):
             raise ValueError("formation.distances / formation.weights: must be symmetric")
         if not (np.any(w[off] > 0) or np.any(wl > 0)):
             raise ValueError("formation.weights / formation.leader_weights: at least one must be > 0")
@@ -183,17 +180,33 @@ class RigidFormation(Formation):
             _check_realisable(m, full, known)
         else:
             _check_realisable(m, d, known[:m, :m])
+        # Every term is an "edge" e with difference D_e x (robot pair i-j, or robot i to the
+        # leader at the origin), target squared length d_e^2 and weight w_e:
+        # F = sum_e w_e (|D_e x|^2 - d_e^2)^2. Pairs: w_e = tau_ij; leader terms: tau_i / 2.
         iu, ju = np.nonzero(np.triu(w > 0, 1))
-        inc = np.zeros((m, iu.size))
-        inc[iu, np.arange(iu.size)] = 1.0
-        inc[ju, np.arange(iu.size)] = -1.0
+        il = np.flatnonzero(wl > 0)
+        n_e = iu.size + il.size
+        inc = np.zeros((n_e, m))
+        inc[np.arange(iu.size), iu] = 1.0
+        inc[np.arange(iu.size), ju] = -1.0
+        inc[iu.size + np.arange(il.size), il] = 1.0
+        big = np.kron(inc, np.eye(2))  # (2E, 2m): flattened x -> flattened edge vectors
         for name, value in (
             ("distances", val.as_tuple(d)), ("weights", val.as_tuple(w)),
             ("leader_distances", val.as_tuple(dl)), ("leader_weights", val.as_tuple(wl)),
-            ("m", m), ("_i", iu), ("_j", ju), ("_d2", d[iu, ju] ** 2), ("_tau", w[iu, ju]),
-            ("_inc", inc), ("_dl2", dl**2), ("_taul", wl), ("_has_leader", bool(np.any(wl > 0))),
+            ("m", m), ("_dt", np.ascontiguousarray(big.T)), ("_d", big),
+            ("_d2e", np.concatenate([d[iu, ju] ** 2, dl[il] ** 2])),
+            ("_we", np.concatenate([w[iu, ju], 0.5 * wl[il]])), ("_ones", np.ones(n_e)),
         ):
             object.__setattr__(self, name, value)
+
+    def _edges(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Edge vectors ``(B, E, 2)`` and squared-length errors ``(B, E)``."""
+        b = x.shape[0]
+        diff = x.reshape(b, -1) @ self._dt
+        sq = diff * diff
+        e = sq[:, 0::2] + sq[:, 1::2] - self._d2e
+        return diff.reshape(b, -1, 2), e
 
     @classmethod
     def from_points(
@@ -220,32 +233,31 @@ class RigidFormation(Formation):
 
     @property
     def scale(self) -> float:
-        return float(max(np.sqrt(self._d2.max(initial=0.0)), np.sqrt(self._dl2.max()), 1e-3))
+        return float(max(np.sqrt(self._d2e.max()), 1e-3))
 
     def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        diff = x[:, self._i] - x[:, self._j]  # (B, P, 2)
-        e = np.einsum("bpk,bpk->bp", diff, diff) - self._d2
-        te = self._tau * e
-        value = np.einsum("bp,bp->b", te, e)
-        grad = self._inc @ ((4.0 * te)[..., None] * diff)
-        if self._has_leader:
-            q = np.einsum("bik,bik->bi", x, x) - self._dl2
-            tq = self._taul * q
-            value = value + 0.5 * np.einsum("bi,bi->b", tq, q)
-            grad = grad + (2.0 * tq)[..., None] * x
-        return value, grad
+        b = x.shape[0]
+        diff, e = self._edges(x)
+        we = self._we * e
+        value = (we * e) @ self._ones
+        grad = ((4.0 * we)[..., None] * diff).reshape(b, -1) @ self._d
+        return value, grad.reshape(x.shape)
+
+    def value(self, x: np.ndarray) -> np.ndarray:
+        e = self._edges(x)[1]
+        return (self._we * e * e) @ self._ones
 
     def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        diff = x[:, self._i] - x[:, self._j]
-        dv = v[:, self._i] - v[:, self._j]
-        e = np.einsum("bpk,bpk->bp", diff, diff) - self._d2
-        de = 2.0 * np.einsum("bpk,bpk->bp", diff, dv)
-        out = self._inc @ (4.0 * self._tau[:, None] * (de[..., None] * diff + e[..., None] * dv))
-        if self._has_leader:
-            q = np.einsum("bik,bik->bi", x, x) - self._dl2
-            dq = 2.0 * np.einsum("bik,bik->bi", x, v)
-            out = out + 2.0 * self._taul[:, None] * (dq[..., None] * x + q[..., None] * v)
-        return out
+        r"""Directional derivative of the gradient along ``v``:
+        :math:`D^\top\big[4w_e(\dot e_e\,D_ex + e_e\,D_ev)\big]`, :math:`\dot e_e = 2 D_ex\cdot D_ev`."""
+        b = x.shape[0]
+        diff, e = self._edges(x)
+        dv = (v.reshape(b, -1) @ self._dt).reshape(b, -1, 2)
+        prod = diff * dv
+        de = 2.0 * (prod[..., 0] + prod[..., 1])
+        w4 = 4.0 * self._we
+        out = ((w4 * de)[..., None] * diff + (w4 * e)[..., None] * dv).reshape(b, -1) @ self._d
+        return out.reshape(x.shape)
 
 
 def example_iv1() -> RigidFormation:
@@ -367,7 +379,8 @@ class CallableFormation(Formation):
             raise ValueError(f"formation: evaluating the user-supplied functions failed: {exc}") from exc
         if f.shape != (4,) or g.shape != x.shape or hv.shape != x.shape:
             raise ValueError(
-                "formation: user functions must return F (B,) and gradients (B, m, 2); got "
+                "formation: user functions must return F of shape (B,) and gradients of shape "
+                "(B, m, 2); got "
                 f"{f.shape}, {g.shape}, {hv.shape} for B = 4, m = {self.m}"
             )
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(g)) and np.all(f >= 0)):

@@ -170,7 +170,7 @@ def square_figure_eight() -> ScenarioConfig:
 
 @_scenario
 def column_obstacles() -> ScenarioConfig:
-    path = paths.StraightPath(length=8.0)
+    path = paths.StraightPath(length=10.0)
     pts = fm.column(4, 0.7)
     return ScenarioConfig(
         name="column_obstacles",
@@ -183,7 +183,7 @@ def column_obstacles() -> ScenarioConfig:
         initial_poses=_start_poses(pts, path, spread=1.1, rotation=0.0, seed=6),
         obstacles=((2.5, 0.35, 0.2), (4.5, -0.3, 0.2), (6.5, 0.0, 0.2)),
         dt=0.05,
-        max_cycles=1500,
+        max_cycles=2000,
         init_position_noise=0.05,
         init_heading_noise=0.1,
     )

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import ScenarioConfig
-from .coordination import Coordination, Rates, RobotArcs
+from .coordination import Coordination, Rates, RobotMotion
 from .dynamics import saturate, wrap_angle
 from .expert import ExpertParams, expert_controls
 from .observations import Geometry, ObservationLayout, observe
@@ -32,22 +32,19 @@ class Derived:
     """Quantities derived from the current state (cached after every step/reset)."""
 
     rates: Rates
+    cos: np.ndarray  # (B, m) cos of the headings
+    sin: np.ndarray  # (B, m) sin of the headings
     ref_vel: np.ndarray  # (B, m, 2) world velocity of each reference [m/s]
     ref_acc: np.ndarray  # (B, m, 2) world acceleration [m/s^2]
     geometry: Geometry
     F_robots: np.ndarray  # (B,) F(x - x0)
 
-    def take(self, idx: np.ndarray) -> Derived:
-        return Derived(self.rates.take(idx), self.ref_vel[idx], self.ref_acc[idx],
-                       self.geometry.take(idx), self.F_robots[idx])
-
     def put(self, idx: np.ndarray, other: Derived) -> None:
+        """Overwrite the envs ``idx`` with ``other`` (in place)."""
         self.rates.put(idx, other.rates)
-        self.ref_vel[idx] = other.ref_vel
-        self.ref_acc[idx] = other.ref_acc
-        for k in vars(self.geometry):
-            getattr(self.geometry, k)[idx] = getattr(other.geometry, k)
-        self.F_robots[idx] = other.F_robots
+        self.geometry.put(idx, other.geometry)
+        for k in ("cos", "sin", "ref_vel", "ref_acc", "F_robots"):
+            getattr(self, k)[idx] = getattr(other, k)
 
 
 @dataclass
@@ -168,21 +165,27 @@ class FormationSim:
         self.steps[idx] = 0
         self.invalid_actions[idx] = 0
         rates = self.coordination.rates(s0, self.xt[idx], pose[..., :2], order=2)
-        derived = self._derive(rates, self.pose[idx], self.xt[idx], self.controls[idx])
+        derived = self._derive(
+            rates, pose, self.xt[idx], np.cos(pose[..., 2]), np.sin(pose[..., 2]),
+            self.controls[idx],
+        )
         if idx.size == self.num_envs:
             self.derived = derived
         else:
             self.derived.put(idx, derived)
 
     def _derive(
-        self, rates: Rates, pose: np.ndarray, xt: np.ndarray, controls: np.ndarray
+        self, rates: Rates, pose: np.ndarray, xt: np.ndarray, cos: np.ndarray, sin: np.ndarray,
+        controls: np.ndarray,
     ) -> Derived:
-        heading = pose[..., 2]
-        robot_vel = controls[..., :1] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+        speed = controls[..., 0]
+        robot_vel = np.empty(pose.shape[:-1] + (2,))
+        robot_vel[..., 0] = speed * cos
+        robot_vel[..., 1] = speed * sin
         ref_vel, ref_acc = self.coordination.reference_kinematics(rates, xt, robot_vel)
         geometry = Geometry.of(pose[..., :2], self.obstacles, self.config.robot_radius)
         F_robots = self.config.formation.value(pose[..., :2] - rates.p0[:, None, :])
-        return Derived(rates, ref_vel, ref_acc, geometry, F_robots)
+        return Derived(rates, cos, sin, ref_vel, ref_acc, geometry, F_robots)
 
     # -- step ------------------------------------------------------------------------------
 
@@ -218,35 +221,29 @@ class FormationSim:
         """
         cfg = self.config
         u = saturate(self.check_controls(controls), cfg.v_max, cfg.omega_max)
-        arcs = RobotArcs(self.pose, u)
+        d = self.derived
+        motion = RobotMotion(self.pose[..., :2], d.cos, d.sin, u, cfg.dt)
         arc_before = self.arc
-        s0, arc, xt, rates, refinements = self.coordination.integrate(
-            self.s0, self.arc, self.xt, self.derived.rates, arcs, cfg.dt, cfg.substeps
+        s0, arc, xt, rates, arcs, refinements = self.coordination.integrate(
+            self.s0, self.arc, self.xt, d.rates, motion, cfg.substeps
         )
         pose = np.empty_like(self.pose)
-        pose[..., :2] = arcs.position(cfg.dt)
+        pose[..., :2] = arcs.positions[-1]
         pose[..., 2] = wrap_angle(self.pose[..., 2] + u[..., 1] * cfg.dt)
         self.pose, self.xt, self.s0, self.arc, self.controls = pose, xt, s0, arc, u
         self.steps = self.steps + 1
-        self.derived = d = self._derive(rates, pose, xt, u)
+        self.derived = d = self._derive(rates, pose, xt, arcs.end_cos, arcs.end_sin, u)
 
-        obstacle_hit = (
-            d.geometry.obstacle_clearance.min(axis=2) < 0.0
-            if self.obstacles.shape[0]
-            else np.zeros((self.num_envs, self.m), dtype=bool)
-        )
-        robot_hit = (
-            d.geometry.robot_dist.min(axis=2) < 2.0 * cfg.robot_radius
-            if self.m > 1
-            else np.zeros((self.num_envs, self.m), dtype=bool)
-        )
+        no_hit = np.zeros((self.num_envs, self.m), dtype=bool)
+        obstacle_hit = d.geometry.min_clearance < 0.0 if self.obstacles.shape[0] else no_hit
+        robot_hit = d.geometry.min_separation < 2.0 * cfg.robot_radius if self.m > 1 else no_hit
         un = u / self.effort_scale
         terms = reward_terms(
             cfg.rewards,
             rho=rates.rho,
             formation_error=d.F_robots,
             progress=(arc - arc_before) / (cfg.gains.c0 * cfg.dt),
-            effort=0.5 * np.einsum("bik,bik->bi", un, un),
+            effort=0.5 * (un[..., 0] ** 2 + un[..., 1] ** 2),
             obstacle_hit=obstacle_hit,
             robot_hit=robot_hit,
         )
@@ -265,10 +262,11 @@ class FormationSim:
         return observe(
             self.config,
             self.layout,
-            pose=self.pose,
+            cos=d.cos,
+            sin=d.sin,
             last_controls=self.controls,
             s0=self.s0,
-            leader_xy=d.rates.p0,
+            leader_rel=d.rates.p0[:, None, :] - self.pose[..., :2],
             ref_delta=d.rates.delta,
             ref_vel=d.ref_vel,
             ref_acc=d.ref_acc,
@@ -307,7 +305,7 @@ class FormationSim:
             "rho": r.rho,
             "F_refs": r.F,
             "F_robots": d.F_robots,
-            "grad_norm": np.sqrt(np.einsum("bik,bik->b", r.grad, r.grad)),
+            "grad_norm": np.sqrt((r.grad * r.grad).reshape(self.num_envs, -1).sum(axis=1)),
             "leader_s": self.s0,
             "heading_error": wrap_angle(bearing - self.pose[..., 2]),
         }

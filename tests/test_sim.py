@@ -1,0 +1,97 @@
+"""The batched simulator: batch consistency, determinism, masked resets, read-outs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from formation_envs import scenarios, simulate
+from formation_envs.sim import FormationSim
+
+
+def _rollout(sim: FormationSim, steps: int, policy: str = "expert", seed: int = 0):
+    rng = np.random.default_rng(seed)
+    poses, obs = [], []
+    for _ in range(steps):
+        if policy == "expert":
+            u = sim.expert()
+        else:
+            u = rng.uniform(-1, 1, size=(sim.num_envs, sim.m, 2)) * sim.config.action_scale
+        sim.step(u)
+        poses.append(sim.pose.copy())
+        obs.append(sim.observe())
+    return np.stack(poses, axis=1), np.stack(obs, axis=1)
+
+
+@pytest.mark.parametrize("name", ["triangle", "triangle_obstacle", "wedge_waypoints"])
+def test_batch_equals_envs_stepped_one_by_one(name):
+    cfg = scenarios.get(name)
+    b = 5
+    batched = FormationSim(cfg, num_envs=b, seed=10)
+    poses_b, obs_b = _rollout(batched, 80)
+    # bit for bit for the triangle; with more robots BLAS may block the formation's
+    # matrix product differently for another batch size, leaving ~1e-14 differences
+    atol = 0.0 if name.startswith("triangle") else 1e-12
+    for i in range(b):
+        single = FormationSim(cfg, num_envs=1, seed=10 + i)
+        poses_1, obs_1 = _rollout(single, 80)
+        np.testing.assert_allclose(poses_b[i], poses_1[0], rtol=0, atol=atol)
+        np.testing.assert_allclose(obs_b[i], obs_1[0], rtol=0, atol=atol)
+
+
+def test_same_seed_same_trajectory_other_seed_other_start():
+    a = simulate("triangle", seed=3)
+    b = simulate("triangle", seed=3)
+    c = simulate("triangle", seed=4)
+    for key, arr in a.arrays().items():
+        np.testing.assert_array_equal(arr, b.arrays()[key], err_msg=key)
+    assert not np.allclose(a.poses[0], c.poses[0])
+
+
+def test_masked_reset_touches_only_the_masked_envs():
+    cfg = scenarios.get("triangle")
+    sim = FormationSim(cfg, num_envs=4, seed=0)
+    for _ in range(20):
+        sim.step(sim.expert())
+    before = sim.pose.copy(), sim.s0.copy(), sim.observe()
+    mask = np.array([False, True, False, True])
+    sim.reset(mask=mask, seeds=[100, None])
+    np.testing.assert_array_equal(sim.pose[~mask], before[0][~mask])
+    np.testing.assert_array_equal(sim.observe()[~mask], before[2][~mask])
+    assert np.all(sim.s0[mask] == 0) and np.all(sim.steps[mask] == 0)
+    fresh = FormationSim(cfg, num_envs=1, seed=100)
+    np.testing.assert_array_equal(sim.pose[1], fresh.pose[0])
+    # a reset env then evolves exactly like a fresh one
+    u = sim.expert()
+    sim.step(u)
+    fresh.step(u[1:2])
+    np.testing.assert_allclose(sim.pose[1], fresh.pose[0], atol=1e-12, rtol=0)
+
+
+def test_references_start_on_the_robots_and_step_counts():
+    sim = FormationSim(scenarios.get("line_sine"), num_envs=2, seed=0)
+    np.testing.assert_allclose(sim.metrics()["rho"], 0.0, atol=1e-15)
+    np.testing.assert_allclose(sim.refs_world, sim.pose[..., :2], atol=1e-15)
+    result = sim.step(sim.expert())
+    assert np.all(sim.steps == 1)
+    assert result.reward.shape == (2, 4)
+    assert set(result.terms) == {"tracking", "formation", "progress", "control",
+                                 "obstacle_collision", "robot_collision"}
+    np.testing.assert_allclose(result.reward, sum(result.terms.values()))
+    assert np.all(result.terms["progress"] > 0.5)
+
+
+def test_truncation_at_max_cycles_and_termination_at_path_end():
+    sim = FormationSim(scenarios.get("triangle", max_cycles=5), num_envs=1, seed=0)
+    flags = [sim.step(sim.expert()) for _ in range(5)]
+    assert not any(f.truncated[0] for f in flags[:4]) and flags[-1].truncated[0]
+    traj = simulate("triangle", steps=None)
+    assert traj.terminated_at is not None
+    assert traj.leader_s[-1] == pytest.approx(traj.config.path.length)
+
+
+def test_leader_waits_at_the_end_of_its_path():
+    traj = simulate("triangle_obstacle", steps=500)
+    end = traj.config.path.length
+    assert traj.leader_s.max() == end
+    np.testing.assert_allclose(traj.leader[-1], traj.config.path.evaluate(np.array([end]))[0][0])
