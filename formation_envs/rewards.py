@@ -41,9 +41,9 @@ def reward_terms(
     shape = rho.shape
     return {
         "tracking": -weights.tracking * rho,
-        "formation": np.broadcast_to(-weights.formation * formation_error[:, None], shape),
-        "progress": np.broadcast_to(weights.progress * progress[:, None], shape),
+        "formation": np.repeat(-weights.formation * formation_error[:, None], shape[1], axis=1),
+        "progress": np.repeat(weights.progress * progress[:, None], shape[1], axis=1),
         "control": -weights.control * effort,
-        "obstacle_collision": -weights.obstacle_collision * obstacle_hit,
-        "robot_collision": -weights.robot_collision * robot_hit,
+        "obstacle_collision": np.where(obstacle_hit, -weights.obstacle_collision, 0.0),
+        "robot_collision": np.where(robot_hit, -weights.robot_collision, 0.0),
     }

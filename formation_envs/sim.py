@@ -111,6 +111,8 @@ class FormationSim:
         self.controls = np.zeros((b, m, 2))
         self.steps = np.zeros(b, dtype=np.int64)
         self.invalid_actions = np.zeros(b, dtype=np.int64)
+        #: Episode length before truncation [steps] (starts at ``config.max_cycles``).
+        self.max_cycles = config.max_cycles
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(b)]
         self.derived: Derived
         self.reset(seeds=None if seed is None else [seed + i for i in range(b)])
@@ -251,7 +253,7 @@ class FormationSim:
         terminated = s0 >= self.coordination.length
         if cfg.terminate_on_collision:
             terminated = terminated | obstacle_hit.any(axis=1) | robot_hit.any(axis=1)
-        truncated = (self.steps >= cfg.max_cycles) & ~terminated
+        truncated = (self.steps >= self.max_cycles) & ~terminated
         return StepResult(reward, terms, terminated, truncated, refinements)
 
     # -- read-outs -------------------------------------------------------------------------

@@ -1,0 +1,157 @@
+"""Plumbing shared by every environment view of :class:`~formation_envs.sim.FormationSim`.
+
+The views (PettingZoo ParallelEnv, Gymnasium Env, Gymnasium VectorEnv, SB3
+VecEnv) differ only in how they lay out arrays and dicts; everything else —
+config resolution, the action mapping, spaces, the global state and the info
+read-outs — is here, once.
+
+**Action mapping.** Each robot's action :math:`a \\in [-1, 1]^2` (``float32``)
+maps linearly onto the control limits,
+
+.. math::
+
+    v = a_0\\, v_{max}, \\qquad \\omega = a_1\\, \\omega_{max},
+
+after clipping ``a`` to ``[-1, 1]``. Non-finite actions raise ``ValueError``
+(or, with ``invalid_actions="zero"``, are replaced by 0 and counted in
+``info["invalid_actions"]``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from .. import scenarios
+from ..config import ScenarioConfig, with_overrides
+from ..observations import ObservationLayout
+from ..rewards import REWARD_TERMS
+from ..sim import FormationSim, StepResult
+
+
+def resolve_config(scenario: str | ScenarioConfig, overrides: Mapping[str, Any]) -> ScenarioConfig:
+    """A validated config from a scenario name or config plus keyword overrides."""
+    if isinstance(scenario, ScenarioConfig):
+        return with_overrides(scenario, **overrides) if overrides else scenario
+    return scenarios.get(scenario, **overrides)
+
+
+def agent_names(m: int) -> list[str]:
+    """``["robot_0", ..., "robot_{m-1}"]``."""
+    return [f"robot_{i}" for i in range(m)]
+
+
+def observation_box(layout: ObservationLayout, dtype: str, copies: int = 1) -> spaces.Box:
+    """The bounded observation space of one robot (``copies > 1``: joint, flattened)."""
+    low = np.tile(layout.low, copies).astype(dtype)
+    high = np.tile(layout.high, copies).astype(dtype)
+    return spaces.Box(low=low, high=high, dtype=np.dtype(dtype))
+
+
+def action_box(copies: int = 1) -> spaces.Box:
+    """Normalised action space, ``Box(-1, 1, (2 * copies,), float32)``."""
+    return spaces.Box(low=-1.0, high=1.0, shape=(2 * copies,), dtype=np.float32)
+
+
+def decode_actions(sim: FormationSim, actions: np.ndarray) -> np.ndarray:
+    """Normalised actions ``(B, m, 2)`` to physical controls (v [m/s], omega [rad/s]).
+
+    Raises:
+        ValueError: wrong shape, non-numeric, or (``invalid_actions="raise"``) non-finite.
+    """
+    try:
+        a = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"action: expected numeric actions, got {actions!r:.80}") from exc
+    a = sim.check_controls(a)
+    return np.clip(a, -1.0, 1.0) * sim.config.action_scale
+
+
+def world_bound(config: ScenarioConfig) -> float:
+    """Half-width [m] of the square that bounds every position in the global state."""
+    pts = [np.abs(config.path.sample(512)).max(), np.abs(np.asarray(config.initial_poses)[:, :2]).max()]
+    if config.obstacles:
+        pts.append(np.abs(np.asarray(config.obstacles)[:, :2]).max())
+    return float(math.ceil(max(pts) + config.observation.position_clip))
+
+
+def state_box(config: ScenarioConfig, dtype: str) -> spaces.Box:
+    """Bounds of :func:`global_state`."""
+    w = world_bound(config)
+    m, k = config.m, config.n_obstacles
+    pose = np.tile([w, w, math.pi], m)
+    r_max = max([r for _, _, r in config.obstacles], default=0.0)
+    high = np.concatenate([pose, np.full(2 * m + 2, w), [1.0], np.tile([w, w, r_max], k)])
+    low = np.concatenate([-pose, np.full(2 * m + 2, -w), [0.0], np.tile([-w, -w, 0.0], k)])
+    return spaces.Box(low=low.astype(dtype), high=high.astype(dtype), dtype=np.dtype(dtype))
+
+
+def global_state(sim: FormationSim, box: spaces.Box) -> np.ndarray:
+    """``(B, S)`` global state for centralised critics, clipped to ``box``.
+
+    Layout: robot poses (m x [x, y, phi]), references in the world frame
+    (m x [x, y]), leader position [x, y], ``s0 / L``, obstacles (K x [x, y, r]).
+    """
+    b = sim.num_envs
+    parts = [
+        sim.pose.reshape(b, -1),
+        sim.refs_world.reshape(b, -1),
+        sim.leader_xy,
+        (sim.s0 / sim.config.path.length)[:, None],
+        np.broadcast_to(sim.obstacles.reshape(1, -1), (b, sim.obstacles.size)),
+    ]
+    out = np.concatenate(parts, axis=1)
+    return np.clip(out, box.low, box.high).astype(box.dtype)
+
+
+#: Per-robot info keys (each a float), besides ``rewards``.
+AGENT_INFO_KEYS = ("rho", "clearance", "separation")
+#: Per-env info keys shared by all robots.
+ENV_INFO_KEYS = ("F_refs", "F_robots", "leader_s", "path_progress")
+
+
+def info_arrays(sim: FormationSim, result: StepResult | None) -> dict[str, Any]:
+    """Batched read-outs for infos: ``(B, m)`` or ``(B,)`` arrays and reward terms.
+
+    Keys: ``rho``, ``clearance`` (if obstacles), ``separation`` (if m > 1),
+    ``F_refs``, ``F_robots``, ``leader_s``, ``path_progress`` (s0 / L),
+    ``invalid_actions``, ``refinements`` and ``rewards`` (dict of ``(B, m)``
+    arrays; zeros after a reset).
+    """
+    met = sim.metrics()
+    out: dict[str, Any] = {k: met[k] for k in AGENT_INFO_KEYS if k in met}
+    out["F_refs"], out["F_robots"], out["leader_s"] = met["F_refs"], met["F_robots"], sim.s0
+    out["path_progress"] = np.minimum(sim.s0 / sim.config.path.length, 1.0)
+    out["invalid_actions"] = sim.invalid_actions
+    shape = (sim.num_envs, sim.m)
+    if result is None:
+        out["refinements"] = np.zeros(sim.num_envs, dtype=np.int64)
+        out["rewards"] = {t: np.zeros(shape) for t in REWARD_TERMS}
+    else:
+        out["refinements"] = result.refinements
+        out["rewards"] = result.terms
+    return out
+
+
+def agent_info(arrays: Mapping[str, Any], b: int, i: int) -> dict[str, Any]:
+    """The info dict of robot ``i`` of env ``b`` (plain Python floats)."""
+    info: dict[str, Any] = {k: float(arrays[k][b, i]) for k in AGENT_INFO_KEYS if k in arrays}
+    for k in ENV_INFO_KEYS:
+        info[k] = float(arrays[k][b])
+    info["invalid_actions"] = int(arrays["invalid_actions"][b])
+    info["rewards"] = {t: float(v[b, i]) for t, v in arrays["rewards"].items()}
+    return info
+
+
+def joint_info(arrays: Mapping[str, Any], b: int) -> dict[str, Any]:
+    """The info dict of env ``b`` for the centralised view (per-robot values as arrays)."""
+    info: dict[str, Any] = {k: np.array(arrays[k][b]) for k in AGENT_INFO_KEYS if k in arrays}
+    for k in ENV_INFO_KEYS:
+        info[k] = float(arrays[k][b])
+    info["invalid_actions"] = int(arrays["invalid_actions"][b])
+    info["rewards"] = {t: float(v[b].mean()) for t, v in arrays["rewards"].items()}
+    return info

@@ -1,0 +1,254 @@
+"""PettingZoo views: :func:`parallel_env` (ParallelEnv), :func:`env` (AEC) and :func:`raw_env`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
+
+from ..config import ScenarioConfig
+from ..render import Renderer
+from ..sim import FormationSim
+from .common import (
+    action_box,
+    agent_info,
+    agent_names,
+    decode_actions,
+    global_state,
+    info_arrays,
+    observation_box,
+    resolve_config,
+    state_box,
+)
+
+
+class FormationParallelEnv(ParallelEnv):
+    """Multi-robot formation control after Egerstedt & Hu (2001), one agent per unicycle.
+
+    ## Description
+
+    ``m`` unicycle robots (``robot_0 ... robot_{m-1}``) should keep a formation
+    around a virtual leader that moves along a path and slows down when the
+    robots fall behind. Each robot has a virtual reference point that descends
+    the formation constraint function ``F`` in the leader's frame (paper,
+    Section II); the paper's controller (Algorithm III.1, available as
+    :class:`formation_envs.ExpertPolicy`) tracks it. A learned policy replaces
+    that controller: it sees its reference, neighbours and obstacles in its own
+    body frame and commands its speed and turn rate. The scenario (formation,
+    path, obstacles, gains, time step) comes from
+    :mod:`formation_envs.scenarios`.
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,), float32)`` per agent, mapped linearly onto the control
+    limits: ``v = a[0] * v_max`` [m/s], ``omega = a[1] * omega_max`` [rad/s];
+    out-of-range actions are clipped, NaN/inf actions raise ``ValueError``
+    (or are zeroed and counted with ``invalid_actions="zero"``). Controls are
+    held for ``dt`` and integrated exactly.
+
+    ## Observation Space
+
+    ``Box(low, high, (D,), float32)`` per agent, egocentric (body frame: x
+    ahead, y left). The named slices are in ``env.layout.slices`` and
+    ``env.layout.unpack(obs)`` returns them as arrays:
+
+    ====================  ============  ========================================  ===========
+    slice                 shape         meaning                                   units
+    ====================  ============  ========================================  ===========
+    ``ref_pos``           (2,)          own virtual reference, relative           m
+    ``ref_vel``           (2,)          its velocity                              m/s
+    ``ref_acc``           (2,)          its acceleration                          m/s²
+    ``leader_pos``        (2,)          virtual leader, relative                  m
+    ``neighbors``         (n_nb, 2)     other robots, relative (ring order)       m
+    ``obstacles``         (n_ob, 2)     obstacle centres, relative                m
+    ``obstacle_radius``   (n_ob,)       their radii (0: empty slot)               m
+    ``obstacle_present``  (n_ob,)       1: real obstacle, 0: empty slot           1
+    ``last_action``       (2,)          last applied (v, omega)                   m/s, rad/s
+    ``progress``          (1,)          leader's path parameter s0 / L            1
+    ====================  ============  ========================================  ===========
+
+    Bounds: positions ±``observation.position_clip`` (20 m), velocities
+    ±``velocity_clip`` (20 m/s), accelerations ±``acceleration_clip`` (200 m/s²);
+    observations are clipped into the box. :meth:`state` gives the global state
+    (all poses, references, leader, s0/L, obstacles) for centralised critics.
+
+    ## Rewards
+
+    Per robot, the sum of named terms (weights in ``config.rewards``), each
+    reported in ``infos[agent]["rewards"]``: ``tracking`` = -w ρ_i,
+    ``formation`` = -w F(x - x0) (shared), ``progress`` = +w × leader distance
+    this step / (c0 dt) (shared, 1 at full speed), ``control`` = -w (â0² + â1²)/2
+    of the applied normalised action, ``obstacle_collision`` / ``robot_collision``
+    = -w while overlapping. ``infos[agent]`` also carries ``rho``, ``F_refs``,
+    ``F_robots``, ``leader_s``, ``path_progress``, ``clearance`` (if obstacles),
+    ``separation`` (if m > 1) and ``invalid_actions``.
+
+    ## Starting State
+
+    The scenario's ``initial_poses`` plus uniform noise (±``init_position_noise``
+    per axis, ±``init_heading_noise``) drawn from the env's seeded generator;
+    references start on their robots, the leader at the start of its path.
+
+    ## Episode End
+
+    Terminated (every agent) when the leader reaches the end of its path, or
+    on any collision if ``terminate_on_collision``; truncated after
+    ``max_cycles`` steps. ``agents`` becomes empty when the episode ends.
+
+    ## Arguments
+
+    ``parallel_env(scenario="triangle", render_mode=None, **overrides)``:
+    ``scenario`` is a name from ``formation_envs.scenarios.names()`` or a
+    :class:`~formation_envs.config.ScenarioConfig`; ``overrides`` are config
+    fields (e.g. ``max_cycles=200``, ``gains={"gamma": 5.0}``,
+    ``observation={"dtype": "float64"}``); ``render_mode`` is ``None``,
+    ``"rgb_array"`` or ``"human"``.
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    metadata = {
+        "render_modes": ["human", "rgb_array"],
+        "name": "formation_v0",
+        "is_parallelizable": True,
+        "render_fps": 20,
+    }
+
+    def __init__(
+        self,
+        scenario: str | ScenarioConfig = "triangle",
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode: must be None, 'human' or 'rgb_array', got {render_mode!r}")
+        self.config = resolve_config(scenario, overrides)
+        self.sim = FormationSim(self.config, num_envs=1)
+        self.layout = self.sim.layout
+        self.render_mode = render_mode
+        self.possible_agents = agent_names(self.config.m)
+        self.agents: list[str] = []
+        dtype = self.config.observation.dtype
+        self.observation_spaces = {a: observation_box(self.layout, dtype) for a in self.possible_agents}
+        self.action_spaces = {a: action_box() for a in self.possible_agents}
+        self.state_space = state_box(self.config, dtype)
+        self._renderer = (
+            Renderer(self.config, render_mode, fps=self.metadata["render_fps"])
+            if render_mode is not None else None
+        )
+        self._obs_dtype = np.dtype(dtype)
+
+    # -- PettingZoo API --------------------------------------------------------------------
+
+    def observation_space(self, agent: str):
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str):
+        return self.action_spaces[agent]
+
+    @property
+    def max_cycles(self) -> int:
+        """Truncation length [steps] (settable)."""
+        return self.sim.max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value: int) -> None:
+        self.sim.max_cycles = int(value)
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self.sim.reset(seeds=None if seed is None else [seed])
+        self.agents = self.possible_agents[:]
+        if self._renderer is not None:
+            self._renderer.restart(self.sim)
+        return self._observations(), self._infos(None)
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        u = decode_actions(self.sim, self._gather(actions))
+        result = self.sim.step(u)
+        obs = self._observations()
+        infos = self._infos(result)
+        names = self.possible_agents
+        rewards = dict(zip(names, result.reward[0].tolist(), strict=True))
+        term, trunc = bool(result.terminated[0]), bool(result.truncated[0])
+        terminations = dict.fromkeys(names, term)
+        truncations = dict.fromkeys(names, trunc)
+        if self._renderer is not None:
+            self._renderer.record(self.sim.pose[0, :, :2])
+        if term or trunc:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """Global state ``(S,)``: poses, world references, leader, s0/L, obstacles."""
+        return global_state(self.sim, self.state_space)[0]
+
+    def render(self):
+        if self._renderer is None:
+            gymnasium.logger.warn("render() called with render_mode=None; nothing to draw")
+            return None
+        return self._renderer.draw_sim(self.sim)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+
+    # -- helpers ---------------------------------------------------------------------------
+
+    def _gather(self, actions: dict[str, Any]) -> np.ndarray:
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions: expected a dict agent -> action, got {type(actions).__name__}")
+        unknown = set(actions) - set(self.possible_agents)
+        if unknown:
+            raise ValueError(f"actions: unknown agents {sorted(unknown)}; agents are {self.agents}")
+        out = np.empty((1, self.config.m, 2))
+        for i, agent in enumerate(self.possible_agents):
+            if agent not in actions or actions[agent] is None:
+                raise ValueError(f"actions: missing action for {agent} (every live agent acts)")
+            try:
+                a = np.asarray(actions[agent], dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"actions[{agent!r}]: expected 2 numbers, got "
+                                 f"{actions[agent]!r:.60}") from exc
+            if a.shape != (2,):
+                raise ValueError(f"actions[{agent!r}]: expected shape (2,), got {a.shape}")
+            out[0, i] = a
+        return out
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        obs = self.sim.observe()[0].astype(self._obs_dtype)
+        return dict(zip(self.possible_agents, obs, strict=True))
+
+    def _infos(self, result) -> dict[str, dict]:
+        arrays = info_arrays(self.sim, result)
+        return {a: agent_info(arrays, 0, i) for i, a in enumerate(self.possible_agents)}
+
+    def __str__(self) -> str:
+        return f"FormationParallelEnv<{self.config.name}>"
+
+
+def parallel_env(
+    scenario: str | ScenarioConfig = "triangle", render_mode: str | None = None, **overrides: Any
+) -> FormationParallelEnv:
+    """The PettingZoo ParallelEnv of a scenario (see :class:`FormationParallelEnv`)."""
+    return FormationParallelEnv(scenario, render_mode=render_mode, **overrides)
+
+
+def raw_env(
+    scenario: str | ScenarioConfig = "triangle", render_mode: str | None = None, **overrides: Any
+):
+    """The AEC view without PettingZoo's order-enforcing wrapper."""
+    return parallel_to_aec_wrapper(parallel_env(scenario, render_mode=render_mode, **overrides))
+
+
+def env(scenario: str | ScenarioConfig = "triangle", render_mode: str | None = None, **overrides: Any):
+    """The AEC view (``parallel_to_aec`` of :func:`parallel_env`)."""
+    return parallel_to_aec(parallel_env(scenario, render_mode=render_mode, **overrides))

@@ -1,0 +1,169 @@
+"""Batched Gymnasium ``VectorEnv``: ``B`` centralised envs stepped by one simulator."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..config import ScenarioConfig
+from ..render import Renderer
+from ..sim import FormationSim
+from .common import (
+    AGENT_INFO_KEYS,
+    ENV_INFO_KEYS,
+    action_box,
+    decode_actions,
+    info_arrays,
+    observation_box,
+    resolve_config,
+)
+
+
+def seed_list(seed: int | list[int | None] | None, n: int) -> list[int | None]:
+    """Gymnasium's vector seeding: ``None`` -> unseeded, ``int`` -> ``seed + i``, list as is."""
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [int(seed) + i for i in range(n)]
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"seed: expected {n} seeds, got {len(seeds)}")
+    return seeds
+
+
+class FormationVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~formation_envs.envs.gym_env.FormationGymEnv`, batched.
+
+    One :class:`~formation_envs.sim.FormationSim` steps every copy at once; the
+    observations, rewards and infos are exactly those of ``num_envs`` single
+    envs (``reset(seed=s)`` seeds copy ``i`` with ``s + i``, as Gymnasium's
+    ``SyncVectorEnv`` does), without a Python loop over copies. This is what
+    ``gymnasium.make_vec("FormationEnvs/<Scenario>-v0", num_envs=B)`` returns.
+
+    Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after
+    a copy terminates or truncates resets it (its action is ignored) and
+    returns its first observation with reward 0. ``reset(options={"reset_mask":
+    mask})`` resets only the masked copies. Infos are dicts of arrays with
+    leading axis ``num_envs`` and a boolean ``_key`` mask per key, as
+    ``SyncVectorEnv`` builds them. :meth:`render` draws copy 0.
+
+    Args:
+        scenario: Scenario name or config.
+        num_envs: Number of copies ``B``.
+        render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
+        max_episode_steps: Overrides ``max_cycles`` when given (``make_vec`` passes it).
+        **overrides: Config fields.
+    """
+
+    metadata = {
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 20,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        scenario: str | ScenarioConfig = "triangle",
+        num_envs: int = 1,
+        render_mode: str | None = None,
+        max_episode_steps: int | None = None,
+        **overrides: Any,
+    ) -> None:
+        if max_episode_steps is not None:
+            overrides["max_cycles"] = max_episode_steps
+        self.config = resolve_config(scenario, overrides)
+        self.sim = FormationSim(self.config, num_envs=num_envs)
+        self.layout = self.sim.layout
+        self.num_envs = self.sim.num_envs
+        self.render_mode = render_mode
+        m = self.config.m
+        self.single_observation_space = observation_box(self.layout, self.config.observation.dtype, m)
+        self.single_action_space = action_box(m)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._obs_dtype = np.dtype(self.config.observation.dtype)
+        self._renderer = (
+            Renderer(self.config, render_mode, fps=self.metadata["render_fps"])
+            if render_mode is not None else None
+        )
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
+        seeds = seed_list(seed, self.num_envs)
+        mask = None if options is None else options.get("reset_mask")
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+                raise ValueError(f"options['reset_mask']: expected a bool array of shape "
+                                 f"({self.num_envs},), got {mask.dtype} {mask.shape}")
+            self.sim.reset(mask=mask, seeds=[s for s, k in zip(seeds, mask, strict=True) if k])
+            self._autoreset[mask] = False
+        else:
+            self.sim.reset(seeds=seeds)
+            self._autoreset[:] = False
+        if self._renderer is not None:
+            self._renderer.restart(self.sim)
+        return self._observations(), self._infos(info_arrays(self.sim, None))
+
+    def step(self, actions):
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"actions: expected shape {self.action_space.shape}, got {a.shape}")
+        pending = self._autoreset.copy()
+        a = a.reshape(self.num_envs, self.config.m, 2)
+        if pending.any():
+            a = np.where(pending[:, None, None], 0.0, a)  # ignored: these copies reset now
+        result = self.sim.step(decode_actions(self.sim, a))
+        reward = result.reward.mean(axis=1)
+        terminated, truncated = result.terminated.copy(), result.truncated.copy()
+        if pending.any():
+            self.sim.reset(mask=pending)
+            reward[pending] = 0.0
+            terminated[pending] = truncated[pending] = False
+            for v in result.terms.values():
+                v[pending] = 0.0
+        self._autoreset = terminated | truncated
+        if self._renderer is not None:
+            if pending[0]:
+                self._renderer.restart(self.sim)
+            else:
+                self._renderer.record(self.sim.pose[0, :, :2])
+            if self.render_mode == "human":
+                self.render()
+        infos = self._infos(info_arrays(self.sim, result))
+        return self._observations(), reward, terminated, truncated, infos
+
+    def render(self):
+        """``(frame,)`` of copy 0 (``rgb_array``), or ``None``."""
+        if self._renderer is None:
+            return None
+        frame = self._renderer.draw_sim(self.sim, 0)
+        return None if frame is None else (frame,)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+
+    def _observations(self) -> np.ndarray:
+        return self.sim.observe().reshape(self.num_envs, -1).astype(self._obs_dtype)
+
+    def _infos(self, arrays: dict[str, Any]) -> dict[str, Any]:
+        """Vector infos shaped like ``SyncVectorEnv``'s over single envs."""
+        ones = np.ones(self.num_envs, dtype=bool)
+        out: dict[str, Any] = {}
+        for k in AGENT_INFO_KEYS:
+            if k in arrays:
+                out[k], out[f"_{k}"] = np.array(arrays[k]), ones.copy()
+        for k in ENV_INFO_KEYS:
+            out[k], out[f"_{k}"] = np.array(arrays[k], dtype=np.float64), ones.copy()
+        out["invalid_actions"] = np.array(arrays["invalid_actions"])
+        out["_invalid_actions"] = ones.copy()
+        rewards: dict[str, Any] = {}
+        for t, v in arrays["rewards"].items():
+            rewards[t], rewards[f"_{t}"] = v.mean(axis=1), ones.copy()
+        out["rewards"], out["_rewards"] = rewards, ones.copy()
+        return out
