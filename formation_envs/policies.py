@@ -49,7 +49,8 @@ class ExpertPolicy:
     ``gymnasium.make`` env, a vector env, the SB3 VecEnv (also behind
     ``VecNormalize``, whose observations it unnormalises) — it computes the
     paper's controller from the observation alone and returns normalised
-    actions like the env's (``u / (v_max, omega_max)``, clipped to [-1, 1]):
+    actions like the env's (``u / (v_max, omega_max)``, clipped to [-1, 1];
+    float32, or float64 for float64 observations):
 
     * one robot's observation ``(D,)`` -> ``(2,)``; a batch ``(N, D)`` -> ``(N, 2)``;
     * for the centralised Gymnasium views a joint observation ``(m D,)`` ->
@@ -79,7 +80,9 @@ class ExpertPolicy:
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
         """SB3-style ``predict``: ``(actions, state)``; the expert is deterministic and stateless."""
-        obs = np.asarray(observation, dtype=np.float64)
+        observation = np.asarray(observation)
+        out_dtype = np.float64 if observation.dtype == np.float64 else np.float32
+        obs = observation.astype(np.float64)
         if self._normalizer is not None:
             obs = np.asarray(self._normalizer.unnormalize_obs(obs), dtype=np.float64)
         lead = obs.shape[:-1]
@@ -91,7 +94,7 @@ class ExpertPolicy:
         action = np.clip(self.controls(obs) / self._scale, -1.0, 1.0)
         if self.joint:
             action = action.reshape(*lead, 2 * self.m)
-        return action.astype(np.float32), state
+        return action.astype(out_dtype), state
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         return self.predict(observation)[0]
