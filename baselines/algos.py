@@ -1,0 +1,154 @@
+"""The RL algorithms ``train`` knows, and turning YAML hyperparameters into SB3 arguments.
+
+Names are lower case: ``ppo``, ``a2c``, ``sac``, ``td3`` (stable-baselines3) and
+``tqc``, ``trpo``, ``crossq`` (sb3-contrib). ``bc`` (behaviour cloning, see
+:mod:`baselines.bc`) produces a PPO model. Libraries are imported only when an
+algorithm is used.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+#: ``name -> (module, class)`` of every algorithm.
+ALGOS: dict[str, tuple[str, str]] = {
+    "ppo": ("stable_baselines3", "PPO"),
+    "a2c": ("stable_baselines3", "A2C"),
+    "sac": ("stable_baselines3", "SAC"),
+    "td3": ("stable_baselines3", "TD3"),
+    "tqc": ("sb3_contrib", "TQC"),
+    "trpo": ("sb3_contrib", "TRPO"),
+    "crossq": ("sb3_contrib", "CrossQ"),
+}
+#: Algorithms whose policy is an ``ActorCriticPolicy`` (Gaussian head, value function).
+ON_POLICY = frozenset({"ppo", "a2c", "trpo"})
+#: The algorithm a behaviour-cloned (``bc``) model is saved as.
+BC_MODEL_ALGO = "ppo"
+
+_ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU",
+                "gelu": "GELU", "silu": "SiLU"}
+
+
+def algo_names() -> list[str]:
+    """Every trainable algorithm (``bc`` included)."""
+    return [*ALGOS, "bc"]
+
+
+def check_algo(name: str) -> str:
+    """The lower-case algorithm name.
+
+    Raises:
+        ValueError: unknown algorithm.
+    """
+    key = str(name).lower()
+    if key not in ALGOS and key != "bc":
+        raise ValueError(f"algo: unknown algorithm {name!r}; available: {', '.join(algo_names())}")
+    return key
+
+
+def algo_class(name: str) -> type:
+    """The SB3 class of algorithm ``name`` (``bc`` -> PPO)."""
+    key = check_algo(name)
+    module, cls = ALGOS[BC_MODEL_ALGO if key == "bc" else key]
+    try:
+        return getattr(importlib.import_module(module), cls)
+    except ImportError as exc:
+        raise ImportError(
+            f"algo {key}: needs {module}: pip install 'formation-envs[train]'"
+        ) from exc
+
+
+def _schedule(key: str, value: Any) -> Any:
+    """``"linear:3e-4"`` -> a linear decay from 3e-4 to 0 over training; numbers unchanged."""
+    if isinstance(value, str) and value.startswith("linear:"):
+        try:
+            start = float(value.split(":", 1)[1])
+        except ValueError:
+            raise ValueError(
+                f"hyperparams.{key}: expected 'linear:<number>', got {value!r}"
+            ) from None
+
+        def linear(progress_remaining: float) -> float:
+            return progress_remaining * start
+
+        return linear
+    return value
+
+
+def _policy_kwargs(raw: Mapping[str, Any]) -> dict[str, Any]:
+    import torch
+
+    out = dict(raw)
+    act = out.get("activation_fn")
+    if isinstance(act, str):
+        if act.lower() not in _ACTIVATIONS:
+            raise ValueError(f"hyperparams.policy_kwargs.activation_fn: unknown {act!r}; "
+                             f"available: {', '.join(_ACTIVATIONS)}")
+        out["activation_fn"] = getattr(torch.nn, _ACTIVATIONS[act.lower()])
+    return out
+
+
+def _action_noise(raw: Mapping[str, Any], n_envs: int) -> Any:
+    from stable_baselines3.common.noise import (
+        NormalActionNoise,
+        OrnsteinUhlenbeckActionNoise,
+        VectorizedActionNoise,
+    )
+
+    kind = str(raw.get("type", "normal")).lower()
+    sigma = raw.get("sigma", 0.1)
+    if not isinstance(sigma, (int, float)) or sigma < 0:
+        raise ValueError(f"hyperparams.action_noise.sigma: expected a number >= 0, got {sigma!r}")
+    classes = {"normal": NormalActionNoise, "ornstein_uhlenbeck": OrnsteinUhlenbeckActionNoise}
+    if kind not in classes:
+        raise ValueError(f"hyperparams.action_noise.type: expected one of {sorted(classes)}, "
+                         f"got {kind!r}")
+    base = classes[kind](mean=np.zeros(2), sigma=float(sigma) * np.ones(2))
+    # one independent noise process per VecEnv row (every robot explores on its own)
+    return VectorizedActionNoise(base, n_envs) if n_envs > 1 else base
+
+
+def sb3_kwargs(algo: str, hyperparams: Mapping[str, Any], n_envs: int) -> dict[str, Any]:
+    """Constructor keyword arguments of algorithm ``algo`` from YAML hyperparameters.
+
+    Handles ``policy_kwargs.activation_fn`` given by name, ``action_noise``
+    given as ``{type, sigma}``, and ``"linear:<x>"`` schedules for the learning
+    rate and PPO's clip range.
+
+    Args:
+        algo: Algorithm name.
+        hyperparams: The config file's ``hyperparams`` mapping.
+        n_envs: Rows of the VecEnv (scenario copies times robots).
+
+    Raises:
+        ValueError: a key the algorithm's constructor does not take.
+    """
+    cls = algo_class(algo)
+    allowed = set(inspect.signature(cls.__init__).parameters) - {"self", "env", "policy"}
+    out: dict[str, Any] = {}
+    for key, value in hyperparams.items():
+        if key not in allowed:
+            raise ValueError(f"hyperparams.{key}: unknown for {cls.__name__} "
+                             f"(allowed: {', '.join(sorted(allowed))})")
+        if key == "policy_kwargs":
+            if not isinstance(value, Mapping):
+                raise ValueError("hyperparams.policy_kwargs: expected a mapping")
+            value = _policy_kwargs(value)
+        elif key == "action_noise" and value is not None:
+            if not isinstance(value, Mapping):
+                raise ValueError("hyperparams.action_noise: expected {type, sigma}")
+            value = _action_noise(value, n_envs)
+        elif key in ("learning_rate", "clip_range", "clip_range_vf"):
+            value = _schedule(key, value)
+        out[key] = value
+    return out
+
+
+def make_schedule_value(value: float | Callable[[float], float]) -> float:
+    """The initial value of a constant or a schedule."""
+    return float(value(1.0)) if callable(value) else float(value)

@@ -1,0 +1,269 @@
+"""The one rollout loop every policy is evaluated with.
+
+:func:`run_episodes` runs ``N`` episodes batched in one
+:class:`~formation_envs.sim.FormationSim` (episode ``k`` seeded ``seed + k``,
+exactly like ``formation_envs.simulate(config, seed=seed + k)``), asks an
+:class:`~baselines.policies.Actor` for controls at every step, and records
+every episode with the arrays and conventions of :func:`formation_envs.simulate`:
+sample ``k`` holds the state after ``k`` steps, ``controls[k]`` the saturated
+controls applied from sample ``k`` (the last row: what the policy would apply at
+the final state), ``rewards[k]`` the reward received on arriving at sample ``k``
+(row 0 is 0). Episodes that have ended are frozen (their rows are no longer
+recorded and their controls are zero) until every episode has ended.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from formation_envs.config import ScenarioConfig
+from formation_envs.dynamics import saturate
+from formation_envs.rollout import (
+    TRAJECTORY_ARRAYS,
+    TRAJECTORY_FORMAT_VERSION,
+    Trajectory,
+    save_npz_atomic,
+)
+from formation_envs.sim import FormationSim
+
+from .metrics import aggregate, episode_metrics
+from .overrides import from_json_safe, json_safe, make_config
+from .policies import Actor
+
+#: Called after the actor, with ``(sim, obs, controls, active)``, before each step.
+StepHook = Callable[[FormationSim, np.ndarray, np.ndarray, np.ndarray], None]
+#: Metric read-outs recorded from ``FormationSim.metrics()`` (when defined).
+_METRIC_ARRAYS = ("leader_s", "rho", "F_refs", "F_robots", "grad_norm", "heading_error",
+                  "clearance", "separation")
+
+
+@dataclass
+class Rollout:
+    """``N`` recorded episodes of one scenario.
+
+    Attributes:
+        config: The scenario.
+        seeds: ``(N,)`` episode seeds.
+        arrays: ``name -> (N, T_max, ...)`` arrays of :data:`TRAJECTORY_ARRAYS`
+            (``clearance`` / ``separation`` only when defined), NaN after each
+            episode's last sample.
+        lengths: ``(N,)`` samples per episode (``steps + 1``).
+        terminated_at: ``(N,)`` sample index of termination, ``-1`` if truncated.
+        refinements: ``(N,)`` steps in which the descent safeguard refined the step.
+        obstacles: ``(K, 3)`` obstacles.
+    """
+
+    config: ScenarioConfig
+    seeds: np.ndarray
+    arrays: dict[str, np.ndarray]
+    lengths: np.ndarray
+    terminated_at: np.ndarray
+    refinements: np.ndarray
+    obstacles: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.seeds.shape[0])
+
+    def episode(self, k: int) -> dict[str, np.ndarray]:
+        """Episode ``k``'s arrays, cut to its length."""
+        t = int(self.lengths[k])
+        return {name: a[k, :t] for name, a in self.arrays.items()}
+
+    def trajectory(self, k: int) -> Trajectory:
+        """Episode ``k`` as a :class:`formation_envs.rollout.Trajectory` (for plots, metrics)."""
+        arrays = self.episode(k)
+        full = {name: arrays.get(name) for name in TRAJECTORY_ARRAYS}
+        term = int(self.terminated_at[k])
+        return Trajectory(**full, obstacles=self.obstacles.copy(),
+                          terminated_at=None if term < 0 else term,
+                          refinements=int(self.refinements[k]), config=self.config)
+
+    def metrics(self) -> list[dict[str, float | int | None]]:
+        """Per-episode metrics (see :data:`baselines.metrics.METRICS_DOC`), with the seed."""
+        out = []
+        for k in range(len(self)):
+            term = int(self.terminated_at[k])
+            met = episode_metrics(self.episode(k), self.config, None if term < 0 else term)
+            out.append({"seed": int(self.seeds[k]), **met})
+        return out
+
+    def aggregate(self) -> dict[str, dict]:
+        """Aggregated metrics (:func:`baselines.metrics.aggregate`)."""
+        return aggregate(self.metrics())
+
+    def save(self, path: str | os.PathLike[str], overrides: Mapping[str, Any] | None = None,
+             extra: Mapping[str, Any] | None = None) -> None:
+        """Write every episode to ``path`` (``.npz``, atomically).
+
+        The file holds the :data:`TRAJECTORY_ARRAYS` with a leading episode axis
+        ``(N, T_max, ...)``, NaN-padded after each episode's end, plus
+        ``lengths``, ``seeds``, ``terminated_at`` (-1: not terminated),
+        ``obstacles``, ``format_version``, ``scenario`` and ``overrides`` (JSON),
+        so :func:`load_rollout` can rebuild it.
+        """
+        save_npz_atomic(path, {
+            **self.arrays,
+            "lengths": self.lengths,
+            "seeds": self.seeds,
+            "terminated_at": self.terminated_at,
+            "refinements": self.refinements,
+            "obstacles": self.obstacles,
+            "format_version": np.array(TRAJECTORY_FORMAT_VERSION),
+            "scenario": np.array(self.config.name),
+            "overrides": np.array(json.dumps(json_safe(dict(overrides or {})))),
+            "metadata": np.array(json.dumps(json_safe(dict(extra or {})))),
+        })
+
+
+def load_rollout(path: str | os.PathLike[str]) -> Rollout:
+    """Read a file written by :meth:`Rollout.save` (the scenario is rebuilt from its name
+    and overrides).
+
+    Raises:
+        ValueError: not such a file.
+    """
+    try:
+        with np.load(os.fspath(path), allow_pickle=False) as data:
+            files = {k: data[k] for k in data.files}
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"trajectories: cannot read {os.fspath(path)!r} ({exc})") from exc
+    if "lengths" not in files or "scenario" not in files:
+        raise ValueError(f"trajectories: {os.fspath(path)!r} is not a baselines trajectory file")
+    overrides = from_json_safe(json.loads(str(files["overrides"])))
+    config = make_config(str(files["scenario"]), overrides)
+    return Rollout(
+        config=config,
+        seeds=files["seeds"],
+        arrays={k: files[k] for k in TRAJECTORY_ARRAYS if k in files},
+        lengths=files["lengths"],
+        terminated_at=files["terminated_at"],
+        refinements=files["refinements"],
+        obstacles=files["obstacles"],
+    )
+
+
+def _run_batch(config: ScenarioConfig, actor: Actor, seeds: Sequence[int],
+               hook: StepHook | None) -> Rollout:
+    """One batch of episodes in one simulator (``seeds`` consecutive)."""
+    n = len(seeds)
+    sim = FormationSim(config, num_envs=n, seed=int(seeds[0]))
+    actor.reset(seeds)
+    limit = config.max_cycles
+    m = config.m
+    probe = sim.metrics()
+    shapes: dict[str, tuple[int, ...]] = {
+        "t": (), "poses": (m, 3), "refs": (m, 2), "leader": (2,), "controls": (m, 2),
+        "rewards": (m,),
+    }
+    shapes.update({k: probe[k].shape[1:] for k in _METRIC_ARRAYS if k in probe})
+    buf = {k: np.empty((n, limit + 1, *shape)) for k, shape in shapes.items()}
+    lengths = np.zeros(n, dtype=np.int64)
+    terminated_at = np.full(n, -1, dtype=np.int64)
+    refinements = np.zeros(n, dtype=np.int64)
+    active = np.ones(n, dtype=bool)
+    ended = np.zeros(n, dtype=bool)  # the episode's last sample is the one about to be recorded
+    reward = np.zeros((n, m))
+    k = 0
+    while True:
+        obs = sim.observe()
+        controls = sim.check_controls(actor.controls(sim, obs, active))
+        if hook is not None:
+            hook(sim, obs, controls, active)
+        met = sim.metrics()
+        buf["t"][:, k] = k * config.dt
+        buf["poses"][:, k] = sim.pose
+        buf["refs"][:, k] = sim.refs_world
+        buf["leader"][:, k] = sim.leader_xy
+        buf["controls"][:, k] = saturate(controls, config.v_max, config.omega_max)
+        buf["rewards"][:, k] = reward
+        for key in _METRIC_ARRAYS:
+            if key in buf:
+                buf[key][:, k] = met[key]
+        if k >= limit:
+            ended[:] = True
+        lengths[active] = k + 1
+        active &= ~ended
+        if not active.any():
+            break
+        controls[~active] = 0.0
+        result = sim.step(controls)
+        reward = result.reward
+        refinements += (result.refinements != 0) & active
+        k += 1
+        newly = active & result.terminated & (terminated_at < 0)
+        terminated_at[newly] = k
+        ended |= active & (result.terminated | result.truncated)
+    t_max = int(lengths.max())
+    arrays = {}
+    for key, a in buf.items():
+        a = a[:, :t_max]
+        for i in range(n):
+            a[i, lengths[i]:] = np.nan
+        arrays[key] = a
+    return Rollout(config, np.asarray(seeds, dtype=np.int64), arrays, lengths, terminated_at,
+                   refinements, sim.obstacles.copy())
+
+
+def concatenate(parts: Sequence[Rollout]) -> Rollout:
+    """Join rollouts of the same scenario along the episode axis (NaN-padding lengths)."""
+    if len(parts) == 1:
+        return parts[0]
+    t_max = max(int(p.lengths.max()) for p in parts)
+    arrays = {}
+    for key in parts[0].arrays:
+        padded = []
+        for p in parts:
+            a = p.arrays[key]
+            pad = np.full((a.shape[0], t_max - a.shape[1], *a.shape[2:]), np.nan)
+            padded.append(np.concatenate([a, pad], axis=1))
+        arrays[key] = np.concatenate(padded, axis=0)
+    cat = np.concatenate
+    return Rollout(parts[0].config, cat([p.seeds for p in parts]), arrays,
+                   cat([p.lengths for p in parts]), cat([p.terminated_at for p in parts]),
+                   cat([p.refinements for p in parts]), parts[0].obstacles)
+
+
+def run_episodes(
+    config: ScenarioConfig,
+    actor: Actor,
+    episodes: int,
+    seed: int = 0,
+    batch_size: int = 256,
+    hook: StepHook | None = None,
+) -> Rollout:
+    """Run and record ``episodes`` episodes, ``batch_size`` at a time in one simulator.
+
+    Each episode runs until the leader reaches the end of its path (terminated)
+    or ``config.max_cycles`` steps (truncated), as in :func:`formation_envs.simulate`.
+
+    Args:
+        config: The scenario.
+        actor: The policy (:mod:`baselines.policies`).
+        episodes: Number of episodes ``N``.
+        seed: Seed of episode 0; episode ``k`` is seeded ``seed + k``.
+        batch_size: Episodes simulated together (memory grows with
+            ``batch_size * max_cycles * m``).
+        hook: Optional ``hook(sim, obs, controls, active)`` called before every
+            step (e.g. to collect a dataset).
+
+    Returns:
+        The recorded episodes.
+    """
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise ValueError(f"episodes: expected an integer >= 1, got {episodes!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
+    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) \
+            or batch_size < 1:
+        raise ValueError(f"batch_size: expected an integer >= 1, got {batch_size!r}")
+    parts = []
+    for start in range(0, int(episodes), int(batch_size)):
+        seeds = list(range(seed + start, seed + min(int(episodes), start + int(batch_size))))
+        parts.append(_run_batch(config, actor, seeds, hook))
+    return concatenate(parts)
