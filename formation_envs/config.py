@@ -145,6 +145,9 @@ class ScenarioConfig:
         gains: The paper's gains (:class:`Gains`).
         dt: Environment time step [s], controls are held constant over it.
         substeps: RK4 substeps per step for the leader and reference dynamics.
+        precision: Floating-point type of the simulation, ``"float64"`` (default:
+            the paper's properties hold to ~1e-12) or ``"float32"`` (about twice
+            the throughput in large batches; properties hold to ~1e-5).
         v_max: Speed limit ``|v| <= v_max`` [m/s]; ``inf`` = unsaturated.
         omega_max: Turn-rate limit ``|omega| <= omega_max`` [rad/s]; ``inf`` = unsaturated.
         obstacles: Circular obstacles ``((x [m], y [m], radius [m]), ...)``.
@@ -172,6 +175,7 @@ class ScenarioConfig:
     gains: Gains = field(default_factory=Gains)
     dt: float = 0.05
     substeps: int = 1
+    precision: str = "float64"
     v_max: float = 2.0
     omega_max: float = 4.0
     obstacles: tuple[tuple[float, float, float], ...] = ()
@@ -204,6 +208,7 @@ class ScenarioConfig:
         set_(self, "initial_poses", val.as_tuple(poses))
         set_(self, "dt", val.real("dt", self.dt, low=0.0, high=10.0, low_inclusive=False))
         set_(self, "substeps", val.integer("substeps", self.substeps, low=1, high=1000))
+        val.choice("precision", self.precision, ["float64", "float32"])
         set_(self, "v_max", val.positive("v_max", self.v_max, allow_inf=True))
         set_(self, "omega_max", val.positive("omega_max", self.omega_max, allow_inf=True))
         set_(self, "obstacles", _obstacles(self.obstacles))

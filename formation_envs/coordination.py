@@ -38,8 +38,9 @@ from .dynamics import ZohArcs
 from .formations import Formation
 from .paths import MIN_PATH_SPEED, Path
 
-#: A step is accepted when ``F_new <= F_old + DESCENT_RTOL * (1 + F_old)``.
+#: A step is accepted when ``F_new <= F_old + rtol * (1 + F_old)``, ``rtol`` by precision.
 DESCENT_RTOL = 1e-12
+DESCENT_RTOL_FLOAT32 = 1e-5
 #: Maximum number of substep doublings of the descent safeguard.
 MAX_REFINEMENTS = 6
 
@@ -122,14 +123,26 @@ class Coordination:
         gains: The paper's gains (uses ``c, alpha, c0, alpha0``).
     """
 
-    def __init__(self, path: Path, formation: Formation, gains: Gains) -> None:
+    def __init__(
+        self, path: Path, formation: Formation, gains: Gains, dtype: np.dtype | str = np.float64
+    ) -> None:
         self.path = path
         self.formation = formation
         self.gains = gains
         self.length = float(path.length)
-        self._ones = np.ones(formation.m)
+        self.dtype = np.dtype(dtype)
+        self.descent_rtol = DESCENT_RTOL if self.dtype == np.float64 else DESCENT_RTOL_FLOAT32
+        m, dt = formation.m, self.dtype
+        self._ones = np.ones(m, dtype=dt)
+        # constant 0/1 matrices acting on flattened (B, 2m) vectors of all robots
+        self._tile = np.tile(np.eye(2), m).astype(dt)  # (2, 2m): one 2-vector to every robot
+        self._sum = np.kron(np.eye(m), np.ones((2, 1))).astype(dt)  # (2m, m): x + y per robot
+        self._rep = np.ascontiguousarray(self._sum.T)  # (m, 2m): a scalar to both components
 
-    def rates(self, s0: np.ndarray, xt: np.ndarray, robot_xy: np.ndarray, order: int = 1) -> Rates:
+    def rates(
+        self, s0: np.ndarray, xt: np.ndarray, robot_xy: np.ndarray, order: int = 1,
+        value: bool = True,
+    ) -> Rates:
         """Evaluate the coordination right-hand side.
 
         Args:
@@ -137,26 +150,39 @@ class Coordination:
             xt: ``(B, m, 2)`` references in the leader frame [m].
             robot_xy: ``(B, m, 2)`` robot positions [m].
             order: 2 also evaluates :math:`p_0''` (for accelerations).
+            value: Also evaluate :math:`F` (not needed inside an RK4 step; ``F`` is
+                then ``None``).
         """
+        # Works on flattened (B, 2m) arrays and small constant matrices (one BLAS call
+        # each): numpy broadcasting across the short trailing axis of (B, m, 2) is 3-4x
+        # slower, and fewer calls also suit a single env.
         g = self.gains
+        b, m = xt.shape[0], xt.shape[1]
         derivs = self.path.evaluate(s0, order=order)
         p0, dp0 = derivs[0], derivs[1]
-        delta = xt - robot_xy
-        delta += p0[:, None, :]
-        rho = np.sqrt(sqnorm(delta))
-        arc_dot = g.c0 * np.exp(-g.alpha0 * (rho @ self._ones))
-        arc_dot *= s0 < self.length
-        speed = np.maximum(np.sqrt(sqnorm(dp0)), MIN_PATH_SPEED)
-        F, grad = self.formation.value_and_gradient(xt)
-        wait = g.c * np.exp(-g.alpha * rho)
+        delta = xt.reshape(b, 2 * m) - robot_xy.reshape(b, 2 * m)
+        delta += p0 @ self._tile
+        rho = np.sqrt((delta * delta) @ self._sum)
+        arc_dot = np.exp((-g.alpha0) * (rho @ self._ones))
+        moving = s0 < self.length
+        arc_dot *= g.c0 if moving.all() else g.c0 * moving
+        speed = np.sqrt(sqnorm(dp0))
+        np.maximum(speed, MIN_PATH_SPEED, out=speed)
+        if value:
+            F, grad = self.formation.value_and_gradient(xt)
+        else:
+            F, grad = None, self.formation.gradient(xt)
+        wait = np.exp((-g.alpha) * rho)
+        wait *= g.c
+        xt_dot = grad.reshape(b, 2 * m) * ((-wait) @ self._rep)
         return Rates(
             s0_dot=arc_dot / speed,
             arc_dot=arc_dot,
-            xt_dot=grad * (-wait)[..., None],
+            xt_dot=xt_dot.reshape(b, m, 2),
             p0=p0,
             dp0=dp0,
             ddp0=derivs[2] if order >= 2 else None,
-            delta=delta,
+            delta=delta.reshape(b, m, 2),
             rho=rho,
             wait=wait,
             F=F,
@@ -176,11 +202,11 @@ class Coordination:
         h = dt / substeps
         pos = arcs.positions  # index j: time j * h / 2
         for j in range(substeps):
-            r1 = k1 if j == 0 else self.rates(s0, xt, pos[2 * j])
+            r1 = k1 if j == 0 else self.rates(s0, xt, pos[2 * j], value=False)
             mid = pos[2 * j + 1]
-            r2 = self.rates(s0 + 0.5 * h * r1.s0_dot, xt + (0.5 * h) * r1.xt_dot, mid)
-            r3 = self.rates(s0 + 0.5 * h * r2.s0_dot, xt + (0.5 * h) * r2.xt_dot, mid)
-            r4 = self.rates(s0 + h * r3.s0_dot, xt + h * r3.xt_dot, pos[2 * j + 2])
+            r2 = self.rates(s0 + 0.5 * h * r1.s0_dot, xt + (0.5 * h) * r1.xt_dot, mid, value=False)
+            r3 = self.rates(s0 + 0.5 * h * r2.s0_dot, xt + (0.5 * h) * r2.xt_dot, mid, value=False)
+            r4 = self.rates(s0 + h * r3.s0_dot, xt + h * r3.xt_dot, pos[2 * j + 2], value=False)
             w = h / 6.0
             s0 = s0 + w * (r1.s0_dot + 2.0 * (r2.s0_dot + r3.s0_dot) + r4.s0_dot)
             arc = arc + w * (r1.arc_dot + 2.0 * (r2.arc_dot + r3.arc_dot) + r4.arc_dot)
@@ -217,7 +243,7 @@ class Coordination:
             end = arcs.positions[-1]
             rates = self.rates(s0_new, xt_new, end, order=2)
         refinements = np.zeros(s0.shape[0], dtype=np.int64)
-        tol = k1.F + DESCENT_RTOL * (1.0 + k1.F)
+        tol = k1.F + self.descent_rtol * (1.0 + k1.F)
         bad = np.flatnonzero(~(rates.F <= tol))  # NaN counts as an increase
         if bad.size:
             self._refine(bad, s0, arc, xt, k1, motion, substeps, tol, end,
@@ -288,19 +314,21 @@ class Coordination:
             ``(velocity (B, m, 2) [m/s], acceleration (B, m, 2) [m/s²])``.
         """
         g = self.gains
-        lead_vel = rates.dp0 * rates.s0_dot[:, None]
-        vel = lead_vel[:, None, :] + rates.xt_dot
-        rel = vel - robot_vel
-        prod = rates.delta * rel
-        num = prod[..., 0] + prod[..., 1]
+        b, m = xt.shape[0], xt.shape[1]
+        sd, dp0, ddp0 = rates.s0_dot, rates.dp0, rates.ddp0
+        vel = rates.xt_dot.reshape(b, 2 * m) + (dp0 * sd[:, None]) @ self._tile
+        prod = vel - robot_vel.reshape(b, 2 * m)
+        prod *= rates.delta.reshape(b, 2 * m)
+        num = prod @ self._sum
         rho_dot = np.divide(num, rates.rho, out=np.zeros_like(num), where=rates.rho > 0)
-        dp0, ddp0 = rates.dp0, rates.ddp0
         speed2 = np.maximum(sqnorm(dp0), MIN_PATH_SPEED**2)
-        curv = dp0 * ddp0
-        s0_ddot = rates.s0_dot * (
-            -g.alpha0 * (rho_dot @ self._ones) - (curv[:, 0] + curv[:, 1]) * rates.s0_dot / speed2
-        )
-        lead_acc = ddp0 * (rates.s0_dot**2)[:, None] + dp0 * s0_ddot[:, None]
-        hv = self.formation.hvp(xt, rates.xt_dot)
-        xt_ddot = rates.wait[..., None] * (g.alpha * rho_dot[..., None] * rates.grad - hv)
-        return vel, lead_acc[:, None, :] + xt_ddot
+        curv = dp0[:, 0] * ddp0[:, 0] + dp0[:, 1] * ddp0[:, 1]
+        s0_ddot = sd * ((-g.alpha0) * (rho_dot @ self._ones) - curv * sd / speed2)
+        lead_acc = ddp0 * (sd * sd)[:, None] + dp0 * s0_ddot[:, None]
+        hv = self.formation.hvp(xt, rates.xt_dot).reshape(b, 2 * m)
+        f = rates.wait * rho_dot
+        f *= g.alpha
+        acc = rates.grad.reshape(b, 2 * m) * (f @ self._rep)
+        acc -= hv * (rates.wait @ self._rep)
+        acc += lead_acc @ self._tile
+        return vel.reshape(b, m, 2), acc.reshape(b, m, 2)

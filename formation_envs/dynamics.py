@@ -28,14 +28,18 @@ in Python.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from .validation import as_float
 
 TWO_PI = 2.0 * np.pi
 
 
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
     """Wrap angles [rad] to ``[-pi, pi)``."""
-    angle = np.asarray(angle, dtype=np.float64)
+    angle = as_float(angle)
     return angle - TWO_PI * np.floor((angle + np.pi) * (1.0 / TWO_PI))
 
 
@@ -45,11 +49,11 @@ def saturate(controls: np.ndarray, v_max: float, omega_max: float) -> np.ndarray
     Infinite limits leave the corresponding control untouched (the paper's
     unsaturated law). Always returns a new array.
     """
-    out = np.array(controls, dtype=np.float64, copy=True)
-    if np.isfinite(v_max):
-        np.clip(out[..., 0], -v_max, v_max, out=out[..., 0])
-    if np.isfinite(omega_max):
-        np.clip(out[..., 1], -omega_max, omega_max, out=out[..., 1])
+    out = np.array(as_float(controls), copy=True)
+    for k, limit in ((0, v_max), (1, omega_max)):
+        if math.isfinite(limit):  # np.minimum/maximum: np.clip's wrapper is slow on tiny arrays
+            np.minimum(out[..., k], limit, out=out[..., k])
+            np.maximum(out[..., k], -limit, out=out[..., k])
     return out
 
 
@@ -96,7 +100,7 @@ class ZohArcs:
             chord = (v * (j * tau1)) * sinc
             dir_c = cos * cj - sin * sj
             dir_s = sin * cj + cos * sj
-            pos = np.empty(xy.shape)
+            pos = np.empty(xy.shape, dtype=xy.dtype)
             pos[..., 0] = xy[..., 0] + chord * dir_c
             pos[..., 1] = xy[..., 1] + chord * dir_s
             self.positions.append(pos)

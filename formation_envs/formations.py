@@ -39,9 +39,20 @@ from . import validation as val
 
 
 class Formation(ABC):
-    """Base class: a formation constraint function of ``m`` planar points."""
+    """Base class: a formation constraint function of ``m`` planar points.
+
+    Every method accepts float64 or float32 positions and computes in that dtype.
+    """
 
     m: int
+
+    def _typed(self, dtype: np.dtype, names: tuple[str, ...]) -> tuple[np.ndarray, ...]:
+        """The constant arrays ``names`` cast to ``dtype`` (cached per dtype)."""
+        cache = self.__dict__.setdefault("_dtype_cache", {})
+        key = (np.dtype(dtype), names)
+        if key not in cache:
+            cache[key] = tuple(np.ascontiguousarray(getattr(self, n), dtype=key[0]) for n in names)
+        return cache[key]
 
     @abstractmethod
     def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -149,9 +160,10 @@ class RigidFormation(Formation):
     m: int = field(init=False)
     _dt: np.ndarray = field(init=False, repr=False, compare=False)
     _d: np.ndarray = field(init=False, repr=False, compare=False)
+    _sum: np.ndarray = field(init=False, repr=False, compare=False)
+    _coef: np.ndarray = field(init=False, repr=False, compare=False)
     _d2e: np.ndarray = field(init=False, repr=False, compare=False)
     _we: np.ndarray = field(init=False, repr=False, compare=False)
-    _ones: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         d = val.array("formation.distances", self.distances, (None, None))
@@ -190,23 +202,32 @@ class RigidFormation(Formation):
         inc[np.arange(iu.size), iu] = 1.0
         inc[np.arange(iu.size), ju] = -1.0
         inc[iu.size + np.arange(il.size), il] = 1.0
-        big = np.kron(inc, np.eye(2))  # (2E, 2m): flattened x -> flattened edge vectors
+        # Everything below is a product with a small constant matrix (one BLAS call, fast
+        # for one env and for thousands) or a contiguous elementwise op:
+        #   diff = x D^T (B, 2E)      edge vectors, components interleaved
+        #   e    = (diff*diff) S - d2 (B, E)   S sums the two components of an edge
+        #   F    = (e*e) w            grad = (diff * (e C)) D,   C = 4 w_e repeated per component
+        we = np.concatenate([w[iu, ju], 0.5 * wl[il]])
+        big = np.kron(inc, np.eye(2))  # (2E, 2m)
+        pair_sum = np.kron(np.eye(n_e), np.ones((2, 1)))  # (2E, E)
         for name, value in (
             ("distances", val.as_tuple(d)), ("weights", val.as_tuple(w)),
             ("leader_distances", val.as_tuple(dl)), ("leader_weights", val.as_tuple(wl)),
             ("m", m), ("_dt", np.ascontiguousarray(big.T)), ("_d", big),
-            ("_d2e", np.concatenate([d[iu, ju] ** 2, dl[il] ** 2])),
-            ("_we", np.concatenate([w[iu, ju], 0.5 * wl[il]])), ("_ones", np.ones(n_e)),
+            ("_sum", pair_sum), ("_coef", np.ascontiguousarray((pair_sum * (4.0 * we)).T)),
+            ("_d2e", np.concatenate([d[iu, ju] ** 2, dl[il] ** 2])), ("_we", we),
         ):
             object.__setattr__(self, name, value)
 
-    def _edges(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Edge vectors ``(B, E, 2)`` and squared-length errors ``(B, E)``."""
-        b = x.shape[0]
-        diff = x.reshape(b, -1) @ self._dt
-        sq = diff * diff
-        e = sq[:, 0::2] + sq[:, 1::2] - self._d2e
-        return diff.reshape(b, -1, 2), e
+    _CONSTANTS = ("_dt", "_d", "_sum", "_coef", "_d2e", "_we")
+
+    def _edges(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
+        """Edge vectors ``(B, 2E)`` (components interleaved), errors ``e (B, E)``, constants."""
+        c = self._typed(x.dtype, self._CONSTANTS)
+        diff = x.reshape(x.shape[0], -1) @ c[0]
+        e = (diff * diff) @ c[2]
+        e -= c[4]
+        return diff, e, c
 
     @classmethod
     def from_points(
@@ -233,31 +254,33 @@ class RigidFormation(Formation):
 
     @property
     def scale(self) -> float:
-        return float(max(np.sqrt(self._d2e.max()), 1e-3))
+        return float(max(np.sqrt(self._d2e.max(initial=0.0)), 1e-3))
 
     def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        b = x.shape[0]
-        diff, e = self._edges(x)
-        we = self._we * e
-        value = (we * e) @ self._ones
-        grad = ((4.0 * we)[..., None] * diff).reshape(b, -1) @ self._d
-        return value, grad.reshape(x.shape)
+        diff, e, c = self._edges(x)
+        diff *= e @ c[3]
+        return (e * e) @ c[5], (diff @ c[1]).reshape(x.shape)
 
     def value(self, x: np.ndarray) -> np.ndarray:
-        e = self._edges(x)[1]
-        return (self._we * e * e) @ self._ones
+        _, e, c = self._edges(x)
+        return (e * e) @ c[5]
+
+    def gradient(self, x: np.ndarray) -> np.ndarray:
+        diff, e, c = self._edges(x)
+        diff *= e @ c[3]
+        return (diff @ c[1]).reshape(x.shape)
 
     def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         r"""Directional derivative of the gradient along ``v``:
         :math:`D^\top\big[4w_e(\dot e_e\,D_ex + e_e\,D_ev)\big]`, :math:`\dot e_e = 2 D_ex\cdot D_ev`."""
-        b = x.shape[0]
-        diff, e = self._edges(x)
-        dv = (v.reshape(b, -1) @ self._dt).reshape(b, -1, 2)
-        prod = diff * dv
-        de = 2.0 * (prod[..., 0] + prod[..., 1])
-        w4 = 4.0 * self._we
-        out = ((w4 * de)[..., None] * diff + (w4 * e)[..., None] * dv).reshape(b, -1) @ self._d
-        return out.reshape(x.shape)
+        diff, e, c = self._edges(x)
+        dv = v.reshape(v.shape[0], -1) @ c[0]
+        de = (diff * dv) @ c[2]
+        de *= 2.0
+        diff *= de @ c[3]
+        dv *= e @ c[3]
+        diff += dv
+        return (diff @ c[1]).reshape(x.shape)
 
 
 def example_iv1() -> RigidFormation:
@@ -316,19 +339,33 @@ class OffsetFormation(Formation):
         object.__setattr__(self, "weights", val.as_tuple(w))
         object.__setattr__(self, "m", m)
         object.__setattr__(self, "_a", a)
-        object.__setattr__(self, "_w", w[:, None])
+        object.__setattr__(self, "_w", np.repeat(w, 2))  # per flattened coordinate
 
     @property
     def scale(self) -> float:
         return float(max(np.linalg.norm(self._a, axis=1).max(), 1e-3))
 
     def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        r = x - self._a
-        wr = self._w * r
-        return np.einsum("bik,bik->b", wr, r), 2.0 * wr
+        a, w = self._typed(x.dtype, ("_a", "_w"))
+        r = (x - a).reshape(x.shape[0], -1)
+        value = (r * r) @ w
+        r *= 2.0 * w
+        return value, r.reshape(x.shape)
+
+    def value(self, x: np.ndarray) -> np.ndarray:
+        a, w = self._typed(x.dtype, ("_a", "_w"))
+        r = (x - a).reshape(x.shape[0], -1)
+        return (r * r) @ w
+
+    def gradient(self, x: np.ndarray) -> np.ndarray:
+        a, w = self._typed(x.dtype, ("_a", "_w"))
+        r = (x - a).reshape(x.shape[0], -1)
+        r *= 2.0 * w
+        return r.reshape(x.shape)
 
     def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return 2.0 * self._w * v
+        w = self._typed(v.dtype, ("_w",))[0]
+        return (v.reshape(v.shape[0], -1) * (2.0 * w)).reshape(v.shape)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -395,18 +432,18 @@ class CallableFormation(Formation):
                 )
 
     def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        f = np.asarray(self.value_fn(x), dtype=np.float64)
-        g = np.asarray(self.gradient_fn(x), dtype=np.float64)
+        f = np.asarray(self.value_fn(x), dtype=x.dtype)
+        g = np.asarray(self.gradient_fn(x), dtype=x.dtype)
         return f, g
 
     def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         if self.hvp_fn is not None:
-            return np.asarray(self.hvp_fn(x, v), dtype=np.float64)
+            return np.asarray(self.hvp_fn(x, v), dtype=x.dtype)
         vnorm = np.sqrt(np.einsum("bik,bik->b", v, v))[:, None, None]
         h = 1e-6 * (1.0 + np.abs(x).max(axis=(1, 2), keepdims=True))
         step = np.divide(h, vnorm, out=np.zeros_like(vnorm), where=vnorm > 0)
-        gp = np.asarray(self.gradient_fn(x + step * v), dtype=np.float64)
-        gm = np.asarray(self.gradient_fn(x - step * v), dtype=np.float64)
+        gp = np.asarray(self.gradient_fn(x + step * v), dtype=x.dtype)
+        gm = np.asarray(self.gradient_fn(x - step * v), dtype=x.dtype)
         inv = np.divide(1.0, 2.0 * step, out=np.zeros_like(step), where=step > 0)
         return (gp - gm) * inv
 

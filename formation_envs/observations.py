@@ -38,7 +38,7 @@ the expert reads its inputs that way, never by magic indices.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -57,11 +57,21 @@ class ObservationLayout:
     Attributes:
         shapes: Ordered ``(name, shape)`` pairs.
         low, high: Bounds of the observation box, ``(size,)`` float64 (read-only).
+        slices: ``name -> slice`` into one robot's observation vector.
     """
 
     shapes: tuple[tuple[str, tuple[int, ...]], ...]
     low: np.ndarray
     high: np.ndarray
+    slices: dict[str, slice] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        out, start = {}, 0
+        for name, shape in self.shapes:
+            n = math.prod(shape)
+            out[name] = slice(start, start + n)
+            start += n
+        object.__setattr__(self, "slices", out)
 
     @classmethod
     def from_config(cls, config: ScenarioConfig) -> ObservationLayout:
@@ -95,15 +105,13 @@ class ObservationLayout:
         """Length of one robot's observation vector."""
         return int(sum(math.prod(s) for _, s in self.shapes))
 
-    @property
-    def slices(self) -> dict[str, slice]:
-        """``name -> slice`` into one robot's observation vector."""
-        out, start = {}, 0
-        for name, shape in self.shapes:
-            n = math.prod(shape)
-            out[name] = slice(start, start + n)
-            start += n
-        return out
+    def bounds(self, dtype: np.dtype) -> tuple[np.ndarray, np.ndarray]:
+        """``low, high`` as ``(D, 1, 1)`` arrays of ``dtype`` (for the feature-major buffer)."""
+        cache = self.__dict__.setdefault("_bounds", {})
+        key = np.dtype(dtype)
+        if key not in cache:
+            cache[key] = (self.low[:, None, None].astype(key), self.high[:, None, None].astype(key))
+        return cache[key]
 
     def __getitem__(self, name: str) -> slice:
         return self.slices[name]
@@ -166,13 +174,7 @@ class Geometry:
     @classmethod
     def of(cls, xy: np.ndarray, obstacles: np.ndarray, robot_radius: float) -> Geometry:
         """Compute from robot positions ``(B, m, 2)`` and obstacles ``(K, 3)``."""
-        m = xy.shape[1]
-        nb = xy[:, ring_index(m)] - xy[:, :, None, :]
-        x, y = nb[..., 0], nb[..., 1]
-        od = obstacles[:, :2] - xy[:, :, None, :]
-        ox, oy = od[..., 0], od[..., 1]
-        clearance = np.sqrt(ox * ox + oy * oy) - (obstacles[:, 2] + robot_radius)
-        return cls(nb, np.sqrt(x * x + y * y), od, clearance)
+        return GeometryKernel(xy.shape[1], obstacles, robot_radius)(xy)
 
     def take(self, idx: np.ndarray) -> Geometry:
         return Geometry(*(getattr(self, k)[idx] for k in vars(self)))
@@ -190,6 +192,54 @@ class Geometry:
     def min_separation(self) -> np.ndarray:
         """``(B, m)`` centre distance to the nearest other robot [m] (needs m >= 2)."""
         return _min_last(self.neighbor_dist)
+
+
+class GeometryKernel:
+    """Computes :class:`Geometry` with two small matrix products per state.
+
+    The flattened positions ``(B, 2m)`` times a constant 0/±1 matrix give every
+    neighbour difference (ring order) and every robot-to-obstacle difference in
+    one BLAS call each; a second product sums the squared components.
+
+    Args:
+        m: Number of robots.
+        obstacles: ``(K, 3)`` obstacles (x, y, radius) [m].
+        robot_radius: Body radius [m].
+    """
+
+    def __init__(self, m: int, obstacles: np.ndarray, robot_radius: float) -> None:
+        self.m, self.k = m, obstacles.shape[0]
+        dt = obstacles.dtype if obstacles.dtype == np.float32 else np.dtype(np.float64)
+        ring = ring_index(m)
+        nb = np.zeros((m, max(m - 1, 0), 2, m, 2))  # [i, slot, comp] <- [robot, comp]
+        rep = np.zeros((m, self.k, 2, m, 2))
+        for i in range(m):
+            for c in range(2):
+                nb[i, :, c, i, c] = -1.0
+                nb[i, np.arange(m - 1), c, ring[i], c] += 1.0
+                rep[i, :, c, i, c] = -1.0
+        self._nb = np.ascontiguousarray(nb.reshape(-1, 2 * m).T, dtype=dt)
+        self._ob = np.ascontiguousarray(rep.reshape(-1, 2 * m).T, dtype=dt)
+        self._ob_xy = np.tile(obstacles[:, :2].reshape(-1), m).astype(dt)
+        self._ob_reach = np.tile(obstacles[:, 2] + robot_radius, m).astype(dt)
+        self._sum_nb = np.kron(np.eye(m * max(m - 1, 0)), np.ones((2, 1))).astype(dt)
+        self._sum_ob = np.kron(np.eye(m * self.k), np.ones((2, 1))).astype(dt)
+
+    def __call__(self, xy: np.ndarray) -> Geometry:
+        b, m, k = xy.shape[0], self.m, self.k
+        flat = xy.reshape(b, 2 * m)
+        nb = flat @ self._nb
+        dist = np.sqrt((nb * nb) @ self._sum_nb)
+        od = flat @ self._ob
+        od += self._ob_xy
+        clearance = np.sqrt((od * od) @ self._sum_ob)
+        clearance -= self._ob_reach
+        return Geometry(
+            nb.reshape(b, m, m - 1, 2),
+            dist.reshape(b, m, m - 1),
+            od.reshape(b, m, k, 2),
+            clearance.reshape(b, m, k),
+        )
 
 
 def _nearest(diff: np.ndarray, key: np.ndarray, k: int) -> np.ndarray:
@@ -212,8 +262,9 @@ def observe(
     ref_acc: np.ndarray,
     geometry: Geometry,
     obstacles: np.ndarray,
+    dtype: np.dtype | str = np.float64,
 ) -> np.ndarray:
-    """Observations ``(B, m, layout.size)`` float64 of every robot (see module docstring).
+    """Observations ``(B, m, layout.size)`` of every robot (see module docstring).
 
     Args:
         cos, sin: ``(B, m)`` of the robots' headings.
@@ -224,41 +275,58 @@ def observe(
             the robot, its velocity and acceleration, world frame.
         geometry: Pairwise geometry of the state.
         obstacles: ``(K, 3)`` obstacles.
+        dtype: dtype of the returned array (computed in the inputs' dtype, cast once at
+            the end).
     """
     b, m = cos.shape
     n_nb, n_ob = config.n_neighbors, config.n_observed_obstacles
     k = obstacles.shape[0]
     sl = layout.slices
-    out = np.zeros((b, m, layout.size))
-    world = np.empty((b, m, layout.n_vectors, 2))
-    world[:, :, 0] = ref_delta
-    world[:, :, 1] = ref_vel
-    world[:, :, 2] = ref_acc
-    world[:, :, 3] = leader_rel
+    nv = layout.n_vectors
+    # Built feature-major, (D, B, m): every row is one contiguous (B, m) slab, so the
+    # per-robot rotation broadcasts over leading axes only (fast in numpy); the final
+    # clip writes straight into the (B, m, D) result.
+    feat = np.empty((layout.size, b, m), dtype=cos.dtype)
+    vec = feat[: 2 * nv].reshape(nv, 2, b, m)
+    for j, src in enumerate((ref_delta, ref_vel, ref_acc, leader_rel)):
+        vec[j, 0] = src[..., 0]
+        vec[j, 1] = src[..., 1]
     if n_nb:
         nb = geometry.neighbor_diff
         if n_nb < m - 1:
             nb = _nearest(nb, geometry.neighbor_dist, n_nb)
-        world[:, :, 4:4 + n_nb] = nb
-    take = min(k, n_ob)
+        vec[4:4 + n_nb] = nb.transpose(2, 3, 0, 1)
     if n_ob:
+        take = min(k, n_ob)
         od, radius = geometry.obstacle_diff, obstacles[:, 2]
+        r0, p0 = sl["obstacle_radius"].start, sl["obstacle_present"].start
         if k > n_ob:
             order = np.argsort(geometry.obstacle_clearance, axis=2, kind="stable")[:, :, :n_ob]
-            od, radius = np.take_along_axis(od, order[..., None], axis=2), radius[order]
+            od = np.take_along_axis(od, order[..., None], axis=2)
+            feat[r0:r0 + n_ob] = radius[order].transpose(2, 0, 1)
+        else:
+            feat[r0:r0 + take] = radius[:, None, None]
+            feat[r0 + take:r0 + n_ob] = 0.0
         start = 4 + n_nb
-        world[:, :, start:start + take] = od
-        world[:, :, start + take:] = 0.0
-        out[..., sl["obstacle_radius"].start:sl["obstacle_radius"].start + take] = radius
-        out[..., sl["obstacle_present"].start:sl["obstacle_present"].start + take] = 1.0
-    # rotate the whole block of world vectors into the body frame at once
-    c, s = cos[..., None], sin[..., None]
-    wx, wy = world[..., 0], world[..., 1]
-    body = out[..., : 2 * layout.n_vectors].reshape(b, m, -1, 2)
-    body[..., 0] = c * wx + s * wy
-    body[..., 1] = c * wy - s * wx
-    out[..., sl["last_action"]] = last_controls
-    out[..., sl["progress"].start] = (s0 * (1.0 / config.path.length))[:, None]
-    np.maximum(out, layout.low, out=out)
-    np.minimum(out, layout.high, out=out)
+        vec[start:start + take] = od.transpose(2, 3, 0, 1)
+        vec[start + take:] = 0.0
+        feat[p0:p0 + take] = 1.0
+        feat[p0 + take:p0 + n_ob] = 0.0
+    # (x, y) -> (c x + s y, c y - s x) for every vector of every robot
+    x, y = vec[:, 0], vec[:, 1]
+    xs, ys = x * sin, y * sin
+    x *= cos
+    x += ys
+    y *= cos
+    y -= xs
+    a0 = sl["last_action"].start
+    feat[a0] = last_controls[..., 0]
+    feat[a0 + 1] = last_controls[..., 1]
+    feat[sl["progress"].start] = (s0 * (1.0 / config.path.length))[:, None]
+    low, high = layout.bounds(feat.dtype)
+    np.maximum(feat, low, out=feat)
+    out = np.empty((b, m, layout.size), dtype=dtype)
+    np.minimum(feat, high, out=out.transpose(2, 0, 1))
     return out
+
+

@@ -35,6 +35,17 @@ def _rotation(angle: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+def _columns(x: np.ndarray | float, y: np.ndarray | float, n: int, dtype: np.dtype) -> np.ndarray:
+    """An ``(n, 2)`` array with columns ``x`` and ``y`` (arrays or constants).
+
+    Cheaper than ``np.stack`` for the tiny batches of a single env.
+    """
+    out = np.empty((n, 2), dtype=dtype)
+    out[:, 0] = x
+    out[:, 1] = y
+    return out
+
+
 class Path(ABC):
     """Base class of leader paths; subclasses are frozen dataclasses.
 
@@ -84,10 +95,13 @@ class _PlacedPath(Path):
     start: tuple[float, float]
     heading: float
 
-    def _place(self, local: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
-        rot = _rotation(self.heading)
-        out = [local[0] @ rot.T + np.asarray(self.start)]
-        out.extend(d @ rot.T for d in local[1:])
+    def _place(self, local: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+        if self.heading == 0.0 and self.start == (0.0, 0.0):
+            return tuple(local)
+        dtype = local[0].dtype
+        rot_t = _rotation(self.heading).T.astype(dtype)
+        out = [local[0] @ rot_t + np.asarray(self.start, dtype=dtype)]
+        out.extend(d @ rot_t for d in local[1:])
         return tuple(out)
 
     def _validate_placement(self) -> None:
@@ -114,15 +128,14 @@ class StraightPath(_PlacedPath):
         self._validate_placement()
 
     def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
-        s = np.asarray(s, dtype=np.float64)
+        s = val.as_float(s)
+        n = s.shape[0]
         c, sn = math.cos(self.heading), math.sin(self.heading)
-        direction = np.array([c, sn])
-        p = np.asarray(self.start) + s[:, None] * direction
-        out: list[np.ndarray] = [p]
+        out: list[np.ndarray] = [_columns(self.start[0] + c * s, self.start[1] + sn * s, n, s.dtype)]
         if order >= 1:
-            out.append(np.broadcast_to(direction, p.shape).copy())
+            out.append(_columns(c, sn, n, s.dtype))
         if order >= 2:
-            out.append(np.zeros_like(p))
+            out.append(np.zeros((n, 2), dtype=s.dtype))
         return tuple(out)
 
 
@@ -151,17 +164,17 @@ class SinePath(_PlacedPath):
         self._validate_placement()
 
     def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
-        s = np.asarray(s, dtype=np.float64)
+        s = val.as_float(s)
+        n, a = s.shape[0], self.amplitude
         k = 2.0 * math.pi / self.wavelength
         arg = k * s
         sin = np.sin(arg)
-        local: list[np.ndarray] = [np.stack([s, self.amplitude * sin], axis=1)]
+        local = [_columns(s, a * sin, n, s.dtype)]
         if order >= 1:
-            cos = np.cos(arg)
-            local.append(np.stack([np.ones_like(s), self.amplitude * k * cos], axis=1))
+            local.append(_columns(1.0, (a * k) * np.cos(arg), n, s.dtype))
         if order >= 2:
-            local.append(np.stack([np.zeros_like(s), -self.amplitude * k * k * sin], axis=1))
-        return self._place(tuple(local))
+            local.append(_columns(0.0, (-a * k * k) * sin, n, s.dtype))
+        return self._place(local)
 
 
 @dataclass(frozen=True)
@@ -195,17 +208,18 @@ class CirclePath(Path):
         object.__setattr__(self, "length", 2.0 * math.pi * self.radius * self.laps)
 
     def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
-        s = np.asarray(s, dtype=np.float64)
+        s = val.as_float(s)
         sign = -1.0 if self.clockwise else 1.0
         w = sign / self.radius
         theta = self.start_angle + w * s
         c, sn = np.cos(theta), np.sin(theta)
-        r = self.radius
-        out: list[np.ndarray] = [np.asarray(self.center) + r * np.stack([c, sn], axis=1)]
+        r, n = self.radius, s.shape[0]
+        cx, cy = self.center
+        out: list[np.ndarray] = [_columns(cx + r * c, cy + r * sn, n, s.dtype)]
         if order >= 1:
-            out.append(r * w * np.stack([-sn, c], axis=1))
+            out.append(_columns((-r * w) * sn, (r * w) * c, n, s.dtype))
         if order >= 2:
-            out.append(-r * w * w * np.stack([c, sn], axis=1))
+            out.append(_columns((-r * w * w) * c, (-r * w * w) * sn, n, s.dtype))
         return tuple(out)
 
 
@@ -236,16 +250,17 @@ class LemniscatePath(_PlacedPath):
         object.__setattr__(self, "length", 2.0 * math.pi * self.laps)
 
     def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
-        s = np.asarray(s, dtype=np.float64)
+        s = val.as_float(s)
         a = self.size
         sin, cos = np.sin(s), np.cos(s)
-        sin2, cos2 = 2.0 * sin * cos, cos * cos - sin * sin
-        local: list[np.ndarray] = [a * np.stack([sin, 0.5 * sin2], axis=1)]
+        n = s.shape[0]
+        sin_cos = sin * cos
+        local = [_columns(a * sin, a * sin_cos, n, s.dtype)]
         if order >= 1:
-            local.append(a * np.stack([cos, cos2], axis=1))
+            local.append(_columns(a * cos, a * (cos * cos - sin * sin), n, s.dtype))
         if order >= 2:
-            local.append(a * np.stack([-sin, -2.0 * sin2], axis=1))
-        return self._place(tuple(local))
+            local.append(_columns(-a * sin, (-4.0 * a) * sin_cos, n, s.dtype))
+        return self._place(local)
 
 
 @dataclass(frozen=True)
@@ -306,10 +321,13 @@ class WaypointPath(Path):
         self._check_regular()
 
     def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
-        s = np.asarray(s, dtype=np.float64)
+        s = val.as_float(s)
         seg = np.clip(np.searchsorted(self._knots, s, side="right") - 1, 0, len(self._coef) - 1)
-        u = (s - self._knots[seg])[:, None]
-        c = self._coef[seg]
+        knots, coef = self._knots, self._coef
+        if s.dtype != knots.dtype:
+            knots, coef = knots.astype(s.dtype), coef.astype(s.dtype)
+        u = (s - knots[seg])[:, None]
+        c = coef[seg]
         out: list[np.ndarray] = [c[:, 0] + u * (c[:, 1] + u * (c[:, 2] + u * c[:, 3]))]
         if order >= 1:
             out.append(c[:, 1] + u * (2.0 * c[:, 2] + 3.0 * u * c[:, 3]))
@@ -354,9 +372,9 @@ class CallablePath(Path):
             raise ValueError(f"path: evaluating the user-supplied callables failed: {exc}") from exc
 
     def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
-        s = np.asarray(s, dtype=np.float64)
+        s = val.as_float(s)
         funcs = (self.position, self.velocity, self.acceleration)[: order + 1]
-        return tuple(np.asarray(f(s), dtype=np.float64).reshape(s.shape[0], 2) for f in funcs)
+        return tuple(np.asarray(f(s), dtype=s.dtype).reshape(s.shape[0], 2) for f in funcs)
 
 
 #: Built-in path classes by short name (used by configuration overrides and docs).

@@ -44,6 +44,6 @@ def reward_terms(
         "formation": np.repeat(-weights.formation * formation_error[:, None], shape[1], axis=1),
         "progress": np.repeat(weights.progress * progress[:, None], shape[1], axis=1),
         "control": -weights.control * effort,
-        "obstacle_collision": np.where(obstacle_hit, -weights.obstacle_collision, 0.0),
-        "robot_collision": np.where(robot_hit, -weights.robot_collision, 0.0),
+        "obstacle_collision": obstacle_hit * rho.dtype.type(-weights.obstacle_collision),
+        "robot_collision": robot_hit * rho.dtype.type(-weights.robot_collision),
     }

@@ -23,7 +23,7 @@ from .config import ScenarioConfig
 from .coordination import Coordination, Rates, RobotMotion
 from .dynamics import saturate, wrap_angle
 from .expert import ExpertParams, expert_controls
-from .observations import Geometry, ObservationLayout, observe
+from .observations import GeometryKernel, ObservationLayout, observe
 from .rewards import reward_terms
 
 
@@ -95,20 +95,22 @@ class FormationSim:
         self.config = config
         self.num_envs = b = int(num_envs)
         self.m = m = config.m
-        self.coordination = Coordination(config.path, config.formation, config.gains)
+        self.dtype = dt = np.dtype(config.precision)
+        self.coordination = Coordination(config.path, config.formation, config.gains, dt)
         self.layout = ObservationLayout.from_config(config)
         self.expert_params = ExpertParams.from_config(config)
-        self.obstacles = np.asarray(config.obstacles, dtype=np.float64).reshape(-1, 3)
+        self.obstacles = np.asarray(config.obstacles, dtype=dt).reshape(-1, 3)
         self.initial_poses = np.asarray(config.initial_poses, dtype=np.float64)
+        self._geometry = GeometryKernel(m, self.obstacles, config.robot_radius)
         self.effort_scale = np.array([
             config.v_max if math.isfinite(config.v_max) else 1.0,
             config.omega_max if math.isfinite(config.omega_max) else 1.0,
-        ])
-        self.pose = np.zeros((b, m, 3))
-        self.xt = np.zeros((b, m, 2))
-        self.s0 = np.zeros(b)
-        self.arc = np.zeros(b)
-        self.controls = np.zeros((b, m, 2))
+        ], dtype=dt)
+        self.pose = np.zeros((b, m, 3), dtype=dt)
+        self.xt = np.zeros((b, m, 2), dtype=dt)
+        self.s0 = np.zeros(b, dtype=dt)
+        self.arc = np.zeros(b, dtype=dt)
+        self.controls = np.zeros((b, m, 2), dtype=dt)
         self.steps = np.zeros(b, dtype=np.int64)
         self.invalid_actions = np.zeros(b, dtype=np.int64)
         #: Episode length before truncation [steps] (starts at ``config.max_cycles``).
@@ -155,9 +157,9 @@ class FormationSim:
             bound = np.array([cfg.init_position_noise] * 2 + [cfg.init_heading_noise])
             for row, i in enumerate(idx):
                 noise[row] = self._rngs[int(i)].uniform(-1.0, 1.0, size=(self.m, 3)) * bound
-        pose = self.initial_poses + noise
+        pose = (self.initial_poses + noise).astype(self.dtype)
         pose[..., 2] = wrap_angle(pose[..., 2])
-        s0 = np.zeros(idx.size)
+        s0 = np.zeros(idx.size, dtype=self.dtype)
         p0 = self.coordination.path.evaluate(s0, order=0)[0]
         self.pose[idx] = pose
         self.xt[idx] = pose[..., :2] - p0[:, None, :]
@@ -181,11 +183,11 @@ class FormationSim:
         controls: np.ndarray,
     ) -> Derived:
         speed = controls[..., 0]
-        robot_vel = np.empty(pose.shape[:-1] + (2,))
+        robot_vel = np.empty((*pose.shape[:-1], 2), dtype=pose.dtype)
         robot_vel[..., 0] = speed * cos
         robot_vel[..., 1] = speed * sin
         ref_vel, ref_acc = self.coordination.reference_kinematics(rates, xt, robot_vel)
-        geometry = Geometry.of(pose[..., :2], self.obstacles, self.config.robot_radius)
+        geometry = self._geometry(pose[..., :2])
         F_robots = self.config.formation.value(pose[..., :2] - rates.p0[:, None, :])
         return Derived(rates, cos, sin, ref_vel, ref_acc, geometry, F_robots)
 
@@ -197,7 +199,10 @@ class FormationSim:
         Raises:
             ValueError: wrong shape, or NaN/inf with ``invalid_actions="raise"``.
         """
-        u = np.asarray(controls, dtype=np.float64)
+        try:
+            u = np.asarray(controls, dtype=self.dtype)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"controls: expected a numeric array, got {controls!r:.80}") from exc
         want = (self.num_envs, self.m, 2)
         if u.shape != want:
             raise ValueError(f"controls: expected shape {want}, got {u.shape}")
@@ -258,8 +263,13 @@ class FormationSim:
 
     # -- read-outs -------------------------------------------------------------------------
 
-    def observe(self) -> np.ndarray:
-        """``(B, m, D)`` float64 observations of the current state (layout: :attr:`layout`)."""
+    def observe(self, dtype: np.dtype | str = np.float64) -> np.ndarray:
+        """``(B, m, D)`` observations of the current state (layout: :attr:`layout`).
+
+        Args:
+            dtype: Returned dtype (float64 by default; the env views ask for the
+                config's ``observation.dtype``).
+        """
         d = self.derived
         return observe(
             self.config,
@@ -274,6 +284,7 @@ class FormationSim:
             ref_acc=d.ref_acc,
             geometry=d.geometry,
             obstacles=self.obstacles,
+            dtype=dtype,
         )
 
     def expert(self, observations: np.ndarray | None = None) -> np.ndarray:

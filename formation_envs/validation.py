@@ -133,3 +133,12 @@ def frozen_array(value: tuple | np.ndarray) -> np.ndarray:
     arr = np.array(value, dtype=np.float64)
     arr.setflags(write=False)
     return arr
+
+
+FLOAT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+def as_float(x: Any) -> np.ndarray:
+    """``x`` as a float array, keeping float32/float64 and converting anything else to float64."""
+    arr = np.asarray(x)
+    return arr if arr.dtype in FLOAT_DTYPES else arr.astype(np.float64)

@@ -134,4 +134,4 @@ class FormationGymEnv(gym.Env):
             self._renderer.close()
 
     def _observation(self) -> np.ndarray:
-        return self.sim.observe()[0].reshape(-1).astype(self._obs_dtype)
+        return self.sim.observe(self._obs_dtype)[0].reshape(-1)

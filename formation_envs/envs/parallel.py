@@ -224,7 +224,7 @@ class FormationParallelEnv(ParallelEnv):
         return out
 
     def _observations(self) -> dict[str, np.ndarray]:
-        obs = self.sim.observe()[0].astype(self._obs_dtype)
+        obs = self.sim.observe(self._obs_dtype)[0]
         return dict(zip(self.possible_agents, obs, strict=True))
 
     def _infos(self, result) -> dict[str, dict]:

@@ -147,4 +147,4 @@ class FormationSB3VecEnv(VecEnv):
         return [False] * len(list(self._get_indices(indices)))
 
     def _observations(self) -> np.ndarray:
-        return self.sim.observe().reshape(self.num_envs, -1).astype(self._obs_dtype)
+        return self.sim.observe(self._obs_dtype).reshape(self.num_envs, -1)

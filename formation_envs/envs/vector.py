@@ -149,7 +149,7 @@ class FormationVectorEnv(VectorEnv):
             self._renderer.close()
 
     def _observations(self) -> np.ndarray:
-        return self.sim.observe().reshape(self.num_envs, -1).astype(self._obs_dtype)
+        return self.sim.observe(self._obs_dtype).reshape(self.num_envs, -1)
 
     def _infos(self, arrays: dict[str, Any]) -> dict[str, Any]:
         """Vector infos shaped like ``SyncVectorEnv``'s over single envs."""
