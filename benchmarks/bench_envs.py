@@ -179,7 +179,7 @@ def main() -> None:
         print(f"{name:40s} {b:5d} {eps:14,.0f} {eps * m:15,.0f}")
     if mpe:
         print(f"\nParallelEnv / MPE2 simple_formation_v1: {par / mpe:.2f}x (target 5x)")
-    big = [eps for name, b, eps in rows if name.startswith("FormationSim") and b == 4096][0]
+    big = next(eps for name, b, eps in rows if name.startswith("FormationSim") and b == 4096)
     print(f"FormationSim at B = 4096: {big / 1e6:.2f} M env-steps/s (target 1.5 M)")
     if args.json:
         with open(args.json, "w") as fh:

@@ -34,7 +34,8 @@ class Gains:
     Attributes:
         gamma: :math:`\gamma`, speed gain of Algorithm III.1, :math:`v=\gamma\rho\cos\Delta\varphi` [1/s].
         k: :math:`k`, heading gain, :math:`\omega = k\Delta\varphi + \dot\varphi_a` [1/s].
-        c: :math:`c`, reference speed scale, :math:`\dot{\tilde x}_{id} = -c\,e^{-\alpha\rho_i}\nabla_i F` [1/s per unit of F's gradient].
+        c: :math:`c`, reference speed scale,
+            :math:`\dot{\tilde x}_{id} = -c\,e^{-\alpha\rho_i}\nabla_i F` [m/s per unit of ∇F].
         alpha: :math:`\alpha_i` (same for every robot), how much a reference waits for its robot [1/m].
         c0: :math:`c_0`, the leader's top speed along its path [m/s].
         alpha0: :math:`\alpha_0`, how much the leader waits for the formation [1/m].
@@ -98,7 +99,8 @@ class ObservationConfig:
         n_obstacles: Number of nearest obstacles observed (padded with empty
             slots when fewer exist); ``None`` = all obstacles of the scenario.
         position_clip: Relative positions are clipped to ``±position_clip`` [m].
-        velocity_clip: Velocities (and last controls of unlimited robots) to ``±velocity_clip`` [m/s or rad/s].
+        velocity_clip: Velocities (and last controls of unlimited robots) to
+            ``±velocity_clip`` [m/s or rad/s].
         acceleration_clip: Accelerations to ``±acceleration_clip`` [m/s²].
         dtype: ``"float32"`` (default, what RL libraries expect) or ``"float64"``
             (bit-faithful observations, e.g. to reproduce :func:`simulate` exactly).

@@ -244,7 +244,7 @@ class Coordination:
             rates = self.rates(s0_new, xt_new, end, order=2)
         refinements = np.zeros(s0.shape[0], dtype=np.int64)
         tol = k1.F + self.descent_rtol * (1.0 + k1.F)
-        bad = np.flatnonzero(~(rates.F <= tol))  # NaN counts as an increase
+        bad = np.flatnonzero(~(tol >= rates.F))  # NaN counts as an increase
         if bad.size:
             self._refine(bad, s0, arc, xt, k1, motion, substeps, tol, end,
                          (s0_new, arc_new, xt_new), rates, refinements)
@@ -277,7 +277,7 @@ class Coordination:
                     s0[bad], arc[bad], xt[bad], k1.take(bad), motion.arcs(n, bad), dt, n
                 )
                 r_b = self.rates(s_b, x_b, end[bad], order=2)
-            ok = r_b.F <= tol[bad]
+            ok = tol[bad] >= r_b.F
             if level == MAX_REFINEMENTS:  # give up: hold the references, keep the leader
                 x_b = np.where(ok[:, None, None], x_b, xt[bad])
                 r_b = self.rates(s_b, x_b, end[bad], order=2)
@@ -298,8 +298,10 @@ class Coordination:
 
             \dot x_{id} &= p_0'\dot s_0 + \dot{\tilde x}_{id} \\
             \ddot x_{id} &= p_0''\dot s_0^2 + p_0'\ddot s_0 + \ddot{\tilde x}_{id},\quad
-            \ddot s_0 = \dot s_0\Big(-\alpha_0\dot\rho_0 - \frac{p_0'\cdot p_0''}{\lVert p_0'\rVert^2}\dot s_0\Big),\\
-            \ddot{\tilde x}_{id} &= c\,e^{-\alpha\rho_i}\big(\alpha\dot\rho_i\nabla_iF - (\nabla^2F\,\dot{\tilde x}_d)_i\big),
+            \ddot s_0 &= \dot s_0\Big(-\alpha_0\dot\rho_0
+                - \frac{p_0'\cdot p_0''}{\lVert p_0'\rVert^2}\dot s_0\Big),\\
+            \ddot{\tilde x}_{id} &= c\,e^{-\alpha\rho_i}\big(\alpha\dot\rho_i\nabla_iF
+                - (\nabla^2F\,\dot{\tilde x}_d)_i\big),
             \quad \dot\rho_i = \frac{\Delta_i\cdot(\dot x_{id}-\dot x_i)}{\rho_i}
 
         where the robots' velocities :math:`\dot x_i` are those of their last

@@ -117,10 +117,10 @@ def _physical_policy(policy: Any, sim: FormationSim, rng: np.random.Generator) -
         if policy == "expert":
             return sim.expert
         if policy == "zero":
-            return lambda obs: np.zeros(obs.shape[:-1] + (2,))
+            return lambda obs: np.zeros((*obs.shape[:-1], 2))
         if policy == "random":
             scale = sim.config.action_scale
-            return lambda obs: rng.uniform(-1.0, 1.0, size=obs.shape[:-1] + (2,)) * scale
+            return lambda obs: rng.uniform(-1.0, 1.0, size=(*obs.shape[:-1], 2)) * scale
         raise ValueError(
             f"policy: expected 'expert', 'random', 'zero', an object with predict() or a "
             f"callable, got {policy!r}"
@@ -130,13 +130,13 @@ def _physical_policy(policy: Any, sim: FormationSim, rng: np.random.Generator) -
         def fn(obs: np.ndarray) -> np.ndarray:
             action, _ = policy.predict(obs[0].astype(sim.config.observation.dtype),
                                        deterministic=True)
-            return np.clip(np.asarray(action, dtype=np.float64).reshape(obs.shape[:-1] + (2,)),
+            return np.clip(np.asarray(action, dtype=np.float64).reshape((*obs.shape[:-1], 2)),
                            -1.0, 1.0) * scale
         return fn
     if callable(policy):
         def call(obs: np.ndarray) -> np.ndarray:
             action = np.asarray(policy(obs[0]), dtype=np.float64)
-            return np.clip(action.reshape(obs.shape[:-1] + (2,)), -1.0, 1.0) * scale
+            return np.clip(action.reshape((*obs.shape[:-1], 2)), -1.0, 1.0) * scale
         return call
     raise ValueError(f"policy: unsupported policy {policy!r}")
 

@@ -23,7 +23,7 @@ from .config import ScenarioConfig
 from .coordination import Coordination, Rates, RobotMotion
 from .dynamics import saturate, wrap_angle
 from .expert import ExpertParams, expert_controls
-from .observations import GeometryKernel, ObservationLayout, observe
+from .observations import Geometry, GeometryKernel, ObservationLayout, observe
 from .rewards import reward_terms
 
 
@@ -126,7 +126,7 @@ class FormationSim:
         idx = np.arange(self.num_envs) if idx is None else np.asarray(idx)
         if len(seeds) != len(idx):
             raise ValueError(f"seeds: expected {len(idx)} seeds, got {len(seeds)}")
-        for i, s in zip(idx, seeds):
+        for i, s in zip(idx, seeds, strict=False):
             if s is not None:
                 if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
                     raise ValueError(f"seed: expected a non-negative integer or None, got {s!r}")

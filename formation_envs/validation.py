@@ -115,7 +115,7 @@ def array(
             f"{name}: expected a numeric array of shape {expected}, got {_describe(value)}"
         ) from exc
     if arr.ndim != len(shape) or any(
-        want is not None and got != want for got, want in zip(arr.shape, shape)
+        want is not None and got != want for got, want in zip(arr.shape, shape, strict=False)
     ):
         raise ValueError(f"{name}: expected shape {expected}, got shape {arr.shape}")
     if finite and not np.all(np.isfinite(arr)):

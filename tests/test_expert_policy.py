@@ -50,7 +50,7 @@ def test_gym_view_joint_actions_reproduce_simulate():
     for k in range(len(traj) - 1):
         action = policy.predict(obs)[0]
         assert action.shape == (6,)
-        obs, r, term, trunc, _ = env.step(action)
+        obs, _r, term, _trunc, _ = env.step(action)
         np.testing.assert_allclose(env.unwrapped.sim.pose[0], traj.poses[k + 1], atol=1e-9)
     assert term
 
@@ -99,7 +99,7 @@ def test_expert_solves_the_papers_scenarios_through_the_env(name):
         min_clear, collisions = np.inf, 0
         while env.agents:
             batch = np.stack([obs[a] for a in env.agents])
-            obs, rew, term, trunc, infos = env.step(
+            obs, _rew, term, _trunc, infos = env.step(
                 dict(zip(env.agents, policy.predict(batch)[0], strict=True)))
             for info in infos.values():
                 collisions += info["rewards"]["obstacle_collision"] < 0

@@ -55,7 +55,7 @@ def test_make_vec_returns_the_batched_env(ident):
     assert isinstance(envs, FormationVectorEnv)
     obs, info = envs.reset(seed=1)
     assert obs.shape == (3, *envs.single_observation_space.shape)
-    obs, reward, term, trunc, info = envs.step(envs.action_space.sample())
+    obs, reward, term, _trunc, _info = envs.step(envs.action_space.sample())
     assert reward.shape == term.shape == (3,) and envs.observation_space.contains(obs)
     envs.close()
 
@@ -71,7 +71,7 @@ def test_overrides_through_make_and_bad_keys():
     env = gym.make("FormationEnvs/Triangle-v0", dt=0.02, gains={"gamma": 3.0}, max_cycles=7)
     assert env.unwrapped.config.dt == 0.02 and env.unwrapped.config.gains.gamma == 3.0
     env.reset(seed=0)
-    for k in range(7):
+    for _k in range(7):
         *_, term, trunc, _ = env.step(np.zeros(6, dtype=np.float32))
     assert trunc and not term
     with pytest.raises(ValueError, match="gains.gama"):

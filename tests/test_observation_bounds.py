@@ -21,9 +21,6 @@ def test_observations_stay_in_their_space(name, policy):
     obs, _ = envs.reset(seed=0)
     for _ in range(900):  # more than two episodes of random actions
         assert all(space.contains(o) for o in obs)
-        if policy == "expert":
-            a = expert.predict(obs)[0]
-        else:
-            a = rng.uniform(-1, 1, size=envs.action_space.shape)
-        obs, r, term, trunc, info = envs.step(a)
+        a = expert.predict(obs)[0] if policy == "expert" else rng.uniform(-1, 1, size=envs.action_space.shape)
+        obs, r, _term, _trunc, _info = envs.step(a)
         assert np.all(np.isfinite(r))

@@ -96,7 +96,7 @@ def test_agents_state_and_infos():
     assert env.agents == ["robot_0", "robot_1", "robot_2"]
     assert env.state().shape == env.state_space.shape
     assert env.state_space.contains(env.state())
-    obs, rew, term, trunc, infos = env.step({a: np.zeros(2) for a in env.agents})
+    _obs, rew, term, _trunc, infos = env.step({a: np.zeros(2) for a in env.agents})
     info = infos["robot_1"]
     assert set(info) >= {"rho", "F_refs", "F_robots", "leader_s", "clearance", "separation",
                          "rewards", "path_progress"}

@@ -107,7 +107,8 @@ def test_epsilon_blend_is_continuous_at_eps_and_defined_at_zero():
     inside = blended_bearing_rate(eps * (1 + 1e-10) * direction, rel_vel, ref_vel, ref_acc, eps)
     np.testing.assert_allclose(out, inside, atol=1e-6)
     at_zero = blended_bearing_rate(np.zeros((50, 2)), rel_vel, ref_vel, ref_acc, eps)
-    phi_dot_r = (ref_vel[:, 0] * ref_acc[:, 1] - ref_vel[:, 1] * ref_acc[:, 0]) / np.sum(ref_vel**2, axis=1)
+    cross = ref_vel[:, 0] * ref_acc[:, 1] - ref_vel[:, 1] * ref_acc[:, 0]
+    phi_dot_r = cross / np.sum(ref_vel**2, axis=1)
     np.testing.assert_allclose(at_zero, phi_dot_r, rtol=1e-12)
     # far from the reference it is exactly the bearing rate
     far = blended_bearing_rate(3 * direction, rel_vel, ref_vel, ref_acc, eps)

@@ -77,7 +77,7 @@ def test_sb3_vecenv_seeding_both_ways():
         obs = [venv.reset()]
         rng = np.random.default_rng(1)
         for _ in range(30):
-            o, r, d, infos = venv.step(rng.uniform(-1, 1, size=(venv.num_envs, 2)))
+            o, _r, _d, _infos = venv.step(rng.uniform(-1, 1, size=(venv.num_envs, 2)))
             obs.append(o)
         return np.stack(obs)
 
@@ -103,8 +103,8 @@ def test_sb3_vecenv_same_step_reset_and_terminal_observation():
 
     venv = FormationSB3VecEnv("triangle", num_envs=2, max_cycles=3, seed=0)
     venv.reset()
-    for k in range(3):
-        obs, rew, dones, infos = venv.step(np.zeros((6, 2)))
+    for _k in range(3):
+        _obs, rew, dones, infos = venv.step(np.zeros((6, 2)))
     assert dones.all() and rew.dtype == np.float32
     assert all(info["TimeLimit.truncated"] for info in infos)
     assert infos[4]["terminal_observation"].shape == (15,)
