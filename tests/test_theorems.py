@@ -112,7 +112,8 @@ def test_epsilon_blend_is_continuous_at_eps_and_defined_at_zero():
     np.testing.assert_allclose(at_zero, phi_dot_r, rtol=1e-12)
     # far from the reference it is exactly the bearing rate
     far = blended_bearing_rate(3 * direction, rel_vel, ref_vel, ref_acc, eps)
-    np.testing.assert_allclose(far, 3 * (direction[:, 0] * rel_vel[:, 1] - direction[:, 1] * rel_vel[:, 0]) / 9.0, rtol=1e-12)
+    bearing_rate = (direction[:, 0] * rel_vel[:, 1] - direction[:, 1] * rel_vel[:, 0]) / 3.0
+    np.testing.assert_allclose(far, bearing_rate, rtol=1e-12)
     # the blend weights are the paper's cubic
     x = np.linspace(0, 1, 11)
     e3 = 1.0
