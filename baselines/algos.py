@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import importlib
 import inspect
-from collections.abc import Callable, Mapping
+import re
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -61,6 +62,17 @@ def algo_class(name: str) -> type:
         raise ImportError(
             f"algo {key}: needs {module}: pip install 'formation-envs[train]'"
         ) from exc
+
+
+_NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
+def _number(value: Any) -> Any:
+    """YAML 1.1 reads ``3e-4`` (no dot) as a string: such strings become numbers."""
+    if isinstance(value, str) and _NUMBER.match(value.strip()):
+        x = float(value)
+        return int(x) if x.is_integer() and "." not in value else x
+    return value
 
 
 def _schedule(key: str, value: Any) -> Any:
@@ -135,6 +147,7 @@ def sb3_kwargs(algo: str, hyperparams: Mapping[str, Any], n_envs: int) -> dict[s
         if key not in allowed:
             raise ValueError(f"hyperparams.{key}: unknown for {cls.__name__} "
                              f"(allowed: {', '.join(sorted(allowed))})")
+        value = _number(value)
         if key == "policy_kwargs":
             if not isinstance(value, Mapping):
                 raise ValueError("hyperparams.policy_kwargs: expected a mapping")
@@ -147,8 +160,3 @@ def sb3_kwargs(algo: str, hyperparams: Mapping[str, Any], n_envs: int) -> dict[s
             value = _schedule(key, value)
         out[key] = value
     return out
-
-
-def make_schedule_value(value: float | Callable[[float], float]) -> float:
-    """The initial value of a constant or a schedule."""
-    return float(value(1.0)) if callable(value) else float(value)

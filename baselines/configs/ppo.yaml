@@ -1,0 +1,30 @@
+# PPO, one policy shared by every robot (parameter sharing), on FormationSB3VecEnv.
+# Timesteps count robot-steps: one env step of n_envs copies of an m-robot scenario is
+# n_envs * m timesteps. Numbers in YAML need a dot before an exponent (3.0e-4, not 3e-4).
+version: 1
+algo: ppo
+scenario: triangle
+env: {}
+n_envs: 16
+timesteps: 3000000
+seed: 0
+torch_threads: 1
+vecnormalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 10.0}
+hyperparams:
+  n_steps: 256            # per VecEnv row: a rollout is n_steps * n_envs * m transitions
+  batch_size: 1024
+  n_epochs: 10
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: {pi: [64, 64], vf: [64, 64]}
+    activation_fn: tanh
+    log_std_init: -0.5
+checkpoint: {every: 500000, keep: 3, replay_buffer: false}
+log: {every: 20000}
+eval: {episodes: 20, seed: 1000}

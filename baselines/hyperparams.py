@@ -1,0 +1,168 @@
+"""Versioned training configs: ``baselines/configs/<algo>.yaml``, loaded with ``yaml.safe_load``.
+
+A config file (``version: 1``) has these top-level keys::
+
+    version: 1                # format version of this file (required)
+    algo: ppo                 # ppo | a2c | sac | td3 | tqc | trpo | crossq | bc
+    scenario: triangle        # scenario name or Gymnasium ID
+    env: {}                   # config overrides of the scenario (as --set)
+    n_envs: 16                # scenario copies B; the VecEnv has B * m robot rows
+    timesteps: 2000000        # SB3 timesteps = robot-steps (B * m per env step)
+    seed: 0
+    torch_threads: 1
+    vecnormalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 10.0}
+    hyperparams: {...}        # keyword arguments of the SB3 algorithm
+    checkpoint: {every: 200000, keep: 3, replay_buffer: false}
+    log: {every: 10000}       # learning-curve rows every this many timesteps
+    eval: {episodes: 20, seed: 1000}   # the final comparison with the expert
+    bc: {...}                 # behaviour cloning (bc.yaml; used by --init-from-expert)
+
+Unknown keys are refused, so a typo never silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import yaml
+
+from .algos import check_algo
+from .overrides import merge_dotted, parse_value
+
+#: Format version this code reads.
+CONFIG_VERSION = 1
+#: Folder of the shipped configs.
+CONFIG_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")
+
+#: Allowed top-level keys with their defaults (``None``: required or free-form).
+DEFAULTS: dict[str, Any] = {
+    "version": None,
+    "algo": None,
+    "scenario": "triangle",
+    "env": {},
+    "n_envs": 8,
+    "timesteps": 100_000,
+    "seed": 0,
+    "torch_threads": 1,
+    "vecnormalize": {"norm_obs": True, "norm_reward": True, "clip_obs": 10.0,
+                     "clip_reward": 10.0},
+    "hyperparams": {},
+    "checkpoint": {"every": 100_000, "keep": 3, "replay_buffer": False},
+    "log": {"every": 10_000},
+    "eval": {"episodes": 20, "seed": 1000},
+    "bc": {},
+}
+#: Allowed keys of the nested sections that have fixed keys.
+SECTION_KEYS: dict[str, tuple[str, ...]] = {
+    "vecnormalize": ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon"),
+    "checkpoint": ("every", "keep", "replay_buffer"),
+    "log": ("every",),
+    "eval": ("episodes", "seed"),
+    "bc": ("dataset", "training", "dagger", "finetune"),
+}
+_INT_KEYS = ("n_envs", "timesteps", "seed", "torch_threads")
+
+
+def config_path(algo: str) -> str:
+    """The shipped config of ``algo``."""
+    return os.path.join(CONFIG_DIR, f"{check_algo(algo)}.yaml")
+
+
+def read_yaml(path: str) -> dict[str, Any]:
+    """A YAML mapping from ``path`` (``yaml.safe_load``).
+
+    Raises:
+        ValueError: missing, unreadable, not YAML or not a mapping.
+    """
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh)
+    except FileNotFoundError:
+        raise ValueError(f"config: no such file {path!r}") from None
+    except (OSError, yaml.YAMLError) as exc:
+        reason = " ".join(str(exc).split())
+        raise ValueError(f"config: cannot read {path!r} ({reason})") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"config: {path!r} must hold a mapping of keys")
+    return data
+
+
+def _int(name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{name}: expected an integer >= {low}, got {value!r}")
+    return value
+
+
+def validate(raw: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
+    """Fill defaults and check a config mapping.
+
+    Raises:
+        ValueError: wrong version, unknown keys or values of the wrong type
+            (message starts with the dotted key).
+    """
+    if raw.get("version") != CONFIG_VERSION:
+        raise ValueError(f"version: {source} has version {raw.get('version')!r}; this code "
+                         f"reads version {CONFIG_VERSION}")
+    unknown = sorted(set(raw) - set(DEFAULTS))
+    if unknown:
+        raise ValueError(f"{unknown[0]}: unknown config key in {source} "
+                         f"(allowed: {', '.join(DEFAULTS)})")
+    cfg: dict[str, Any] = copy.deepcopy(DEFAULTS)
+    for key, value in raw.items():
+        if isinstance(DEFAULTS[key], dict):
+            if value is None:
+                value = {}
+            if not isinstance(value, Mapping):
+                raise ValueError(f"{key}: expected a mapping, got {value!r}")
+            allowed = SECTION_KEYS.get(key)
+            if allowed is not None:
+                bad = sorted(set(value) - set(allowed))
+                if bad:
+                    raise ValueError(f"{key}.{bad[0]}: unknown key (allowed: {', '.join(allowed)})")
+            cfg[key] = {**cfg[key], **copy.deepcopy(dict(value))}
+        else:
+            cfg[key] = value
+    if cfg["algo"] is None:
+        raise ValueError(f"algo: missing in {source}")
+    cfg["algo"] = check_algo(cfg["algo"])
+    if not isinstance(cfg["scenario"], str):
+        raise ValueError(f"scenario: expected a name, got {cfg['scenario']!r}")
+    for key in _INT_KEYS:
+        _int(key, cfg[key], 0 if key in ("seed", "timesteps") else 1)
+    _int("checkpoint.every", cfg["checkpoint"]["every"], 1)
+    _int("checkpoint.keep", cfg["checkpoint"]["keep"], 1)
+    _int("log.every", cfg["log"]["every"], 1)
+    _int("eval.episodes", cfg["eval"]["episodes"], 0)
+    _int("eval.seed", cfg["eval"]["seed"], 0)
+    return cfg
+
+
+def load_config(path: str) -> dict[str, Any]:
+    """Read and validate a config file."""
+    return validate(read_yaml(path), path)
+
+
+def apply_dotted(cfg: dict[str, Any], items: Sequence[str], prefix: str, flag: str) -> None:
+    """Apply ``key=value`` items to ``cfg``, below ``cfg[prefix]`` when ``prefix`` is given
+    (``--hp n_steps=32`` is ``hyperparams.n_steps``; ``-o eval.episodes=2`` has no prefix).
+
+    Raises:
+        ValueError: an item without ``=`` or unparseable YAML.
+    """
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"{flag}: expected key=value, got {item!r}")
+        dotted = f"{prefix}.{key}" if prefix else key
+        if prefix and not isinstance(cfg.get(prefix), dict):
+            cfg[prefix] = {}
+        merge_dotted(cfg, dotted, parse_value(text, dotted))
+
+
+def dump(cfg: Mapping[str, Any]) -> str:
+    """YAML text of a config (for the copy in the run directory)."""
+    return yaml.safe_dump(dict(cfg), sort_keys=False, default_flow_style=None)
