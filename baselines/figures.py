@@ -107,10 +107,9 @@ def plot_metric_bars(
         arrow = " (lower is better)" if name in LOWER_IS_BETTER else ""
         ax.set_title(name + arrow, fontsize=9)
         ax.grid(True, axis="y", alpha=0.3)
-        positive = [v for v in means if np.isfinite(v) and v > 0]
-        if positive and all(np.isfinite(v) and v > 0 for v in means) \
-                and max(positive) / min(positive) > 100:
-            ax.set_yscale("log")
+        finite = np.abs([v for v in means if np.isfinite(v) and v != 0])
+        if finite.size >= 2 and finite.max() / finite.min() > 100:  # spans decades
+            ax.set_yscale("log" if all(v > 0 for v in means) else "symlog")
     for ax in list(axes.flat)[len(metrics):]:
         ax.set_visible(False)
     return save_figure(fig, path)
