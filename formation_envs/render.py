@@ -81,6 +81,13 @@ class Renderer:
         self._clock = None
         self._font = None
 
+    def __getstate__(self) -> dict:
+        """Pickle without pygame handles (a window cannot travel); they are recreated lazily."""
+        state = self.__dict__.copy()
+        for key in ("_pygame", "_surface", "_window", "_clock", "_font"):
+            state[key] = None
+        return state
+
     # -- state -----------------------------------------------------------------------------
 
     def clear(self) -> None:

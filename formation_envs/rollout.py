@@ -108,6 +108,34 @@ def save_npz_atomic(path: str | os.PathLike[str], arrays: dict[str, np.ndarray])
         raise
 
 
+def load_trajectory_arrays(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """Read a trajectory file written by :meth:`Trajectory.save` (or ``--save-trajectories``).
+
+    Raises:
+        ValueError: the file is missing, corrupt, truncated, not a trajectory file, or
+            from an incompatible format version (the message says which).
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ValueError(f"trajectory file {path!r}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except Exception as exc:  # zipfile.BadZipFile, EOFError, OSError, ValueError, ...
+        raise ValueError(
+            f"trajectory file {path!r}: corrupt or truncated ({type(exc).__name__}: {exc})"
+        ) from exc
+    version = arrays.get("format_version")
+    if version is None:
+        raise ValueError(f"trajectory file {path!r}: not a formation-envs trajectory file")
+    if int(version) != TRAJECTORY_FORMAT_VERSION:
+        raise ValueError(
+            f"trajectory file {path!r}: format version {int(version)} is not supported "
+            f"(this formation-envs reads version {TRAJECTORY_FORMAT_VERSION})"
+        )
+    return arrays
+
+
 PolicyFn = Callable[[np.ndarray], np.ndarray]
 
 

@@ -216,7 +216,7 @@ def camel_case(name: str) -> str:
     return "".join(part.capitalize() for part in name.split("_"))
 
 
-def get(name: str, **overrides: Any) -> ScenarioConfig:
+def get(name: str, /, **overrides: Any) -> ScenarioConfig:
     """The validated config of scenario ``name`` with keyword overrides applied.
 
     Raises:

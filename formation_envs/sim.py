@@ -228,6 +228,13 @@ class FormationSim:
         """
         cfg = self.config
         u = saturate(self.check_controls(controls), cfg.v_max, cfg.omega_max)
+        with np.errstate(over="ignore", invalid="ignore"):  # checked once, below
+            result = self._advance(u)
+        self._check_finite(result.reward)
+        return result
+
+    def _advance(self, u: np.ndarray) -> StepResult:
+        cfg = self.config
         d = self.derived
         motion = RobotMotion(self.pose[..., :2], d.cos, d.sin, u, cfg.dt)
         arc_before = self.arc
@@ -260,6 +267,19 @@ class FormationSim:
             terminated = terminated | obstacle_hit.any(axis=1) | robot_hit.any(axis=1)
         truncated = (self.steps >= self.max_cycles) & ~terminated
         return StepResult(reward, terms, terminated, truncated, refinements)
+
+    def _check_finite(self, reward: np.ndarray) -> None:
+        """Refuse to go on from a non-finite state (instead of spreading NaN/inf)."""
+        ok = (np.isfinite(self.pose).all(axis=(1, 2)) & np.isfinite(self.xt).all(axis=(1, 2))
+              & np.isfinite(reward).all(axis=1))
+        if ok.all():
+            return
+        b = int(np.flatnonzero(~ok)[0])
+        raise FloatingPointError(
+            f"env {b}: the state overflowed (poses, references or rewards are no longer finite; "
+            "reset the env). Controls are probably unbounded: set finite v_max/omega_max or "
+            "smaller gains."
+        )
 
     # -- read-outs -------------------------------------------------------------------------
 
