@@ -210,6 +210,8 @@ def train(
         if hasattr(model, "load_replay_buffer") and os.path.isfile(replay):
             model.load_replay_buffer(replay)
         truncate_curve(run.file(CURVE_FILE), ckpt.timesteps)
+        info.update(timesteps=int(cfg["timesteps"]), status="running")
+        run.write_info(info)
         log(f"resuming {run.path} from {ckpt.timesteps} timesteps")
     else:
         if os.path.isfile(run.file(RUN_FILE)):
@@ -363,11 +365,13 @@ def _main(args: argparse.Namespace) -> int:
             raise ValueError(f"--resume: --{given[0].replace('_', '-')} cannot be changed when "
                              "resuming (the run's config.yaml is used)")
         cfg = load_config(os.path.join(args.run_dir, CONFIG_COPY))
+        info = Run(args.run_dir).info()
+        cfg["timesteps"] = int(info.get("timesteps", cfg["timesteps"]))  # the last target
         if args.timesteps is not None:
             cfg["timesteps"] = args.timesteps
         if args.eval_episodes is not None:
             cfg["eval"]["episodes"] = args.eval_episodes
-        init = bool(Run(args.run_dir).info().get("init_from_expert"))
+        init = bool(info.get("init_from_expert"))
     else:
         cfg = resolve_config(args)
         init = args.init_from_expert

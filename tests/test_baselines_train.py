@@ -10,9 +10,9 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from baselines import evaluate, train  # noqa: E402
-from baselines.checkpoints import latest_checkpoint, list_checkpoints, save_checkpoint  # noqa: E402
-from baselines.hyperparams import CONFIG_DIR, load_config  # noqa: E402
+from baselines import evaluate, train
+from baselines.checkpoints import latest_checkpoint, list_checkpoints, save_checkpoint
+from baselines.hyperparams import CONFIG_DIR, load_config
 
 #: Per-algorithm overrides that make one update happen within 64 timesteps.
 TINY = {
@@ -22,7 +22,8 @@ TINY = {
     "sac": ["--hp", "learning_starts=0", "--hp", "batch_size=32"],
     "td3": ["--hp", "learning_starts=0", "--hp", "batch_size=32"],
     "tqc": ["--hp", "learning_starts=0", "--hp", "batch_size=32"],
-    "crossq": ["--hp", "learning_starts=0", "--hp", "batch_size=32"],
+    "crossq": ["--hp", "learning_starts=0", "--hp", "batch_size=32",
+               "--hp", "policy_kwargs={net_arch: {pi: [32], qf: [64]}}"],
 }
 
 
@@ -98,10 +99,11 @@ def test_resume_continues_the_step_count(tmp_path, capsys):
     for p in (newest.model, newest.vecnormalize):
         os.unlink(p)
     older = latest_checkpoint(str(run / "checkpoints")).timesteps
-    assert train.main(["--run-dir", str(run), "--resume", "--no-progress",
+    assert train.main(["--run-dir", str(run), "--resume", "--no-progress", "--timesteps", "250",
                        "--eval-episodes", "0"]) == 0
     assert f"from {older} timesteps" in capsys.readouterr().out
-    assert json.loads((run / "run.json").read_text())["num_timesteps"] == older + 96
+    info = json.loads((run / "run.json").read_text())
+    assert info["num_timesteps"] == older + 96 and info["timesteps"] == 250
 
 
 def test_interrupted_checkpoint_write_leaves_no_corrupt_file(tmp_path):
@@ -169,8 +171,8 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, message):
     argv = [str(tmp_path / "run") if a == "RUN" else a for a in argv]
     if "--resume" in argv and "--seed" not in argv:
         (tmp_path / "run").mkdir()
-        (tmp_path / "run" / "config.yaml").write_text(
-            (open(os.path.join(CONFIG_DIR, "ppo.yaml")).read()))
+        with open(os.path.join(CONFIG_DIR, "ppo.yaml")) as fh:
+            (tmp_path / "run" / "config.yaml").write_text(fh.read())
     assert train.main([*argv, "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert err.startswith(message), err

@@ -17,6 +17,8 @@ hyperparams:
   train_freq: 1
   gradient_steps: 2
   ent_coef: auto
+  policy_kwargs:          # CrossQ's default critic is 1024 wide; 512 keeps CPU updates fast
+    net_arch: {pi: [256, 256], qf: [512, 512]}
 checkpoint: {every: 200000, keep: 3, replay_buffer: false}
 log: {every: 10000}
 eval: {episodes: 20, seed: 1000}
