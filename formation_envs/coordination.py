@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import Gains
-from .dynamics import ZohArcs
+from .dynamics import ZohArcs, as_complex, as_real
 from .formations import Formation
 from .paths import MIN_PATH_SPEED, Path
 
@@ -56,22 +56,20 @@ class RobotMotion:
 
     Args:
         xy: ``(B, m, 2)`` positions at the step's start [m].
-        cos, sin: ``(B, m)`` cos/sin of the headings at the step's start.
+        heading: ``(B, m)`` complex unit headings at the step's start.
         controls: ``(B, m, 2)`` held controls (v [m/s], omega [rad/s]).
         dt: Step length [s].
     """
 
-    def __init__(
-        self, xy: np.ndarray, cos: np.ndarray, sin: np.ndarray, controls: np.ndarray, dt: float
-    ) -> None:
-        self.xy, self.cos, self.sin, self.controls, self.dt = xy, cos, sin, controls, dt
+    def __init__(self, xy: np.ndarray, heading: np.ndarray, controls: np.ndarray, dt: float):
+        self.xy, self.heading, self.controls, self.dt = xy, heading, controls, dt
 
     def arcs(self, substeps: int, idx: np.ndarray | None = None) -> ZohArcs:
         """Positions at the ``2 * substeps`` half-substep times (of the envs ``idx``)."""
-        xy, cos, sin, u = self.xy, self.cos, self.sin, self.controls
+        xy, heading, u = self.xy, self.heading, self.controls
         if idx is not None:
-            xy, cos, sin, u = xy[idx], cos[idx], sin[idx], u[idx]
-        return ZohArcs(xy, cos, sin, u[..., 0], u[..., 1], self.dt, samples=2 * substeps)
+            xy, heading, u = xy[idx], heading[idx], u[idx]
+        return ZohArcs(xy, heading, u[..., 0], u[..., 1], self.dt, samples=2 * substeps)
 
 
 @dataclass
@@ -153,20 +151,18 @@ class Coordination:
             value: Also evaluate :math:`F` (not needed inside an RK4 step; ``F`` is
                 then ``None``).
         """
-        # Works on flattened (B, 2m) arrays and small constant matrices (one BLAS call
-        # each): numpy broadcasting across the short trailing axis of (B, m, 2) is 3-4x
-        # slower, and fewer calls also suit a single env.
+        # Planar vectors are handled as complex numbers x + iy (views, no copies): one
+        # numpy call per vector operation, which suits a single env and large batches.
         g = self.gains
-        b, m = xt.shape[0], xt.shape[1]
         derivs = self.path.evaluate(s0, order=order)
         p0, dp0 = derivs[0], derivs[1]
-        delta = xt.reshape(b, 2 * m) - robot_xy.reshape(b, 2 * m)
-        delta += p0 @ self._tile
-        rho = np.sqrt((delta * delta) @ self._sum)
+        delta = as_complex(xt) - as_complex(robot_xy)
+        delta += as_complex(p0)[:, None]
+        rho = np.abs(delta)
         arc_dot = np.exp((-g.alpha0) * (rho @ self._ones))
         moving = s0 < self.length
         arc_dot *= g.c0 if moving.all() else g.c0 * moving
-        speed = np.sqrt(sqnorm(dp0))
+        speed = np.abs(as_complex(dp0))
         np.maximum(speed, MIN_PATH_SPEED, out=speed)
         if value:
             F, grad = self.formation.value_and_gradient(xt)
@@ -174,15 +170,14 @@ class Coordination:
             F, grad = None, self.formation.gradient(xt)
         wait = np.exp((-g.alpha) * rho)
         wait *= g.c
-        xt_dot = grad.reshape(b, 2 * m) * ((-wait) @ self._rep)
         return Rates(
             s0_dot=arc_dot / speed,
             arc_dot=arc_dot,
-            xt_dot=xt_dot.reshape(b, m, 2),
+            xt_dot=as_real(as_complex(grad) * -wait),
             p0=p0,
             dp0=dp0,
             ddp0=derivs[2] if order >= 2 else None,
-            delta=delta.reshape(b, m, 2),
+            delta=as_real(delta),
             rho=rho,
             wait=wait,
             F=F,
@@ -316,21 +311,19 @@ class Coordination:
             ``(velocity (B, m, 2) [m/s], acceleration (B, m, 2) [m/s²])``.
         """
         g = self.gains
-        b, m = xt.shape[0], xt.shape[1]
-        sd, dp0, ddp0 = rates.s0_dot, rates.dp0, rates.ddp0
-        vel = rates.xt_dot.reshape(b, 2 * m) + (dp0 * sd[:, None]) @ self._tile
-        prod = vel - robot_vel.reshape(b, 2 * m)
-        prod *= rates.delta.reshape(b, 2 * m)
-        num = prod @ self._sum
+        sd = rates.s0_dot
+        dp0, ddp0 = as_complex(rates.dp0), as_complex(rates.ddp0)
+        vel = as_complex(rates.xt_dot) + (dp0 * sd)[:, None]
+        num = (np.conj(as_complex(rates.delta)) * (vel - as_complex(robot_vel))).real
         rho_dot = np.divide(num, rates.rho, out=np.zeros_like(num), where=rates.rho > 0)
-        speed2 = np.maximum(sqnorm(dp0), MIN_PATH_SPEED**2)
-        curv = dp0[:, 0] * ddp0[:, 0] + dp0[:, 1] * ddp0[:, 1]
+        speed2 = np.maximum(np.abs(dp0) ** 2, MIN_PATH_SPEED**2)
+        curv = (np.conj(dp0) * ddp0).real
         s0_ddot = sd * ((-g.alpha0) * (rho_dot @ self._ones) - curv * sd / speed2)
-        lead_acc = ddp0 * (sd * sd)[:, None] + dp0 * s0_ddot[:, None]
-        hv = self.formation.hvp(xt, rates.xt_dot).reshape(b, 2 * m)
+        lead_acc = ddp0 * (sd * sd) + dp0 * s0_ddot
+        hv = as_complex(self.formation.hvp(xt, rates.xt_dot))
         f = rates.wait * rho_dot
         f *= g.alpha
-        acc = rates.grad.reshape(b, 2 * m) * (f @ self._rep)
-        acc -= hv * (rates.wait @ self._rep)
-        acc += lead_acc @ self._tile
-        return vel.reshape(b, m, 2), acc.reshape(b, m, 2)
+        acc = as_complex(rates.grad) * f
+        acc -= hv * rates.wait
+        acc += lead_acc[:, None]
+        return as_real(vel), as_real(acc)

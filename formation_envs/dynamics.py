@@ -57,30 +57,59 @@ def saturate(controls: np.ndarray, v_max: float, omega_max: float) -> np.ndarray
     return out
 
 
+_COMPLEX = {np.dtype(np.float64): np.complex128, np.dtype(np.float32): np.complex64}
+
+
+def as_complex(a: np.ndarray) -> np.ndarray:
+    """View real 2-vectors ``(..., 2)`` as complex numbers ``x + i y`` of shape ``(...)``.
+
+    No copy is made (the last axis must be contiguous). Internally the hot kernels
+    treat planar vectors as complex numbers: a rotation, a norm or a scaling of
+    both components is then one numpy call instead of three to six.
+    """
+    return a.view(_COMPLEX[a.dtype])[..., 0]
+
+
+def as_real(z: np.ndarray) -> np.ndarray:
+    """View complex numbers ``(...)`` as real 2-vectors ``(..., 2)`` (no copy)."""
+    return z[..., None].view(z.real.dtype)
+
+
+def unit(angle: np.ndarray) -> np.ndarray:
+    """:math:`e^{i\theta}` of real angles (built from cos and sin: numpy's complex64 exp is
+    not vectorised and is ~20x slower)."""
+    angle = as_float(angle)
+    out = np.empty(angle.shape, dtype=_COMPLEX[angle.dtype])
+    out.real = np.cos(angle)
+    out.imag = np.sin(angle)
+    return out
+
+
 class ZohArcs:
     r"""Exact unicycle positions at ``samples`` equally spaced times of one step.
 
-    The half angles :math:`h_j = j\,\omega\,dt/(2K)` of the ``K = samples``
-    sample times share one ``sin``/``cos`` evaluation (angle-addition
-    recurrence), so a step costs two trigonometric calls whatever ``K``.
+    With positions and headings as complex numbers, the arc above is
+    :math:`z(\tau) = z + v\tau\,\operatorname{sinc}(h)\,e^{i(\varphi + h)}`,
+    :math:`h = \omega\tau/2`. The sample times ``j dt / K`` share one complex
+    exponential :math:`e^{i h_1}` (powers by multiplication), so a step costs one
+    ``sin``/``cos`` evaluation whatever ``K``.
 
     Args:
         xy: ``(..., 2)`` positions at the step's start [m].
-        cos, sin: ``(...)`` cos/sin of the headings at the step's start.
+        heading: ``(...)`` complex unit headings :math:`e^{i\varphi}` at the step's start.
         v, omega: ``(...)`` held controls [m/s], [rad/s].
         dt: Step length [s].
         samples: Number ``K`` of sample times ``j * dt / K``, ``j = 1..K``.
 
     Attributes:
         positions: ``K + 1`` arrays ``(..., 2)``; index ``j`` is time ``j * dt / K``.
-        end_cos, end_sin: cos/sin of the heading at the step's end.
+        end_heading: ``(...)`` complex unit heading at the step's end.
     """
 
     def __init__(
         self,
         xy: np.ndarray,
-        cos: np.ndarray,
-        sin: np.ndarray,
+        heading: np.ndarray,
         v: np.ndarray,
         omega: np.ndarray,
         dt: float,
@@ -88,25 +117,19 @@ class ZohArcs:
     ) -> None:
         tau1 = dt / samples
         h1 = (0.5 * tau1) * omega
-        s1, c1 = np.sin(h1), np.cos(h1)
+        step = unit(h1)  # e^{i h_1}
         nonzero = h1 != 0.0
+        z0 = as_complex(xy)
         self.positions: list[np.ndarray] = [xy]
-        sj, cj = s1, c1
+        rot, direction = step, heading * step
         for j in range(1, samples + 1):
             if j > 1:
-                sj, cj = sj * c1 + cj * s1, cj * c1 - sj * s1
-            # chord length v*tau*sinc(h) along the mid-arc heading phi + h
-            sinc = np.divide(sj, j * h1, out=np.ones_like(h1), where=nonzero)
-            chord = (v * (j * tau1)) * sinc
-            dir_c = cos * cj - sin * sj
-            dir_s = sin * cj + cos * sj
-            pos = np.empty(xy.shape, dtype=xy.dtype)
-            pos[..., 0] = xy[..., 0] + chord * dir_c
-            pos[..., 1] = xy[..., 1] + chord * dir_s
-            self.positions.append(pos)
-        # heading at the end: phi + 2 h_K, i.e. rotate the mid-arc direction once more by h_K
-        self.end_cos = dir_c * cj - dir_s * sj
-        self.end_sin = dir_s * cj + dir_c * sj
+                rot = rot * step
+                direction = direction * step  # e^{i(phi + h_j)}, the mid-arc direction
+            sinc = np.divide(rot.imag, j * h1, out=np.ones_like(h1), where=nonzero)
+            sinc *= v * (j * tau1)  # chord length v tau sinc(h_j)
+            self.positions.append(as_real(z0 + sinc * direction))
+        self.end_heading = direction * rot  # e^{i(phi + 2 h_K)}
 
 
 def unicycle_step(pose: np.ndarray, controls: np.ndarray, dt: float) -> np.ndarray:
@@ -125,7 +148,7 @@ def unicycle_step(pose: np.ndarray, controls: np.ndarray, dt: float) -> np.ndarr
         np.asarray(controls, dtype=np.float64)[..., [0, 1, 1]],
     )
     phi, v, omega = pose[..., 2], controls[..., 0], controls[..., 1]
-    arcs = ZohArcs(pose[..., :2], np.cos(phi), np.sin(phi), v, omega, dt)
+    arcs = ZohArcs(np.ascontiguousarray(pose[..., :2]), unit(phi), v, omega, dt)
     out = np.empty(pose.shape)
     out[..., :2] = arcs.positions[-1]
     out[..., 2] = wrap_angle(phi + omega * dt)

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .config import ScenarioConfig
+from .dynamics import as_complex, as_real
 
 #: Slices holding body-frame 2-vectors, in layout order (one contiguous block).
 VECTOR_SLICES: tuple[str, ...] = (
@@ -248,12 +249,17 @@ def _nearest(diff: np.ndarray, key: np.ndarray, k: int) -> np.ndarray:
     return np.take_along_axis(diff, order[..., None], axis=2)
 
 
+def _clip(a: np.ndarray, bound: float) -> None:
+    """Clip ``a`` to ``[-bound, bound]`` in place (np.clip's wrapper is slow on tiny arrays)."""
+    np.minimum(a, bound, out=a)
+    np.maximum(a, -bound, out=a)
+
+
 def observe(
     config: ScenarioConfig,
     layout: ObservationLayout,
     *,
-    cos: np.ndarray,
-    sin: np.ndarray,
+    heading: np.ndarray,
     last_controls: np.ndarray,
     s0: np.ndarray,
     leader_rel: np.ndarray,
@@ -267,7 +273,7 @@ def observe(
     """Observations ``(B, m, layout.size)`` of every robot (see module docstring).
 
     Args:
-        cos, sin: ``(B, m)`` of the robots' headings.
+        heading: ``(B, m)`` complex unit headings :math:`e^{i\varphi}`.
         last_controls: ``(B, m, 2)`` controls of the last step.
         s0: ``(B,)`` leader path parameters.
         leader_rel: ``(B, m, 2)`` leader minus robot positions (world frame) [m].
@@ -275,27 +281,28 @@ def observe(
             the robot, its velocity and acceleration, world frame.
         geometry: Pairwise geometry of the state.
         obstacles: ``(K, 3)`` obstacles.
-        dtype: dtype of the returned array (computed in the inputs' dtype, cast once at
-            the end).
+        dtype: dtype of the returned array (computed in the inputs' precision, cast once).
     """
-    b, m = cos.shape
+    b, m = heading.shape
     n_nb, n_ob = config.n_neighbors, config.n_observed_obstacles
     k = obstacles.shape[0]
     sl = layout.slices
     nv = layout.n_vectors
-    # Built feature-major, (D, B, m): every row is one contiguous (B, m) slab, so the
-    # per-robot rotation broadcasts over leading axes only (fast in numpy); the final
-    # clip writes straight into the (B, m, D) result.
-    feat = np.empty((layout.size, b, m), dtype=cos.dtype)
-    vec = feat[: 2 * nv].reshape(nv, 2, b, m)
-    for j, src in enumerate((ref_delta, ref_vel, ref_acc, leader_rel)):
-        vec[j, 0] = src[..., 0]
-        vec[j, 1] = src[..., 1]
+    oc = config.observation
+    # Every world vector as a complex number, vector-major (nv, B, m): the rotation into
+    # the body frames is then one multiplication by conj(e^{i phi}) broadcast over the
+    # leading axis (fast in numpy), and the block is written into the output once.
+    world = np.empty((nv, b, m), dtype=heading.dtype)
+    world[0] = as_complex(ref_delta)
+    world[1] = as_complex(ref_vel)
+    world[2] = as_complex(ref_acc)
+    world[3] = as_complex(leader_rel)
     if n_nb:
-        nb = geometry.neighbor_diff
+        nb, key = geometry.neighbor_diff, geometry.neighbor_dist
         if n_nb < m - 1:
-            nb = _nearest(nb, geometry.neighbor_dist, n_nb)
-        vec[4:4 + n_nb] = nb.transpose(2, 3, 0, 1)
+            nb = _nearest(nb, key, n_nb)
+        world[4:4 + n_nb] = as_complex(nb).transpose(2, 0, 1)
+    out = np.empty((b, m, layout.size), dtype=dtype)
     if n_ob:
         take = min(k, n_ob)
         od, radius = geometry.obstacle_diff, obstacles[:, 2]
@@ -303,30 +310,25 @@ def observe(
         if k > n_ob:
             order = np.argsort(geometry.obstacle_clearance, axis=2, kind="stable")[:, :, :n_ob]
             od = np.take_along_axis(od, order[..., None], axis=2)
-            feat[r0:r0 + n_ob] = radius[order].transpose(2, 0, 1)
+            out[..., r0:r0 + n_ob] = radius[order]
         else:
-            feat[r0:r0 + take] = radius[:, None, None]
-            feat[r0 + take:r0 + n_ob] = 0.0
+            out[..., r0:r0 + take] = radius
+            out[..., r0 + take:r0 + n_ob] = 0.0
         start = 4 + n_nb
-        vec[start:start + take] = od.transpose(2, 3, 0, 1)
-        vec[start + take:] = 0.0
-        feat[p0:p0 + take] = 1.0
-        feat[p0 + take:p0 + n_ob] = 0.0
-    # (x, y) -> (c x + s y, c y - s x) for every vector of every robot
-    x, y = vec[:, 0], vec[:, 1]
-    xs, ys = x * sin, y * sin
-    x *= cos
-    x += ys
-    y *= cos
-    y -= xs
+        world[start:start + take] = as_complex(od).transpose(2, 0, 1)
+        world[start + take:] = 0.0
+        out[..., p0:p0 + take] = 1.0
+        out[..., p0 + take:p0 + n_ob] = 0.0
+    world *= np.conj(heading)
+    parts = as_real(world)  # (nv, B, m, 2)
+    _clip(parts[0], oc.position_clip)
+    _clip(parts[1], oc.velocity_clip)
+    _clip(parts[2], oc.acceleration_clip)
+    _clip(parts[3:], oc.position_clip)
+    as_complex(out[..., : 2 * nv].reshape(b, m, nv, 2))[...] = world.transpose(1, 2, 0)
     a0 = sl["last_action"].start
-    feat[a0] = last_controls[..., 0]
-    feat[a0 + 1] = last_controls[..., 1]
-    feat[sl["progress"].start] = (s0 * (1.0 / config.path.length))[:, None]
-    low, high = layout.bounds(feat.dtype)
-    np.maximum(feat, low, out=feat)
-    out = np.empty((b, m, layout.size), dtype=dtype)
-    np.minimum(feat, high, out=out.transpose(2, 0, 1))
+    for j in (0, 1):  # per component: scalar bounds keep the operands contiguous
+        np.minimum(last_controls[..., j], layout.high[a0 + j], out=out[..., a0 + j])
+        np.maximum(out[..., a0 + j], layout.low[a0 + j], out=out[..., a0 + j])
+    out[..., sl["progress"].start] = np.minimum(s0 * (1.0 / config.path.length), 1.0)[:, None]
     return out
-
-

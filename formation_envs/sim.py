@@ -21,7 +21,7 @@ import numpy as np
 
 from .config import ScenarioConfig
 from .coordination import Coordination, Rates, RobotMotion
-from .dynamics import saturate, wrap_angle
+from .dynamics import as_complex, as_real, saturate, unit, wrap_angle
 from .expert import ExpertParams, expert_controls
 from .observations import Geometry, GeometryKernel, ObservationLayout, observe
 from .rewards import reward_terms
@@ -32,8 +32,7 @@ class Derived:
     """Quantities derived from the current state (cached after every step/reset)."""
 
     rates: Rates
-    cos: np.ndarray  # (B, m) cos of the headings
-    sin: np.ndarray  # (B, m) sin of the headings
+    heading: np.ndarray  # (B, m) complex unit headings e^{i phi}
     ref_vel: np.ndarray  # (B, m, 2) world velocity of each reference [m/s]
     ref_acc: np.ndarray  # (B, m, 2) world acceleration [m/s^2]
     geometry: Geometry
@@ -43,7 +42,7 @@ class Derived:
         """Overwrite the envs ``idx`` with ``other`` (in place)."""
         self.rates.put(idx, other.rates)
         self.geometry.put(idx, other.geometry)
-        for k in ("cos", "sin", "ref_vel", "ref_acc", "F_robots"):
+        for k in ("heading", "ref_vel", "ref_acc", "F_robots"):
             getattr(self, k)[idx] = getattr(other, k)
 
 
@@ -169,27 +168,23 @@ class FormationSim:
         self.steps[idx] = 0
         self.invalid_actions[idx] = 0
         rates = self.coordination.rates(s0, self.xt[idx], pose[..., :2], order=2)
-        derived = self._derive(
-            rates, pose, self.xt[idx], np.cos(pose[..., 2]), np.sin(pose[..., 2]),
-            self.controls[idx],
-        )
+        derived = self._derive(rates, pose, self.xt[idx], unit(pose[..., 2]),
+                               self.controls[idx])
         if idx.size == self.num_envs:
             self.derived = derived
         else:
             self.derived.put(idx, derived)
 
     def _derive(
-        self, rates: Rates, pose: np.ndarray, xt: np.ndarray, cos: np.ndarray, sin: np.ndarray,
+        self, rates: Rates, pose: np.ndarray, xt: np.ndarray, heading: np.ndarray,
         controls: np.ndarray,
     ) -> Derived:
-        speed = controls[..., 0]
-        robot_vel = np.empty((*pose.shape[:-1], 2), dtype=pose.dtype)
-        robot_vel[..., 0] = speed * cos
-        robot_vel[..., 1] = speed * sin
+        robot_vel = as_real(heading * controls[..., 0])
         ref_vel, ref_acc = self.coordination.reference_kinematics(rates, xt, robot_vel)
         geometry = self._geometry(pose[..., :2])
-        F_robots = self.config.formation.value(pose[..., :2] - rates.p0[:, None, :])
-        return Derived(rates, cos, sin, ref_vel, ref_acc, geometry, F_robots)
+        rel = as_real(as_complex(pose[..., :2]) - as_complex(rates.p0)[:, None])
+        F_robots = self.config.formation.value(rel)
+        return Derived(rates, heading, ref_vel, ref_acc, geometry, F_robots)
 
     # -- step ------------------------------------------------------------------------------
 
@@ -236,7 +231,7 @@ class FormationSim:
     def _advance(self, u: np.ndarray) -> StepResult:
         cfg = self.config
         d = self.derived
-        motion = RobotMotion(self.pose[..., :2], d.cos, d.sin, u, cfg.dt)
+        motion = RobotMotion(self.pose[..., :2], d.heading, u, cfg.dt)
         arc_before = self.arc
         s0, arc, xt, rates, arcs, refinements = self.coordination.integrate(
             self.s0, self.arc, self.xt, d.rates, motion, cfg.substeps
@@ -246,7 +241,7 @@ class FormationSim:
         pose[..., 2] = wrap_angle(self.pose[..., 2] + u[..., 1] * cfg.dt)
         self.pose, self.xt, self.s0, self.arc, self.controls = pose, xt, s0, arc, u
         self.steps = self.steps + 1
-        self.derived = d = self._derive(rates, pose, xt, arcs.end_cos, arcs.end_sin, u)
+        self.derived = d = self._derive(rates, pose, xt, arcs.end_heading, u)
 
         no_hit = np.zeros((self.num_envs, self.m), dtype=bool)
         obstacle_hit = d.geometry.min_clearance < 0.0 if self.obstacles.shape[0] else no_hit
@@ -270,6 +265,10 @@ class FormationSim:
 
     def _check_finite(self, reward: np.ndarray) -> None:
         """Refuse to go on from a non-finite state (instead of spreading NaN/inf)."""
+        # fast path: a whole-array sum is finite iff every entry is (barring overflow of
+        # the sum itself, which then takes the exact path below)
+        if np.isfinite(self.pose.sum() + self.xt.sum() + reward.sum()):
+            return
         ok = (np.isfinite(self.pose).all(axis=(1, 2)) & np.isfinite(self.xt).all(axis=(1, 2))
               & np.isfinite(reward).all(axis=1))
         if ok.all():
@@ -294,11 +293,10 @@ class FormationSim:
         return observe(
             self.config,
             self.layout,
-            cos=d.cos,
-            sin=d.sin,
+            heading=d.heading,
             last_controls=self.controls,
             s0=self.s0,
-            leader_rel=d.rates.p0[:, None, :] - self.pose[..., :2],
+            leader_rel=as_real(as_complex(d.rates.p0)[:, None] - as_complex(self.pose[..., :2])),
             ref_delta=d.rates.delta,
             ref_vel=d.ref_vel,
             ref_acc=d.ref_acc,

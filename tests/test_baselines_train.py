@@ -73,6 +73,9 @@ def test_smoke_train_save_load_evaluate(tmp_path, algo, capsys):
         assert res["scenario"] == "triangle"
     cmp = json.loads((run / "comparison.json").read_text())
     assert cmp["labels"][0] == "expert" and cmp["same_seeds"]
+    if algo == "ppo":  # a model for the triangle cannot run where observations differ
+        assert evaluate.main(["--policy", str(run), "--scenario", "triangle_obstacle"]) == 2
+        assert "observes (15,) per robot" in capsys.readouterr().err
     assert _sb3_leftovers(tmp_path) == []  # TMPDIR (tests/conftest.py) holds no SB3-* logs
 
 

@@ -60,8 +60,8 @@ def test_robot_on_an_obstacle_centre():
     sim = FormationSim(scenarios.get("triangle_obstacle"), seed=0)
     sim.pose[0, 0, :2] = sim.obstacles[0, :2]
     sim.reset(mask=np.zeros(1, bool))  # no-op; keep the hand-made state
-    sim.derived = sim._derive(sim.derived.rates, sim.pose, sim.xt, sim.derived.cos,
-                              sim.derived.sin, sim.controls)
+    sim.derived = sim._derive(sim.derived.rates, sim.pose, sim.xt, sim.derived.heading,
+                              sim.controls)
     obs = sim.observe()
     u = sim.expert(obs)
     assert np.all(np.isfinite(u)) and np.all(np.abs(u[..., 1]) <= sim.config.omega_max)
