@@ -22,8 +22,8 @@ classical RK4 over ``substeps`` substeps, evaluating the robot positions exactly
 at every stage time. A *descent safeguard* keeps Theorem II.1 true under any
 time step: where a step would increase :math:`F(\tilde x_d)` (beyond rounding,
 :data:`DESCENT_RTOL`), that env's step is redone with twice as many substeps,
-up to :data:`MAX_REFINEMENTS` times; if it still fails the references are held
-for that step (counted as a rejection). With the shipped scenarios no step is
+up to :data:`MAX_REFINEMENTS` times; if it still fails the leader and the
+references are held for that step (counted as a rejection). With the shipped scenarios no step is
 ever refined (a tested property), so the safeguard only guards odd user settings.
 """
 
@@ -228,8 +228,8 @@ class Coordination:
         Returns:
             ``(s0, arc, xt, rates, arcs, refinements)``: the new state, the rates
             at it (``order=2``), the robots' arcs over the step, and per env the
-            number of substep doublings used (``-1`` where the references had to
-            be held).
+            number of substep doublings used (``-1`` where the leader and the
+            references had to be held).
         """
         dt = motion.dt
         arcs = motion.arcs(substeps)
@@ -273,7 +273,9 @@ class Coordination:
                 )
                 r_b = self.rates(s_b, x_b, end[bad], order=2)
             ok = tol[bad] >= r_b.F
-            if level == MAX_REFINEMENTS:  # give up: hold the references, keep the leader
+            if level == MAX_REFINEMENTS:  # give up: hold the leader and the references
+                s_b = np.where(ok, s_b, s0[bad])
+                a_b = np.where(ok, a_b, arc[bad])
                 x_b = np.where(ok[:, None, None], x_b, xt[bad])
                 r_b = self.rates(s_b, x_b, end[bad], order=2)
                 refinements[bad[~ok]] = -1

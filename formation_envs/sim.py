@@ -57,7 +57,7 @@ class StepResult:
             collision when ``terminate_on_collision``).
         truncated: ``(B,)`` time limit ``max_cycles`` reached (and not terminated).
         refinements: ``(B,)`` substep doublings used by the descent safeguard
-            (``-1``: references held).
+            (``-1``: leader and references held).
     """
 
     reward: np.ndarray

@@ -3,6 +3,7 @@ the invariants; random invalid configurations always raise ValueError, never any
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -187,13 +188,11 @@ def test_invalid_configurations_always_raise_value_error(overrides, name):
 
 @settings(max_examples=300, deadline=None)
 @given(overrides=st.dictionaries(
-    st.sampled_from(sorted(ScenarioConfig.__dataclass_fields__) + ["bogus"]),
+    st.sampled_from([*sorted(ScenarioConfig.__dataclass_fields__), "bogus"]),
     st.one_of(st.none(), st.booleans(), st.integers(-5, 5), st.floats(allow_nan=True),
               st.text(max_size=5), st.lists(st.floats(-2, 2), max_size=4),
               st.dictionaries(st.text(max_size=4), st.floats(), max_size=2)),
     max_size=3))
 def test_fuzzed_overrides_raise_only_value_error(overrides):
-    try:
+    with contextlib.suppress(ValueError):
         scenarios.get("triangle_obstacle", **overrides)
-    except ValueError:
-        pass

@@ -126,16 +126,16 @@ def test_out_of_range_actions_are_clipped():
 # -- determinism, pickling, subprocesses ---------------------------------------------------------
 
 def test_reset_seed_never_touches_global_rngs():
-    np.random.seed(123)
+    np.random.seed(123)  # noqa: NPY002 - the legacy global RNG is what must stay untouched
     random.seed(123)
-    state_np, state_py = np.random.get_state()[1].copy(), random.getstate()
+    state_np, state_py = np.random.get_state()[1].copy(), random.getstate()  # noqa: NPY002
     for make in (lambda: fe.parallel_env("triangle"), lambda: gym.make("FormationEnvs/Triangle-v0"),
                  lambda: gym.make_vec("FormationEnvs/Triangle-v0", num_envs=3)):
         env = make()
         env.reset(seed=5)
         env.reset()
     simulate("triangle", steps=5, seed=1, policy="random")
-    np.testing.assert_array_equal(np.random.get_state()[1], state_np)
+    np.testing.assert_array_equal(np.random.get_state()[1], state_np)  # noqa: NPY002
     assert random.getstate() == state_py
 
 
