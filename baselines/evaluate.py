@@ -55,14 +55,12 @@ def format_table(result: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def default_scenario(policy: str) -> str:
-    """The scenario of a model's training run, else :data:`DEFAULT_SCENARIO`."""
-    if policy not in ("expert", "random", "zero"):
-        _, run_dir = find_model(policy)
-        run_info = read_run_file(run_dir) if run_dir else None
-        if run_info and run_info.get("scenario"):
-            return str(run_info["scenario"])
-    return DEFAULT_SCENARIO
+def training_run(policy: str) -> dict[str, Any] | None:
+    """The ``run.json`` of a model policy's training run, if it has one."""
+    if policy in ("expert", "random", "zero"):
+        return None
+    _, run_dir = find_model(policy)
+    return read_run_file(run_dir) if run_dir else None
 
 
 def evaluate(
@@ -127,7 +125,12 @@ def build_parser() -> ArgumentParser:
 
 def _main(args: argparse.Namespace) -> int:
     overrides = parse_overrides(args.overrides)
-    scenario = resolve_scenario(args.scenario or default_scenario(args.policy))
+    trained = training_run(args.policy)
+    scenario = resolve_scenario(args.scenario or (trained or {}).get("scenario")
+                                or DEFAULT_SCENARIO)
+    if trained and trained.get("overrides") and not overrides:
+        print(f"note: the model was trained with overrides {trained['overrides']}; pass them "
+              "with --set to evaluate it in the same configuration", file=sys.stderr)
     rollout, result, info = evaluate(
         scenario, args.policy, episodes=args.episodes, seed=args.seed, overrides=overrides,
         algo=args.algo, deterministic=not args.stochastic, batch_size=args.batch_size,

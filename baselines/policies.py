@@ -201,7 +201,8 @@ def find_model(path: str) -> tuple[str, str | None]:
     if os.path.isdir(path):
         model = os.path.join(path, MODEL_FILE)
         if not os.path.isfile(model):
-            raise ValueError(f"model: directory {path} has no {MODEL_FILE}")
+            raise ValueError(f"model: directory {path} has no {MODEL_FILE} (training not "
+                             "finished? pass a checkpoint from its checkpoints/ folder)")
         path = model
     elif not os.path.isfile(path):
         raise ValueError(f"model: no such file {path!r} (policy: expert, random, zero or the "

@@ -161,6 +161,69 @@ def compare_with_expert(run: Run, cfg: Mapping[str, Any], log: Log) -> dict[str,
     return doc
 
 
+def _resume(run: Run, cfg: Mapping[str, Any], verbose: int, log: Log):
+    """``(model, env, vecnormalize, info)`` from the run's latest checkpoint."""
+    from .callbacks import truncate_curve
+    from .checkpoints import REPLAY_BUFFER_FILE, latest_checkpoint
+
+    info = run.info()
+    ckpt = latest_checkpoint(run.checkpoints)
+    if ckpt is None:
+        raise ValueError(f"run-dir: {run.checkpoints} holds no checkpoint to resume from")
+    # new episodes, not a replay of the first ones: seed by the checkpoint's timestep
+    env, vn = make_envs(cfg, cfg["seed"] + ckpt.timesteps, ckpt.vecnormalize)
+    try:
+        model = algo_class(cfg["algo"]).load(ckpt.model, env=env, device="cpu",
+                                             verbose=verbose, tensorboard_log=run.file("tb"))
+    except Exception as exc:  # corrupt or foreign file
+        raise ValueError(f"checkpoint: cannot load {ckpt.model} ({exc})") from exc
+    replay = os.path.join(run.checkpoints, REPLAY_BUFFER_FILE)
+    if hasattr(model, "load_replay_buffer") and os.path.isfile(replay):
+        model.load_replay_buffer(replay)
+    truncate_curve(run.file(CURVE_FILE), ckpt.timesteps)
+    info.update(timesteps=int(cfg["timesteps"]), status="running")
+    run.write_info(info)
+    log(f"resuming {run.path} from {ckpt.timesteps} timesteps")
+    return model, env, vn, info
+
+
+def _create(run: Run, cfg: Mapping[str, Any], init_from_expert: bool, verbose: int, log: Log):
+    """``(model, env, vecnormalize, info)`` of a fresh run (behaviour-cloned if asked)."""
+    from .bc import clone_expert
+
+    if os.path.isfile(run.file(RUN_FILE)):
+        raise ValueError(f"run-dir: {run.path} already holds a run; pass --resume to "
+                         "continue it or choose another --run-dir")
+    algo = cfg["algo"]
+    config = make_config(cfg["scenario"], cfg["env"])
+    n_rows = cfg["n_envs"] * config.m
+    os.makedirs(run.path, exist_ok=True)
+    write_text_atomic(run.file(CONFIG_COPY), dump(cfg))
+    info: dict[str, Any] = {
+        "schema_version": RUN_SCHEMA_VERSION, "algo": algo,
+        "model_algo": BC_MODEL_ALGO if algo == "bc" else algo,
+        "scenario": config.name, "overrides": json_safe(cfg["env"]), "seed": cfg["seed"],
+        "n_envs": cfg["n_envs"], "rows": n_rows, "timesteps": cfg["timesteps"],
+        "num_timesteps": 0, "init_from_expert": bool(init_from_expert or algo == "bc"),
+        "config": CONFIG_COPY, "status": "running", "created": _now(), "wall_time_s": 0.0,
+    }
+    env, vn = make_envs(cfg, cfg["seed"])
+    model = algo_class(algo)("MlpPolicy", env, seed=cfg["seed"], device="cpu", verbose=verbose,
+                             tensorboard_log=run.file("tb"), **_model_kwargs(cfg, algo, n_rows))
+    if info["init_from_expert"]:
+        section = cfg["bc"]
+        if "gamma" in cfg["hyperparams"]:  # value targets in the critic's discount
+            section = merge_overrides(section,
+                                      {"training": {"gamma": cfg["hyperparams"]["gamma"]}})
+        bc = clone_expert(model, vn, config, section, cfg["seed"], log, finetune=algo != "bc")
+        _write_csv(run.file(BC_HISTORY_FILE), bc["history"])
+        final = {k: v for k, v in bc["history"][-1].items() if k != "epoch"}
+        info["bc"] = {"dataset_rows": bc["dataset_rows"], "epochs": len(bc["history"]),
+                      "dagger_rounds": len(bc["dagger"]), **final}
+    run.write_info(info)
+    return model, env, vn, info
+
+
 def train(
     cfg: Mapping[str, Any],
     run_dir: str,
@@ -184,88 +247,35 @@ def train(
     """
     import torch
 
-    from .bc import clone_expert
-    from .callbacks import CheckpointCallback, LearningCurveCallback, truncate_curve
-    from .checkpoints import latest_checkpoint, save_checkpoint, save_model, save_vecnormalize
+    from .callbacks import CheckpointCallback, LearningCurveCallback
+    from .checkpoints import save_checkpoint, save_model, save_vecnormalize
 
-    run = Run(run_dir)
-    algo = cfg["algo"]
     torch.set_num_threads(cfg["torch_threads"])
-    cls = algo_class(algo)
-    config = make_config(cfg["scenario"], cfg["env"])
-    n_rows = cfg["n_envs"] * config.m
+    run = Run(run_dir)
     started = time.time()
     if resume:
-        info = run.info()
-        ckpt = latest_checkpoint(run.checkpoints)
-        if ckpt is None:
-            raise ValueError(f"run-dir: {run.checkpoints} holds no checkpoint to resume from")
-        env, vn = make_envs(cfg, cfg["seed"] + ckpt.timesteps, ckpt.vecnormalize)
-        try:
-            model = cls.load(ckpt.model, env=env, device="cpu", verbose=verbose,
-                             tensorboard_log=run.file("tb"))
-        except Exception as exc:
-            raise ValueError(f"checkpoint: cannot load {ckpt.model} ({exc})") from exc
-        replay = os.path.join(run.checkpoints, "replay_buffer.pkl")
-        if hasattr(model, "load_replay_buffer") and os.path.isfile(replay):
-            model.load_replay_buffer(replay)
-        truncate_curve(run.file(CURVE_FILE), ckpt.timesteps)
-        info.update(timesteps=int(cfg["timesteps"]), status="running")
-        run.write_info(info)
-        log(f"resuming {run.path} from {ckpt.timesteps} timesteps")
+        model, env, vn, info = _resume(run, cfg, verbose, log)
     else:
-        if os.path.isfile(run.file(RUN_FILE)):
-            raise ValueError(f"run-dir: {run.path} already holds a run; pass --resume to "
-                             "continue it or choose another --run-dir")
-        os.makedirs(run.path, exist_ok=True)
-        write_text_atomic(run.file(CONFIG_COPY), dump(cfg))
-        info = {
-            "schema_version": RUN_SCHEMA_VERSION, "algo": algo,
-            "model_algo": BC_MODEL_ALGO if algo == "bc" else algo,
-            "scenario": config.name, "overrides": json_safe(cfg["env"]), "seed": cfg["seed"],
-            "n_envs": cfg["n_envs"], "rows": n_rows, "timesteps": cfg["timesteps"],
-            "num_timesteps": 0, "init_from_expert": bool(init_from_expert or algo == "bc"),
-            "config": CONFIG_COPY, "status": "running", "created": _now(),
-            "wall_time_s": 0.0,
-        }
-        env, vn = make_envs(cfg, cfg["seed"])
-        model_cls = algo_class(BC_MODEL_ALGO) if algo == "bc" else cls
-        model = model_cls("MlpPolicy", env, seed=cfg["seed"], device="cpu", verbose=verbose,
-                          tensorboard_log=run.file("tb"), **_model_kwargs(cfg, algo, n_rows))
-        if algo == "bc" or init_from_expert:
-            section = cfg["bc"]
-            if "gamma" in cfg["hyperparams"]:  # value targets in the critic's discount
-                section = merge_overrides(section, {"training": {"gamma":
-                                                                 cfg["hyperparams"]["gamma"]}})
-            bc = clone_expert(model, vn, config, section, cfg["seed"], log,
-                              finetune=algo != "bc")
-            _write_csv(run.file(BC_HISTORY_FILE), bc["history"])
-            final = bc["history"][-1]
-            info["bc"] = {"dataset_rows": bc["dataset_rows"], "epochs": len(bc["history"]),
-                          "dagger_rounds": len(bc["dagger"]),
-                          **{k: v for k, v in final.items() if k != "epoch"}}
-        run.write_info(info)
+        model, env, vn, info = _create(run, cfg, init_from_expert, verbose, log)
     wall_before = float(info.get("wall_time_s", 0.0))
-    target = int(cfg["timesteps"])
-    if algo != "bc" and model.num_timesteps < target:
-        ck = cfg["checkpoint"]
+    ck = cfg["checkpoint"]
+    if cfg["algo"] != "bc" and model.num_timesteps < cfg["timesteps"]:
         checkpoints = CheckpointCallback(run.checkpoints, ck["every"], ck["keep"], vn,
                                          ck["replay_buffer"])
         curve = LearningCurveCallback(run.file(CURVE_FILE), cfg["log"]["every"])
         try:
-            model.learn(total_timesteps=target - model.num_timesteps,
+            model.learn(total_timesteps=cfg["timesteps"] - model.num_timesteps,
                         callback=[checkpoints, curve], progress_bar=progress,
-                        reset_num_timesteps=not resume, tb_log_name=algo.upper())
+                        reset_num_timesteps=not resume, tb_log_name=cfg["algo"].upper())
         except KeyboardInterrupt:
             checkpoints.save()
             info.update(status="interrupted", num_timesteps=int(model.num_timesteps),
-                        wall_time_s=wall_before + time.time() - started)
+                        wall_time_s=round(wall_before + time.time() - started, 3))
             run.write_info(info)
             log(f"interrupted at {model.num_timesteps} timesteps; checkpoint saved, "
                 f"continue with --run-dir {run.path} --resume")
             raise
-    save_checkpoint(model, vn, run.checkpoints, cfg["checkpoint"]["keep"],
-                    cfg["checkpoint"]["replay_buffer"])
+    save_checkpoint(model, vn, run.checkpoints, ck["keep"], ck["replay_buffer"])
     if vn is not None:
         save_vecnormalize(vn, run.file(VECNORMALIZE_FILE))
     save_model(model, run.file(MODEL_FILE))
@@ -275,8 +285,7 @@ def train(
     log(f"saved {run.file(MODEL_FILE)} after {model.num_timesteps} timesteps "
         f"({info['wall_time_s']:.1f} s)")
     env.close()
-    doc = compare_with_expert(run, cfg, log)
-    if doc is not None:
+    if compare_with_expert(run, cfg, log) is not None:
         info["comparison"] = "comparison.json"
         run.write_info(info)
         log(f"wrote {run.file('comparison.md')}")

@@ -93,11 +93,13 @@ def test_dagger_and_off_policy_actor_cloning():
 def test_bc_cli_saves_a_ppo_model_that_evaluate_loads(tmp_path):
     run = tmp_path / "bc"
     assert train.main(["--algo", "bc", "-o", "bc.dataset.episodes=4", "-o",
-                       "bc.training.epochs=6", "--run-dir", str(run), "--eval-episodes", "2",
-                       "--no-progress"]) == 0
+                       "bc.training.epochs=6", "--dagger", "1", "-o", "bc.dagger.episodes=2",
+                       "-o", "bc.dagger.epochs=2", "--run-dir", str(run), "--eval-episodes",
+                       "2", "--no-progress"]) == 0
     info = json.loads((run / "run.json").read_text())
     assert info["algo"] == "bc" and info["model_algo"] == "ppo" and info["init_from_expert"]
     assert (run / "bc_history.csv").is_file() and info["bc"]["dataset_rows"] > 0
+    assert info["bc"]["dagger_rounds"] == 1 and info["bc"]["epochs"] == 8
     from stable_baselines3 import PPO
 
     PPO.load(run / "model.zip", device="cpu")
@@ -117,7 +119,8 @@ def test_ppo_fine_tuning_starts_from_the_clone(tmp_path):
     assert train.main(["--algo", "ppo", "--init-from-expert", "--hp", "n_steps=32",
                        "--hp", "batch_size=48", "--n-envs", "1", "--timesteps", "64",
                        "-o", "bc.dataset.episodes=4", "-o", "bc.training.epochs=6",
-                       "--run-dir", str(run), "--eval-episodes", "2", "--no-progress"]) == 0
+                       "--dagger", "0", "--run-dir", str(run), "--eval-episodes", "2",
+                       "--no-progress"]) == 0
     info = json.loads((run / "run.json").read_text())
     assert info["init_from_expert"] and info["num_timesteps"] == 96
     cfg = json.loads((run / "comparison.json").read_text())["table"]["mean_tracking_error"]

@@ -31,7 +31,8 @@ bc:
     var_floor: 1.0e-4     # floor of the observation variance in the VecNormalize statistics
     gamma: 0.99           # discount of the returns-to-go (PPO's gamma when fine-tuning)
   dagger:
-    rounds: 0             # DAgger rounds after cloning (--dagger N)
+    rounds: 3             # DAgger rounds after cloning (--dagger N); on triangle_obstacle
+                          # plain cloning grazes the obstacle in some episodes, 3 rounds fix it
     episodes: 16          # learner episodes labelled per round
     epochs: 10
   finetune:
