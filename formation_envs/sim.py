@@ -320,28 +320,24 @@ class FormationSim:
         """``(B, m, 2)`` virtual references in the world frame [m]."""
         return self.derived.rates.p0[:, None, :] + self.xt
 
-    def metrics(self) -> dict[str, np.ndarray]:
+    def metrics(self, full: bool = True) -> dict[str, np.ndarray]:
         """Per-env read-outs of the current state.
 
         Returns a dict with ``rho (B, m)`` [m], ``F_refs (B,)``, ``F_robots (B,)``,
-        ``grad_norm (B,)``, ``leader_s (B,)``, ``heading_error (B, m)`` [rad]
-        (bearing of the reference minus heading, wrapped), and, when defined,
-        ``clearance (B, m)`` (nearest obstacle surface minus robot radius [m])
-        and ``separation (B, m)`` (distance to the nearest other robot [m]).
+        ``leader_s (B,)``, when defined ``clearance (B, m)`` (nearest obstacle
+        surface minus robot radius [m]) and ``separation (B, m)`` (distance to the
+        nearest other robot [m]), and with ``full`` also ``grad_norm (B,)`` and
+        ``heading_error (B, m)`` [rad] (bearing of the reference minus heading, wrapped).
         """
         d = self.derived
         r = d.rates
-        bearing = np.arctan2(r.delta[..., 1], r.delta[..., 0])
-        out = {
-            "rho": r.rho,
-            "F_refs": r.F,
-            "F_robots": d.F_robots,
-            "grad_norm": np.sqrt((r.grad * r.grad).reshape(self.num_envs, -1).sum(axis=1)),
-            "leader_s": self.s0,
-            "heading_error": wrap_angle(bearing - self.pose[..., 2]),
-        }
+        out = {"rho": r.rho, "F_refs": r.F, "F_robots": d.F_robots, "leader_s": self.s0}
         if self.obstacles.shape[0]:
             out["clearance"] = d.geometry.min_clearance
         if self.m > 1:
             out["separation"] = d.geometry.min_separation
+        if full:
+            out["grad_norm"] = np.sqrt((r.grad * r.grad).reshape(self.num_envs, -1).sum(axis=1))
+            bearing = np.angle(as_complex(r.delta))
+            out["heading_error"] = wrap_angle(bearing - self.pose[..., 2])
         return out

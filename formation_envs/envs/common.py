@@ -110,8 +110,11 @@ def global_state(sim: FormationSim, box: spaces.Box) -> np.ndarray:
 
 #: Per-robot info keys (each a float), besides ``rewards``.
 AGENT_INFO_KEYS = ("rho", "clearance", "separation")
-#: Per-env info keys shared by all robots.
+#: Per-env info keys shared by all robots (floats).
 ENV_INFO_KEYS = ("F_refs", "F_robots", "leader_s", "path_progress")
+#: Per-env counters (ints): non-finite action entries replaced this episode, and the
+#: descent safeguard's substep doublings in the last step (-1: leader and references held).
+COUNTER_KEYS = ("invalid_actions", "refinements")
 
 
 def info_arrays(sim: FormationSim, result: StepResult | None) -> dict[str, Any]:
@@ -122,7 +125,7 @@ def info_arrays(sim: FormationSim, result: StepResult | None) -> dict[str, Any]:
     ``invalid_actions``, ``refinements`` and ``rewards`` (dict of ``(B, m)``
     arrays; zeros after a reset).
     """
-    met = sim.metrics()
+    met = sim.metrics(full=False)
     out: dict[str, Any] = {k: met[k] for k in AGENT_INFO_KEYS if k in met}
     out["F_refs"], out["F_robots"], out["leader_s"] = met["F_refs"], met["F_robots"], sim.s0
     out["path_progress"] = np.minimum(sim.s0 / sim.config.path.length, 1.0)
@@ -142,7 +145,8 @@ def agent_info(arrays: Mapping[str, Any], b: int, i: int) -> dict[str, Any]:
     info: dict[str, Any] = {k: float(arrays[k][b, i]) for k in AGENT_INFO_KEYS if k in arrays}
     for k in ENV_INFO_KEYS:
         info[k] = float(arrays[k][b])
-    info["invalid_actions"] = int(arrays["invalid_actions"][b])
+    for k in COUNTER_KEYS:
+        info[k] = int(arrays[k][b])
     info["rewards"] = {t: float(v[b, i]) for t, v in arrays["rewards"].items()}
     return info
 
@@ -152,6 +156,7 @@ def joint_info(arrays: Mapping[str, Any], b: int) -> dict[str, Any]:
     info: dict[str, Any] = {k: np.array(arrays[k][b]) for k in AGENT_INFO_KEYS if k in arrays}
     for k in ENV_INFO_KEYS:
         info[k] = float(arrays[k][b])
-    info["invalid_actions"] = int(arrays["invalid_actions"][b])
+    for k in COUNTER_KEYS:
+        info[k] = int(arrays[k][b])
     info["rewards"] = {t: float(v[b].mean()) for t, v in arrays["rewards"].items()}
     return info

@@ -13,6 +13,7 @@ from ..render import Renderer
 from ..sim import FormationSim
 from .common import (
     AGENT_INFO_KEYS,
+    COUNTER_KEYS,
     ENV_INFO_KEYS,
     action_box,
     decode_actions,
@@ -160,8 +161,8 @@ class FormationVectorEnv(VectorEnv):
                 out[k], out[f"_{k}"] = np.array(arrays[k]), ones.copy()
         for k in ENV_INFO_KEYS:
             out[k], out[f"_{k}"] = np.array(arrays[k], dtype=np.float64), ones.copy()
-        out["invalid_actions"] = np.array(arrays["invalid_actions"])
-        out["_invalid_actions"] = ones.copy()
+        for k in COUNTER_KEYS:
+            out[k], out[f"_{k}"] = np.array(arrays[k], dtype=np.int64), ones.copy()
         rewards: dict[str, Any] = {}
         for t, v in arrays["rewards"].items():
             rewards[t], rewards[f"_{t}"] = v.mean(axis=1), ones.copy()
