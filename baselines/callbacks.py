@@ -50,6 +50,27 @@ class CheckpointCallback(BaseCallback):
         save_checkpoint(self.model, self.vecnormalize, self.folder, self.keep, self.replay_buffer)
 
 
+class TimeLimitCallback(BaseCallback):
+    """Stop training once ``seconds`` of wall time have passed since ``learn`` started.
+
+    SB3 ends ``learn`` cleanly when a callback returns ``False``; the run is then
+    saved and compared as if its timestep budget were spent.
+    """
+
+    def __init__(self, seconds: float) -> None:
+        super().__init__()
+        self.seconds = float(seconds)
+        self.reached = False
+        self._t0 = 0.0
+
+    def _on_training_start(self) -> None:
+        self._t0 = time.time()
+
+    def _on_step(self) -> bool:
+        self.reached = time.time() - self._t0 >= self.seconds
+        return not self.reached
+
+
 def truncate_curve(path: str, timesteps: int) -> None:
     """Drop learning-curve rows after ``timesteps`` (when resuming from an older checkpoint)."""
     if not os.path.isfile(path):

@@ -21,6 +21,10 @@ directory layout (``--run-dir``, default ``runs/<algo>_<scenario>_s<seed>``)::
     bc_history.csv               behaviour-cloning losses per epoch (bc / --init-from-expert)
     tb/                          TensorBoard logs
     evaluation/{model,expert}.json, comparison.json, comparison.md
+
+``--max-minutes 30`` bounds a run by wall time (then it is saved and compared as
+usual); SIGTERM (e.g. from ``timeout``) and Ctrl-C save a checkpoint first, so
+``--resume`` continues either.
 """
 
 from __future__ import annotations
@@ -232,6 +236,7 @@ def train(
     progress: bool = True,
     verbose: int = 0,
     log: Log = print,
+    max_seconds: float | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a run; returns its final ``run.json`` content.
 
@@ -244,10 +249,12 @@ def train(
         progress: Show SB3's progress bar.
         verbose: SB3 verbosity.
         log: Where progress messages go.
+        max_seconds: Stop training after this much wall time (then save and
+            compare as usual; ``--resume`` can continue).
     """
     import torch
 
-    from .callbacks import CheckpointCallback, LearningCurveCallback
+    from .callbacks import CheckpointCallback, LearningCurveCallback, TimeLimitCallback
     from .checkpoints import save_checkpoint, save_model, save_vecnormalize
 
     torch.set_num_threads(cfg["torch_threads"])
@@ -263,9 +270,12 @@ def train(
         checkpoints = CheckpointCallback(run.checkpoints, ck["every"], ck["keep"], vn,
                                          ck["replay_buffer"])
         curve = LearningCurveCallback(run.file(CURVE_FILE), cfg["log"]["every"])
+        callbacks: list[Any] = [checkpoints, curve]
+        if max_seconds is not None:
+            callbacks.append(TimeLimitCallback(max_seconds))
         try:
             model.learn(total_timesteps=cfg["timesteps"] - model.num_timesteps,
-                        callback=[checkpoints, curve], progress_bar=progress,
+                        callback=callbacks, progress_bar=progress,
                         reset_num_timesteps=not resume, tb_log_name=cfg["algo"].upper())
         except KeyboardInterrupt:
             checkpoints.save()
@@ -281,6 +291,8 @@ def train(
     save_model(model, run.file(MODEL_FILE))
     info.update(status="finished", num_timesteps=int(model.num_timesteps),
                 wall_time_s=round(wall_before + time.time() - started, 3))
+    if max_seconds is not None and model.num_timesteps < cfg["timesteps"]:
+        info["status"] = "time_limit"  # stopped by --max-minutes; --resume continues
     run.write_info(info)
     log(f"saved {run.file(MODEL_FILE)} after {model.num_timesteps} timesteps "
         f"({info['wall_time_s']:.1f} s)")
@@ -290,6 +302,31 @@ def train(
         run.write_info(info)
         log(f"wrote {run.file('comparison.md')}")
     return info
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
+
+
+def _sigterm_as_interrupt() -> None:
+    """Make SIGTERM (``timeout``, batch schedulers) stop training like Ctrl-C: the
+    checkpoint is saved and ``--resume`` continues."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
 
 
 def build_parser() -> ArgumentParser:
@@ -320,6 +357,8 @@ def build_parser() -> ArgumentParser:
                         help="behaviour-clone the expert first (config: bc.yaml's bc section)")
     parser.add_argument("--dagger", type=nonnegative_int, metavar="ROUNDS",
                         help="DAgger rounds after behaviour cloning")
+    parser.add_argument("--max-minutes", type=_positive_float, metavar="MIN",
+                        help="stop training after this wall time, then save and compare")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
     return parser
@@ -388,8 +427,9 @@ def _main(args: argparse.Namespace) -> int:
         print(f"note: --init-from-expert with {cfg['algo']} clones only the actor; its critic "
               "starts untrained", file=sys.stderr)
     run_dir = args.run_dir or default_run_dir(cfg, init)
+    max_seconds = None if args.max_minutes is None else 60.0 * args.max_minutes
     train(cfg, run_dir, resume=args.resume, init_from_expert=init and not args.resume,
-          progress=not args.no_progress, verbose=args.verbose)
+          progress=not args.no_progress, verbose=args.verbose, max_seconds=max_seconds)
     return 0
 
 
@@ -399,4 +439,5 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    _sigterm_as_interrupt()
     sys.exit(main())

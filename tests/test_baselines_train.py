@@ -197,3 +197,35 @@ def test_existing_run_is_not_overwritten(tmp_path, capsys):
     assert _train(run, extra=["--eval-episodes", "0"]) == 0
     assert _train(run) == 2
     assert "already holds a run" in capsys.readouterr().err
+
+
+def test_max_minutes_stops_cleanly_and_compares(tmp_path):
+    run = tmp_path / "run"
+    assert _train(run, timesteps=10**7, extra=["--max-minutes", "0.002"]) == 0
+    info = json.loads((run / "run.json").read_text())
+    assert info["status"] == "time_limit" and 0 < info["num_timesteps"] < 10**7
+    assert (run / "comparison.md").is_file() and (run / "model.zip").is_file()
+
+
+def test_sigterm_saves_a_checkpoint(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    run = tmp_path / "run"
+    argv = [sys.executable, "-m", "baselines.train", "--algo", "ppo", *TINY["ppo"], "--n-envs",
+            "1", "--timesteps", str(10**7), "--run-dir", str(run), "--no-progress",
+            "-o", "checkpoint.every=32"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": os.getcwd()})
+    deadline = time.time() + 60
+    while not list_checkpoints(str(run / "checkpoints")) and time.time() < deadline:
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and err.strip().splitlines()[-1] == "error: interrupted"
+    assert "Traceback" not in err
+    info = json.loads((run / "run.json").read_text())
+    assert info["status"] == "interrupted"
+    assert latest_checkpoint(str(run / "checkpoints")).timesteps == info["num_timesteps"]
