@@ -93,116 +93,105 @@ def triangle_obstacle() -> ScenarioConfig:
     )
 
 
+def _shape_scenario(
+    name: str,
+    description: str,
+    points: np.ndarray,
+    path: paths.Path,
+    start: dict[str, Any],
+    formation: fm.Formation | None = None,
+    **fields: Any,
+) -> ScenarioConfig:
+    """A scenario with the shared defaults: the rigid form of ``points`` (stiffness
+    scaled for dt = 0.05 s), an off-formation start from :func:`_start_poses`, and
+    small start noise."""
+    fields = {"dt": 0.05, "init_position_noise": 0.05, "init_heading_noise": 0.1, **fields}
+    return ScenarioConfig(
+        name=name,
+        description=description,
+        formation=fm.rigid_with_stiffness(points) if formation is None else formation,
+        path=path,
+        initial_poses=_start_poses(points, path, **start),
+        **fields,
+    )
+
+
 @_scenario
 def line_sine() -> ScenarioConfig:
-    path = paths.SinePath(amplitude=1.0, wavelength=8.0, length=8.0)
-    pts = fm.line(4, 0.8)
-    return ScenarioConfig(
-        name="line_sine",
-        description="Four robots line abreast (0.8 m apart, rigid form) along a sinusoid.",
-        formation=fm.rigid_with_stiffness(pts),
-        path=path,
-        initial_poses=_start_poses(pts, path, spread=1.3, rotation=0.4, seed=3),
-        dt=0.05,
+    return _shape_scenario(
+        "line_sine",
+        "Four robots line abreast (0.8 m apart, rigid form) along a sinusoid.",
+        fm.line(4, 0.8),
+        paths.SinePath(amplitude=1.0, wavelength=8.0, length=8.0),
+        start={"spread": 1.3, "rotation": 0.4, "seed": 3},
         max_cycles=1200,
-        init_position_noise=0.05,
-        init_heading_noise=0.1,
     )
 
 
 @_scenario
 def wedge_waypoints() -> ScenarioConfig:
-    path = paths.WaypointPath(waypoints=((0, 0), (2.5, 0.8), (5, 0), (7.5, -1.0), (10, 0)))
-    pts = fm.wedge(5, 0.7)
-    return ScenarioConfig(
-        name="wedge_waypoints",
-        description=(
-            "Five robots in a V (wedge, 0.7 m spacing) on a smooth path through waypoints, "
-            "passing two obstacles beside the path."
-        ),
-        formation=fm.rigid_with_stiffness(pts),
-        path=path,
-        initial_poses=_start_poses(pts, path, spread=1.2, rotation=-0.3, seed=5),
+    return _shape_scenario(
+        "wedge_waypoints",
+        "Five robots in a V (wedge, 0.7 m spacing) on a smooth path through waypoints, "
+        "passing two obstacles beside the path.",
+        fm.wedge(5, 0.7),
+        paths.WaypointPath(waypoints=((0, 0), (2.5, 0.8), (5, 0), (7.5, -1.0), (10, 0))),
+        start={"spread": 1.2, "rotation": -0.3, "seed": 5},
         obstacles=((4.0, 1.3, 0.25), (7.0, -2.1, 0.3)),
-        dt=0.05,
         max_cycles=1500,
-        init_position_noise=0.05,
-        init_heading_noise=0.1,
     )
 
 
 @_scenario
 def octagon_circle() -> ScenarioConfig:
-    path = paths.CirclePath(radius=3.0, laps=0.75)
-    pts = fm.regular_polygon(8, 0.6)
-    return ScenarioConfig(
-        name="octagon_circle",
-        description="Eight robots on a regular octagon (side 0.6 m) circling for three quarters of a lap.",
-        formation=fm.rigid_with_stiffness(pts),
-        path=path,
-        initial_poses=_start_poses(pts, path, spread=1.25, rotation=0.2, seed=8),
-        dt=0.05,
+    return _shape_scenario(
+        "octagon_circle",
+        "Eight robots on a regular octagon (side 0.6 m) circling for three quarters of a lap.",
+        fm.regular_polygon(8, 0.6),
+        paths.CirclePath(radius=3.0, laps=0.75),
+        start={"spread": 1.25, "rotation": 0.2, "seed": 8},
         max_cycles=1500,
-        init_position_noise=0.05,
-        init_heading_noise=0.1,
     )
 
 
 @_scenario
 def square_figure_eight() -> ScenarioConfig:
-    path = paths.LemniscatePath(size=3.0)
     pts = fm.square(0.8)
-    return ScenarioConfig(
-        name="square_figure_eight",
-        description=(
-            "Four robots holding a square (side 0.8 m) by absolute offsets (orientation fixed "
-            "in the non-rotating leader frame) around a figure-eight."
-        ),
+    return _shape_scenario(
+        "square_figure_eight",
+        "Four robots holding a square (side 0.8 m) by absolute offsets (orientation fixed "
+        "in the non-rotating leader frame) around a figure-eight.",
+        pts,
+        paths.LemniscatePath(size=3.0),
+        start={"spread": 1.4, "rotation": 0.3, "seed": 4},
         formation=fm.OffsetFormation(offsets=as_tuple(pts)),
-        path=path,
-        initial_poses=_start_poses(pts, path, spread=1.4, rotation=0.3, seed=4),
-        dt=0.05,
         max_cycles=2000,
-        init_position_noise=0.05,
-        init_heading_noise=0.1,
     )
 
 
 @_scenario
 def column_obstacles() -> ScenarioConfig:
-    path = paths.StraightPath(length=10.0)
-    pts = fm.column(4, 0.7)
-    return ScenarioConfig(
-        name="column_obstacles",
-        description=(
-            "Four robots in a column (0.7 m apart) on a straight path, weaving past three "
-            "obstacles placed on and beside the path."
-        ),
-        formation=fm.rigid_with_stiffness(pts),
-        path=path,
-        initial_poses=_start_poses(pts, path, spread=1.1, rotation=0.0, seed=6),
+    return _shape_scenario(
+        "column_obstacles",
+        "Four robots in a column (0.7 m apart) on a straight path, weaving past three "
+        "obstacles placed on and beside the path.",
+        fm.column(4, 0.7),
+        paths.StraightPath(length=10.0),
+        start={"spread": 1.1, "rotation": 0.0, "seed": 6},
         obstacles=((2.5, 0.35, 0.2), (4.5, -0.3, 0.2), (6.5, 0.0, 0.2)),
-        dt=0.05,
         max_cycles=2000,
-        init_position_noise=0.05,
-        init_heading_noise=0.1,
     )
 
 
 @_scenario
 def grid_nine() -> ScenarioConfig:
-    path = paths.SinePath(amplitude=0.8, wavelength=10.0, length=8.0)
-    pts = fm.grid(3, 3, 0.7)
-    return ScenarioConfig(
-        name="grid_nine",
-        description="Nine robots in a 3 x 3 grid (0.7 m spacing) along a gentle sinusoid.",
-        formation=fm.rigid_with_stiffness(pts),
-        path=path,
-        initial_poses=_start_poses(pts, path, spread=1.2, rotation=0.15, seed=9),
-        dt=0.05,
+    return _shape_scenario(
+        "grid_nine",
+        "Nine robots in a 3 x 3 grid (0.7 m spacing) along a gentle sinusoid.",
+        fm.grid(3, 3, 0.7),
+        paths.SinePath(amplitude=0.8, wavelength=10.0, length=8.0),
+        start={"spread": 1.2, "rotation": 0.15, "seed": 9},
         max_cycles=1500,
-        init_position_noise=0.05,
-        init_heading_noise=0.1,
     )
 
 

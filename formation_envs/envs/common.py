@@ -29,6 +29,7 @@ from gymnasium import spaces
 from .. import scenarios
 from ..config import ScenarioConfig, with_overrides
 from ..observations import ObservationLayout
+from ..render import Renderer
 from ..rewards import REWARD_TERMS
 from ..sim import FormationSim, StepResult
 
@@ -38,6 +39,39 @@ def resolve_config(scenario: str | ScenarioConfig, overrides: Mapping[str, Any])
     if isinstance(scenario, ScenarioConfig):
         return with_overrides(scenario, **overrides) if overrides else scenario
     return scenarios.get(scenario, **overrides)
+
+
+RENDER_MODES = ("human", "rgb_array")
+RENDER_FPS = 20
+
+
+class SimView:
+    """What every view builds first: config, simulator, layout, dtype, renderer.
+
+    Args:
+        scenario: Scenario name or config.
+        overrides: Config field overrides.
+        num_envs: Batch size of the simulator.
+        render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
+    """
+
+    def _init_view(
+        self,
+        scenario: str | ScenarioConfig,
+        overrides: Mapping[str, Any],
+        num_envs: int,
+        render_mode: str | None,
+    ) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode: must be None, 'human' or 'rgb_array', got {render_mode!r}")
+        self.config = resolve_config(scenario, overrides)
+        self.sim = FormationSim(self.config, num_envs=num_envs)
+        self.layout = self.sim.layout
+        self.render_mode = render_mode
+        self._obs_dtype = np.dtype(self.config.observation.dtype)
+        self._renderer = (
+            Renderer(self.config, render_mode, fps=RENDER_FPS) if render_mode is not None else None
+        )
 
 
 def agent_names(m: int) -> list[str]:

@@ -8,19 +8,19 @@ import gymnasium as gym
 import numpy as np
 
 from ..config import ScenarioConfig
-from ..render import Renderer
-from ..sim import FormationSim
 from .common import (
+    RENDER_FPS,
+    RENDER_MODES,
+    SimView,
     action_box,
     decode_actions,
     info_arrays,
     joint_info,
     observation_box,
-    resolve_config,
 )
 
 
-class FormationGymEnv(gym.Env):
+class FormationGymEnv(SimView, gym.Env):
     """Centralised view of the formation task: one agent commands all ``m`` robots.
 
     ## Description
@@ -74,7 +74,7 @@ class FormationGymEnv(gym.Env):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": RENDER_FPS}
 
     def __init__(
         self,
@@ -82,20 +82,10 @@ class FormationGymEnv(gym.Env):
         render_mode: str | None = None,
         **overrides: Any,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode: must be None, 'human' or 'rgb_array', got {render_mode!r}")
-        self.config = resolve_config(scenario, overrides)
-        self.sim = FormationSim(self.config, num_envs=1)
-        self.layout = self.sim.layout
-        self.render_mode = render_mode
+        self._init_view(scenario, overrides, 1, render_mode)
         m = self.config.m
         self.observation_space = observation_box(self.layout, self.config.observation.dtype, m)
         self.action_space = action_box(m)
-        self._obs_dtype = np.dtype(self.config.observation.dtype)
-        self._renderer = (
-            Renderer(self.config, render_mode, fps=self.metadata["render_fps"])
-            if render_mode is not None else None
-        )
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

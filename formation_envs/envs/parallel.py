@@ -10,9 +10,10 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
 from ..config import ScenarioConfig
-from ..render import Renderer
-from ..sim import FormationSim
 from .common import (
+    RENDER_FPS,
+    RENDER_MODES,
+    SimView,
     action_box,
     agent_info,
     agent_names,
@@ -20,12 +21,11 @@ from .common import (
     global_state,
     info_arrays,
     observation_box,
-    resolve_config,
     state_box,
 )
 
 
-class FormationParallelEnv(ParallelEnv):
+class FormationParallelEnv(SimView, ParallelEnv):
     """Multi-robot formation control after Egerstedt & Hu (2001), one agent per unicycle.
 
     ## Description
@@ -113,10 +113,10 @@ class FormationParallelEnv(ParallelEnv):
     """
 
     metadata = {
-        "render_modes": ["human", "rgb_array"],
+        "render_modes": list(RENDER_MODES),
         "name": "formation_v0",
         "is_parallelizable": True,
-        "render_fps": 20,
+        "render_fps": RENDER_FPS,
     }
 
     def __init__(
@@ -125,23 +125,13 @@ class FormationParallelEnv(ParallelEnv):
         render_mode: str | None = None,
         **overrides: Any,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode: must be None, 'human' or 'rgb_array', got {render_mode!r}")
-        self.config = resolve_config(scenario, overrides)
-        self.sim = FormationSim(self.config, num_envs=1)
-        self.layout = self.sim.layout
-        self.render_mode = render_mode
+        self._init_view(scenario, overrides, 1, render_mode)
         self.possible_agents = agent_names(self.config.m)
         self.agents: list[str] = []
         dtype = self.config.observation.dtype
         self.observation_spaces = {a: observation_box(self.layout, dtype) for a in self.possible_agents}
         self.action_spaces = {a: action_box() for a in self.possible_agents}
         self.state_space = state_box(self.config, dtype)
-        self._renderer = (
-            Renderer(self.config, render_mode, fps=self.metadata["render_fps"])
-            if render_mode is not None else None
-        )
-        self._obs_dtype = np.dtype(dtype)
 
     # -- PettingZoo API --------------------------------------------------------------------
 

@@ -21,12 +21,10 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
     ) from exc
 
 from ..config import ScenarioConfig
-from ..render import Renderer
-from ..sim import FormationSim
-from .common import action_box, decode_actions, observation_box, resolve_config
+from .common import SimView, action_box, decode_actions, observation_box
 
 
-class FormationSB3VecEnv(VecEnv):
+class FormationSB3VecEnv(SimView, VecEnv):
     """``num_envs`` scenario copies as an SB3 ``VecEnv`` of ``num_envs * m`` robot rows.
 
     Row ``b * m + i`` is robot ``i`` of copy ``b``. Its observation is the
@@ -57,14 +55,9 @@ class FormationSB3VecEnv(VecEnv):
         seed: int | None = None,
         **overrides: Any,
     ) -> None:
-        self.config = resolve_config(scenario, overrides)
-        self.sim = FormationSim(self.config, num_envs=num_envs)
-        self.layout = self.sim.layout
+        self._init_view(scenario, overrides, num_envs, render_mode)
         self.n_copies = self.sim.num_envs
         self.n_robots = self.config.m
-        self.render_mode = render_mode
-        self._renderer = Renderer(self.config, render_mode) if render_mode is not None else None
-        self._obs_dtype = np.dtype(self.config.observation.dtype)
         self._actions: np.ndarray | None = None
         super().__init__(
             num_envs=self.n_copies * self.n_robots,

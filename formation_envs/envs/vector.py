@@ -9,17 +9,17 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..config import ScenarioConfig
-from ..render import Renderer
-from ..sim import FormationSim
 from .common import (
     AGENT_INFO_KEYS,
     COUNTER_KEYS,
     ENV_INFO_KEYS,
+    RENDER_FPS,
+    RENDER_MODES,
+    SimView,
     action_box,
     decode_actions,
     info_arrays,
     observation_box,
-    resolve_config,
 )
 
 
@@ -35,7 +35,7 @@ def seed_list(seed: int | list[int | None] | None, n: int) -> list[int | None]:
     return seeds
 
 
-class FormationVectorEnv(VectorEnv):
+class FormationVectorEnv(SimView, VectorEnv):
     """``num_envs`` copies of :class:`~formation_envs.envs.gym_env.FormationGymEnv`, batched.
 
     One :class:`~formation_envs.sim.FormationSim` steps every copy at once; the
@@ -60,8 +60,8 @@ class FormationVectorEnv(VectorEnv):
     """
 
     metadata = {
-        "render_modes": ["human", "rgb_array"],
-        "render_fps": 20,
+        "render_modes": list(RENDER_MODES),
+        "render_fps": RENDER_FPS,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
 
@@ -75,22 +75,14 @@ class FormationVectorEnv(VectorEnv):
     ) -> None:
         if max_episode_steps is not None:
             overrides["max_cycles"] = max_episode_steps
-        self.config = resolve_config(scenario, overrides)
-        self.sim = FormationSim(self.config, num_envs=num_envs)
-        self.layout = self.sim.layout
+        self._init_view(scenario, overrides, num_envs, render_mode)
         self.num_envs = self.sim.num_envs
-        self.render_mode = render_mode
         m = self.config.m
         self.single_observation_space = observation_box(self.layout, self.config.observation.dtype, m)
         self.single_action_space = action_box(m)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._obs_dtype = np.dtype(self.config.observation.dtype)
-        self._renderer = (
-            Renderer(self.config, render_mode, fps=self.metadata["render_fps"])
-            if render_mode is not None else None
-        )
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
