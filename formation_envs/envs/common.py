@@ -23,6 +23,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+import gymnasium
 import numpy as np
 from gymnasium import spaces
 
@@ -72,6 +73,18 @@ class SimView:
         self._renderer = (
             Renderer(self.config, render_mode, fps=RENDER_FPS) if render_mode is not None else None
         )
+
+    def render(self):
+        """A uint8 ``(H, W, 3)`` frame (``rgb_array``), ``None`` (``human``: drawn in a window)."""
+        if self._renderer is None:
+            gymnasium.logger.warn("render() called with render_mode=None; nothing to draw")
+            return None
+        return self._renderer.draw_sim(self.sim)
+
+    def close(self) -> None:
+        """Close the render window, if any."""
+        if self._renderer is not None:
+            self._renderer.close()
 
 
 def agent_names(m: int) -> list[str]:

@@ -113,15 +113,6 @@ class FormationGymEnv(SimView, gym.Env):
             joint_info(info_arrays(self.sim, result), 0),
         )
 
-    def render(self):
-        if self._renderer is None:
-            gym.logger.warn("render() called with render_mode=None; nothing to draw")
-            return None
-        return self._renderer.draw_sim(self.sim)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
 
     def _observation(self) -> np.ndarray:
         return self.sim.observe(self._obs_dtype)[0].reshape(-1)

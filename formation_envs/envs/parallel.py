@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
@@ -181,15 +180,6 @@ class FormationParallelEnv(SimView, ParallelEnv):
         """Global state ``(S,)``: poses, world references, leader, s0/L, obstacles."""
         return global_state(self.sim, self.state_space)[0]
 
-    def render(self):
-        if self._renderer is None:
-            gymnasium.logger.warn("render() called with render_mode=None; nothing to draw")
-            return None
-        return self._renderer.draw_sim(self.sim)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
 
     # -- helpers ---------------------------------------------------------------------------
 
