@@ -73,7 +73,9 @@ class Renderer:
         extent = hi - self.lo
         self.width = int(size)
         self.scale = self.width / extent[0]
-        self.height = int(np.clip(round(extent[1] * self.scale), 120, 4 * self.width))
+        self.width -= self.width % 2  # even sizes, as H.264 (MP4) needs
+        height = int(np.clip(round(extent[1] * self.scale), 120, 4 * self.width))
+        self.height = height + height % 2
         self.trails: list[deque] = [deque(maxlen=trail) for _ in range(config.m)]
         self._pygame = None
         self._surface = None
@@ -228,7 +230,13 @@ def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: 
         if ext == ".gif":
             imageio.mimsave(tmp, list(frames), duration=1000.0 / fps, loop=0)
         else:
-            imageio.mimsave(tmp, list(frames), fps=fps, macro_block_size=1)
+            try:
+                import imageio_ffmpeg  # noqa: F401
+            except ImportError as exc:
+                raise DependencyNotInstalled(
+                    "writing MP4 needs imageio-ffmpeg: pip install 'formation-envs[render]'"
+                ) from exc
+            imageio.mimsave(tmp, list(frames), fps=fps, macro_block_size=2)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

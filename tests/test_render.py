@@ -66,6 +66,11 @@ def test_episode_gif(tmp_path):
     assert len(back) == 9 and back[0].shape[:2] == frames[0].shape[:2]
     with pytest.raises(ValueError, match=".gif or .mp4"):
         render.save_video(frames, tmp_path / "x.avi")
+    pytest.importorskip("imageio_ffmpeg")
+    mp4 = render.save_video(frames, tmp_path / "episode.mp4", fps=10)
+    reader = imageio.get_reader(mp4)
+    assert reader.count_frames() == 9
+    assert reader.get_meta_data()["size"] == (frames[0].shape[1], frames[0].shape[0])
 
 
 def test_human_mode_returns_none():
