@@ -61,8 +61,6 @@ def bc_settings(section: Mapping[str, Any] | None) -> dict[str, dict[str, Any]]:
     """
     out = {k: dict(v) for k, v in BC_DEFAULTS.items()}
     for group, values in (section or {}).items():
-        if group == "hyperparams":
-            continue
         if group not in out:
             raise ValueError(f"bc.{group}: unknown section (allowed: {', '.join(out)})")
         if not isinstance(values, Mapping):

@@ -155,7 +155,7 @@ def compare(entries: list[Entry], out_dir: str, labels: Sequence[str] | None = N
     _label_entries(entries, labels)
     results = [e.result for e in entries]
     names = [e.label for e in entries]
-    if not check_same_seeds(results, names):
+    if not check_same_seeds(results):
         print("note: the results differ in scenario, overrides or seeds; the comparison is "
               "not on the same episodes", file=sys.stderr)
     os.makedirs(out_dir, exist_ok=True)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -152,7 +152,6 @@ class PolicyInfo:
     model_path: str | None = None
     vecnormalize_path: str | None = None
     run_dir: str | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def label(self) -> str:
@@ -166,7 +165,7 @@ class PolicyInfo:
     def to_json(self) -> dict[str, Any]:
         return {"spec": self.spec, "kind": self.kind, "label": self.label, "algo": self.algo,
                 "model_path": self.model_path, "vecnormalize_path": self.vecnormalize_path,
-                "run_dir": self.run_dir, **self.extra}
+                "run_dir": self.run_dir}
 
 
 def read_run_file(run_dir: str) -> dict[str, Any] | None:

@@ -202,7 +202,7 @@ def _run_batch(config: ScenarioConfig, actor: Actor, seeds: Sequence[int],
     t_max = int(lengths.max())
     arrays = {}
     for key, a in buf.items():
-        a = a[:, :t_max]
+        a = a[:, :t_max].copy()  # a copy: the view would keep the whole buffer alive
         for i in range(n):
             a[i, lengths[i]:] = np.nan
         arrays[key] = a

@@ -28,7 +28,7 @@ def cell(agg: Mapping[str, Any]) -> str:
     return f"{_fmt(agg['mean'])} ± {_fmt(agg['ci95_halfwidth'])}"
 
 
-def check_same_seeds(results: Sequence[Mapping[str, Any]], labels: Sequence[str]) -> bool:
+def check_same_seeds(results: Sequence[Mapping[str, Any]]) -> bool:
     """Whether every result was evaluated on the same scenario, overrides and seeds."""
     first = results[0]
     return all(r["scenario"] == first["scenario"] and r["seeds"] == first["seeds"]
@@ -95,7 +95,7 @@ def comparison_document(results: Sequence[Mapping[str, Any]], labels: Sequence[s
         "scenario": results[0]["scenario"],
         "overrides": results[0]["overrides"],
         "seeds": results[0]["seeds"],
-        "same_seeds": check_same_seeds(results, labels),
+        "same_seeds": check_same_seeds(results),
         "metrics_doc": {**METRICS_DOC, "finish_rate": "fraction of episodes that finished [1]"},
         "table": table,
         "ratio_to_reference": ratios,

@@ -41,7 +41,7 @@ from typing import Any
 
 from .algos import BC_MODEL_ALGO, ON_POLICY, algo_class, algo_names, sb3_kwargs
 from .atomic import write_json_atomic, write_text_atomic
-from .cli import ArgumentParser, nonnegative_int, positive_int, run
+from .cli import ArgumentParser, nonnegative_int, positive_float, positive_int, run
 from .hyperparams import apply_dotted, config_path, dump, load_config, read_yaml, validate
 from .overrides import json_safe, make_config, merge_overrides, parse_overrides, resolve_scenario
 from .policies import MODEL_FILE, RUN_FILE, VECNORMALIZE_FILE, read_run_file
@@ -304,16 +304,6 @@ def train(
     return info
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
-
-
 def _sigterm_as_interrupt() -> None:
     """Make SIGTERM (``timeout``, batch schedulers) stop training like Ctrl-C: the
     checkpoint is saved and ``--resume`` continues."""
@@ -357,7 +347,7 @@ def build_parser() -> ArgumentParser:
                         help="behaviour-clone the expert first (config: bc.yaml's bc section)")
     parser.add_argument("--dagger", type=nonnegative_int, metavar="ROUNDS",
                         help="DAgger rounds after behaviour cloning")
-    parser.add_argument("--max-minutes", type=_positive_float, metavar="MIN",
+    parser.add_argument("--max-minutes", type=positive_float, metavar="MIN",
                         help="stop training after this wall time, then save and compare")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")

@@ -162,6 +162,7 @@ def test_interrupted_training_saves_a_checkpoint_and_resumes(tmp_path, monkeypat
     (["--algo", "ppo", "--set", "nokey=3"], "error: nokey: unknown configuration key"),
     (["--algo", "ppo", "--scenario", "nope"], "error: scenario: unknown name"),
     (["--algo", "ppo", "--timesteps", "many"], "error: argument --timesteps"),
+    (["--algo", "ppo", "--max-minutes", "soon"], "error: argument --max-minutes"),
     (["--algo", "ppo", "-o", "bogus=1"], "error: bogus: unknown config key"),
     (["--algo", "ppo", "-o", "eval.episodez=1"], "error: eval.episodez: unknown key"),
     (["--config", "missing.yaml"], "error: config: no such file"),
