@@ -5,8 +5,9 @@ Prints env-steps/s and agent-steps/s for
 
 1. the PettingZoo ParallelEnv (``triangle``, m = 3), and MPE2's ``simple_formation_v1``
    parallel env beside it when mpe2 is installed (the issue's 5x target is against it);
-2. the batched simulator, a full step with observations and rewards (what the vector
-   envs run), at B = 1, 64, 1024, 4096 (target: >= 1.5 M env-steps/s at B = 4096);
+2. the batched simulator, a full step with observations (float32) and rewards (what the
+   vector envs run), at B = 1, 64, 1024, 4096, in float64 and float32 precision
+   (target: >= 1.5 M env-steps/s at B = 4096);
 3. the Gymnasium vector env and the SB3 VecEnv (the latter in a subprocess, since
    importing torch changes numpy's allocator behaviour; see shared PERFORMANCE.md).
 
@@ -83,11 +84,11 @@ def bench_mpe2(seconds: float) -> float | None:
     return _time_loop(step, 200, seconds)
 
 
-def bench_sim(batch: int, seconds: float, scenario: str = "triangle") -> float:
+def bench_sim(batch: int, seconds: float, precision: str = "float64") -> float:
     import formation_envs as fe
     from formation_envs.sim import FormationSim
 
-    cfg = fe.scenarios.get(scenario)
+    cfg = fe.scenarios.get("triangle", precision=precision)
     sim = FormationSim(cfg, num_envs=batch, seed=0)
     rng = np.random.default_rng(0)
     pool = rng.uniform(-1, 1, (8, batch, cfg.m, 2)) * cfg.action_scale
@@ -95,7 +96,7 @@ def bench_sim(batch: int, seconds: float, scenario: str = "triangle") -> float:
 
     def step():
         result = sim.step(pool[k[0] & 7])
-        sim.observe()
+        sim.observe(np.float32)
         done = result.terminated | result.truncated
         if done.any():
             sim.reset(mask=done)
@@ -104,12 +105,12 @@ def bench_sim(batch: int, seconds: float, scenario: str = "triangle") -> float:
     return _time_loop(step, max(5, 2000 // batch), seconds)
 
 
-def bench_vector(batch: int, seconds: float) -> float:
+def bench_vector(batch: int, seconds: float, precision: str = "float64") -> float:
     import gymnasium as gym
 
     import formation_envs  # noqa: F401
 
-    envs = gym.make_vec("FormationEnvs/Triangle-v0", num_envs=batch)
+    envs = gym.make_vec("FormationEnvs/Triangle-v0", num_envs=batch, precision=precision)
     envs.reset(seed=0)
     rng = np.random.default_rng(0)
     pool = rng.uniform(-1, 1, (8, *envs.action_space.shape)).astype(np.float32)
@@ -162,10 +163,14 @@ def main() -> None:
     mpe = _median(bench_mpe2, args.reps, args.seconds) if bench_mpe2(0.05) else None
     if mpe:
         rows.append(("MPE2 simple_formation_v1 (peer)", 1, mpe))
-    for b in (1, 64, 1024, 4096):
-        rows.append(("FormationSim full step + obs", b, b * _median(bench_sim, args.reps, b, args.seconds)))
-    for b in (64, 4096):
-        rows.append(("Gymnasium vector env", b, b * _median(bench_vector, args.reps, b, args.seconds)))
+    for precision in ("float64", "float32"):
+        for b in (1, 64, 1024, 4096):
+            rate = _median(bench_sim, args.reps, b, args.seconds, precision)
+            rows.append((f"FormationSim step + obs, {precision}", b, b * rate))
+    for precision in ("float64", "float32"):
+        for b in (64, 4096):
+            rate = _median(bench_vector, args.reps, b, args.seconds, precision)
+            rows.append((f"Gymnasium vector env, {precision}", b, b * rate))
     for b in (64, 1024):
         out = subprocess.run(
             [sys.executable, __file__, "--sb3-only", str(b), "--seconds", str(args.seconds),
@@ -174,9 +179,9 @@ def main() -> None:
             rows.append(("SB3 VecEnv (B*m rows, own process)", b, b * float(out.stdout.strip())))
         else:
             print("SB3 VecEnv benchmark skipped:", out.stderr.strip().splitlines()[-1:])
-    print(f"{'what':40s} {'B':>5s} {'env-steps/s':>14s} {'agent-steps/s':>15s}")
+    print(f"{'what':42s} {'B':>5s} {'env-steps/s':>14s} {'agent-steps/s':>15s}")
     for name, b, eps in rows:
-        print(f"{name:40s} {b:5d} {eps:14,.0f} {eps * m:15,.0f}")
+        print(f"{name:42s} {b:5d} {eps:14,.0f} {eps * m:15,.0f}")
     if mpe:
         print(f"\nParallelEnv / MPE2 simple_formation_v1: {par / mpe:.2f}x (target 5x)")
     big = next(eps for name, b, eps in rows if name.startswith("FormationSim") and b == 4096)
