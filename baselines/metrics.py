@@ -13,6 +13,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from formation_envs.config import ScenarioConfig
+from formation_envs.rewards import effort_scale
 
 from .stats import summarize
 
@@ -46,11 +47,6 @@ LOWER_IS_BETTER = frozenset({
     "mean_tracking_error", "tail_tracking_error", "final_reference_formation_error",
     "mean_robot_formation_error", "time_to_finish", "obstacle_collisions", "control_effort",
 })
-
-
-def effort_scale(config: ScenarioConfig) -> np.ndarray:
-    """``(2,)`` normalisation of controls for the effort: the limits, 1 where unlimited."""
-    return np.array([v if np.isfinite(v) else 1.0 for v in (config.v_max, config.omega_max)])
 
 
 def episode_metrics(

@@ -29,12 +29,13 @@ from typing import Any, Protocol
 import numpy as np
 
 from formation_envs.config import ScenarioConfig
+from formation_envs.rollout import RANDOM_POLICY_SEED_OFFSET
 from formation_envs.sim import FormationSim
 
 from .algos import BC_MODEL_ALGO, algo_class, check_algo
 
 #: simulate()'s random policy draws from ``default_rng(seed + RANDOM_SEED_OFFSET)``.
-RANDOM_SEED_OFFSET = 1_000_003
+RANDOM_SEED_OFFSET = RANDOM_POLICY_SEED_OFFSET
 #: Name of the file beside a model that describes its training run.
 RUN_FILE = "run.json"
 #: Name of the VecNormalize statistics beside a model.

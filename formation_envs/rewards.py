@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .config import RewardWeights
+from .config import RewardWeights, ScenarioConfig
 
 #: Names of the reward terms, in the order they are reported.
 REWARD_TERMS: tuple[str, ...] = (
@@ -15,6 +17,12 @@ REWARD_TERMS: tuple[str, ...] = (
     "obstacle_collision",
     "robot_collision",
 )
+
+
+def effort_scale(config: ScenarioConfig) -> np.ndarray:
+    """``(2,)`` normalisation of the controls in the ``control`` term and the effort metric:
+    ``(v_max, omega_max)``, with 1 in place of an unlimited control."""
+    return np.array([x if math.isfinite(x) else 1.0 for x in (config.v_max, config.omega_max)])
 
 
 def reward_terms(

@@ -21,6 +21,8 @@ TRAJECTORY_ARRAYS: tuple[str, ...] = (
     "controls", "heading_error", "clearance", "separation", "rewards",
 )
 TRAJECTORY_FORMAT_VERSION = 1
+#: ``simulate(policy="random", seed=s)`` draws its actions from ``default_rng(s + offset)``.
+RANDOM_POLICY_SEED_OFFSET = 1_000_003
 
 
 @dataclass
@@ -99,6 +101,9 @@ def save_npz_atomic(path: str | os.PathLike[str], arrays: dict[str, np.ndarray])
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp.npz")
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)  # mkstemp makes 0600; give the file normal permissions
         with os.fdopen(fd, "wb") as fh:
             np.savez_compressed(fh, **arrays)
         os.replace(tmp, path)
@@ -201,7 +206,7 @@ def simulate(
                               or steps < 0):
         raise ValueError(f"steps: expected a non-negative integer or None, got {steps!r}")
     sim = FormationSim(config, num_envs=1, seed=seed)
-    rng = np.random.default_rng(None if seed is None else seed + 1_000_003)
+    rng = np.random.default_rng(None if seed is None else seed + RANDOM_POLICY_SEED_OFFSET)
     act = _physical_policy(policy, sim, rng)
     limit = config.max_cycles if steps is None else int(steps)
     rec: dict[str, list[np.ndarray]] = {k: [] for k in TRAJECTORY_ARRAYS}

@@ -13,7 +13,6 @@ simulators seeded alike. No Python loop runs over envs or robots in
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -24,7 +23,7 @@ from .coordination import Coordination, Rates, RobotMotion
 from .dynamics import as_complex, as_real, saturate, unit, wrap_angle
 from .expert import ExpertParams, expert_controls
 from .observations import Geometry, GeometryKernel, ObservationLayout, observe
-from .rewards import reward_terms
+from .rewards import effort_scale, reward_terms
 
 
 @dataclass
@@ -101,10 +100,7 @@ class FormationSim:
         self.obstacles = np.asarray(config.obstacles, dtype=dt).reshape(-1, 3)
         self.initial_poses = np.asarray(config.initial_poses, dtype=np.float64)
         self._geometry = GeometryKernel(m, self.obstacles, config.robot_radius)
-        self.effort_scale = np.array([
-            config.v_max if math.isfinite(config.v_max) else 1.0,
-            config.omega_max if math.isfinite(config.omega_max) else 1.0,
-        ], dtype=dt)
+        self.effort_scale = effort_scale(config).astype(dt)
         self.pose = np.zeros((b, m, 3), dtype=dt)
         self.xt = np.zeros((b, m, 2), dtype=dt)
         self.s0 = np.zeros(b, dtype=dt)
