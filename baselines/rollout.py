@@ -16,36 +16,31 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from formation_envs.config import ScenarioConfig
-from formation_envs.dynamics import saturate
 from formation_envs.rollout import (
     TRAJECTORY_ARRAYS,
     TRAJECTORY_FORMAT_VERSION,
-    Trajectory,
+    Recording,
+    StepHook,
+    record_episodes,
     save_npz_atomic,
 )
-from formation_envs.sim import FormationSim
 
 from .metrics import aggregate, episode_metrics
 from .overrides import from_json_safe, json_safe, make_config
 from .policies import Actor
 
-#: Called after the actor, with ``(sim, obs, controls, active)``, before each step.
-StepHook = Callable[[FormationSim, np.ndarray, np.ndarray, np.ndarray], None]
-#: Metric read-outs recorded from ``FormationSim.metrics()`` (when defined).
-_METRIC_ARRAYS = ("leader_s", "rho", "F_refs", "F_robots", "grad_norm", "heading_error",
-                  "clearance", "separation")
-
 
 @dataclass
-class Rollout:
-    """``N`` recorded episodes of one scenario.
+class Rollout(Recording):
+    """``N`` recorded episodes of one scenario (a
+    :class:`formation_envs.rollout.Recording` with metrics and file I/O).
 
     Attributes:
         config: The scenario.
@@ -59,30 +54,13 @@ class Rollout:
         obstacles: ``(K, 3)`` obstacles.
     """
 
-    config: ScenarioConfig
-    seeds: np.ndarray
-    arrays: dict[str, np.ndarray]
-    lengths: np.ndarray
-    terminated_at: np.ndarray
-    refinements: np.ndarray
-    obstacles: np.ndarray
-
     def __len__(self) -> int:
-        return int(self.seeds.shape[0])
+        return len(self.seeds)
 
     def episode(self, k: int) -> dict[str, np.ndarray]:
         """Episode ``k``'s arrays, cut to its length."""
         t = int(self.lengths[k])
         return {name: a[k, :t] for name, a in self.arrays.items()}
-
-    def trajectory(self, k: int) -> Trajectory:
-        """Episode ``k`` as a :class:`formation_envs.rollout.Trajectory` (for plots, metrics)."""
-        arrays = self.episode(k)
-        full = {name: arrays.get(name) for name in TRAJECTORY_ARRAYS}
-        term = int(self.terminated_at[k])
-        return Trajectory(**full, obstacles=self.obstacles.copy(),
-                          terminated_at=None if term < 0 else term,
-                          refinements=int(self.refinements[k]), config=self.config)
 
     def metrics(self) -> list[dict[str, float | int | None]]:
         """Per-episode metrics (see :data:`baselines.metrics.METRICS_DOC`), with the seed."""
@@ -150,64 +128,10 @@ def load_rollout(path: str | os.PathLike[str]) -> Rollout:
 
 def _run_batch(config: ScenarioConfig, actor: Actor, seeds: Sequence[int],
                hook: StepHook | None) -> Rollout:
-    """One batch of episodes in one simulator (``seeds`` consecutive)."""
-    n = len(seeds)
-    sim = FormationSim(config, num_envs=n, seed=int(seeds[0]))
+    """One batch of episodes in one simulator, through the package's rollout loop."""
     actor.reset(seeds)
-    limit = config.max_cycles
-    m = config.m
-    probe = sim.metrics()
-    shapes: dict[str, tuple[int, ...]] = {
-        "t": (), "poses": (m, 3), "refs": (m, 2), "leader": (2,), "controls": (m, 2),
-        "rewards": (m,),
-    }
-    shapes.update({k: probe[k].shape[1:] for k in _METRIC_ARRAYS if k in probe})
-    buf = {k: np.empty((n, limit + 1, *shape)) for k, shape in shapes.items()}
-    lengths = np.zeros(n, dtype=np.int64)
-    terminated_at = np.full(n, -1, dtype=np.int64)
-    refinements = np.zeros(n, dtype=np.int64)
-    active = np.ones(n, dtype=bool)
-    ended = np.zeros(n, dtype=bool)  # the episode's last sample is the one about to be recorded
-    reward = np.zeros((n, m))
-    k = 0
-    while True:
-        obs = sim.observe()
-        controls = sim.check_controls(actor.controls(sim, obs, active))
-        if hook is not None:
-            hook(sim, obs, controls, active)
-        met = sim.metrics()
-        buf["t"][:, k] = k * config.dt
-        buf["poses"][:, k] = sim.pose
-        buf["refs"][:, k] = sim.refs_world
-        buf["leader"][:, k] = sim.leader_xy
-        buf["controls"][:, k] = saturate(controls, config.v_max, config.omega_max)
-        buf["rewards"][:, k] = reward
-        for key in _METRIC_ARRAYS:
-            if key in buf:
-                buf[key][:, k] = met[key]
-        if k >= limit:
-            ended[:] = True
-        lengths[active] = k + 1
-        active &= ~ended
-        if not active.any():
-            break
-        controls[~active] = 0.0
-        result = sim.step(controls)
-        reward = result.reward
-        refinements += (result.refinements != 0) & active
-        k += 1
-        newly = active & result.terminated & (terminated_at < 0)
-        terminated_at[newly] = k
-        ended |= active & (result.terminated | result.truncated)
-    t_max = int(lengths.max())
-    arrays = {}
-    for key, a in buf.items():
-        a = a[:, :t_max].copy()  # a copy: the view would keep the whole buffer alive
-        for i in range(n):
-            a[i, lengths[i]:] = np.nan
-        arrays[key] = a
-    return Rollout(config, np.asarray(seeds, dtype=np.int64), arrays, lengths, terminated_at,
-                   refinements, sim.obstacles.copy())
+    rec = record_episodes(config, actor.controls, [int(s) for s in seeds], hook=hook)
+    return Rollout(**{**vars(rec), "seeds": np.asarray(rec.seeds, dtype=np.int64)})
 
 
 def concatenate(parts: Sequence[Rollout]) -> Rollout:

@@ -141,37 +141,170 @@ def load_trajectory_arrays(path: str | os.PathLike[str]) -> dict[str, np.ndarray
     return arrays
 
 
-PolicyFn = Callable[[np.ndarray], np.ndarray]
+#: ``controls_fn(sim, obs, active) -> (B, m, 2)`` physical controls for every env.
+ControlsFn = Callable[[FormationSim, np.ndarray, np.ndarray], np.ndarray]
+#: ``hook(sim, obs, controls, active)``, called before every step (e.g. to collect data).
+StepHook = Callable[[FormationSim, np.ndarray, np.ndarray, np.ndarray], None]
+#: Read-outs of :meth:`FormationSim.metrics` recorded at every sample (when defined).
+METRIC_ARRAYS = ("leader_s", "rho", "F_refs", "F_robots", "grad_norm", "heading_error",
+                 "clearance", "separation")
 
 
-def _physical_policy(policy: Any, sim: FormationSim, rng: np.random.Generator) -> PolicyFn:
-    """Turn ``policy`` into ``obs (1, m, D) -> controls (1, m, 2)`` in physical units."""
+@dataclass
+class Recording:
+    """``N`` episodes recorded together by :func:`record_episodes`.
+
+    Attributes:
+        config: The scenario.
+        seeds: The episodes' seeds.
+        arrays: ``name -> (N, T_max, ...)`` arrays named as :data:`TRAJECTORY_ARRAYS`
+            (``clearance``/``separation`` only when defined), NaN after each episode's end.
+        lengths: ``(N,)`` samples per episode (steps + 1).
+        terminated_at: ``(N,)`` sample index of termination, ``-1`` if none.
+        refinements: ``(N,)`` steps in which the descent safeguard refined the RK4 step.
+        obstacles: ``(K, 3)`` obstacles.
+    """
+
+    config: ScenarioConfig
+    seeds: list[int | None]
+    arrays: dict[str, np.ndarray]
+    lengths: np.ndarray
+    terminated_at: np.ndarray
+    refinements: np.ndarray
+    obstacles: np.ndarray
+
+    def trajectory(self, k: int) -> Trajectory:
+        """Episode ``k`` as a :class:`Trajectory`."""
+        t = int(self.lengths[k])
+        arrays = {name: (self.arrays[name][k, :t] if name in self.arrays else None)
+                  for name in TRAJECTORY_ARRAYS}
+        term = int(self.terminated_at[k])
+        return Trajectory(**arrays, obstacles=self.obstacles.copy(),
+                          terminated_at=None if term < 0 else term,
+                          refinements=int(self.refinements[k]), config=self.config)
+
+
+def record_episodes(
+    config: ScenarioConfig,
+    controls_fn: ControlsFn,
+    seeds: list[int | None],
+    steps: int | None = None,
+    hook: StepHook | None = None,
+) -> Recording:
+    """The rollout loop: run and record ``len(seeds)`` episodes in one batched simulator.
+
+    Episode ``k`` is seeded ``seeds[k]``. At sample ``j`` the recorder stores the
+    state after ``j`` steps, ``controls[j]`` = the saturated controls applied from
+    sample ``j`` (for the last sample: what the policy would apply there) and
+    ``rewards[j]`` = the reward received on arriving at sample ``j`` (row 0 is 0).
+
+    Args:
+        config: The scenario.
+        controls_fn: The policy, ``(sim, obs (B, m, D) float64, active (B,)) -> (B, m, 2)``
+            physical controls.
+        seeds: One seed (or ``None``: fresh entropy) per episode.
+        steps: ``None``: each episode runs until it terminates (leader at the end of
+            its path) or truncates (``max_cycles``), and is then frozen until all have
+            ended. A number: exactly that many steps for every episode (the leader
+            waits at the end of its path).
+        hook: Optional ``hook(sim, obs, controls, active)`` before every step.
+    """
+    n, m = len(seeds), config.m
+    sim = FormationSim(config, num_envs=n)
+    sim.reset(seeds=list(seeds))
+    limit = config.max_cycles if steps is None else int(steps)
+    probe = sim.metrics()
+    shapes: dict[str, tuple[int, ...]] = {
+        "t": (), "poses": (m, 3), "refs": (m, 2), "leader": (2,), "controls": (m, 2),
+        "rewards": (m,),
+    }
+    shapes.update({k: probe[k].shape[1:] for k in METRIC_ARRAYS if k in probe})
+    buf = {k: np.empty((n, limit + 1, *shape)) for k, shape in shapes.items()}
+    lengths = np.zeros(n, dtype=np.int64)
+    terminated_at = np.full(n, -1, dtype=np.int64)
+    refinements = np.zeros(n, dtype=np.int64)
+    active = np.ones(n, dtype=bool)
+    ended = np.zeros(n, dtype=bool)  # the episode's last sample is the one about to be recorded
+    reward = np.zeros((n, m))
+    k = 0
+    while True:
+        obs = sim.observe()
+        controls = sim.check_controls(controls_fn(sim, obs, active))
+        if hook is not None:
+            hook(sim, obs, controls, active)
+        met = sim.metrics()
+        buf["t"][:, k] = k * config.dt
+        buf["poses"][:, k] = sim.pose
+        buf["refs"][:, k] = sim.refs_world
+        buf["leader"][:, k] = sim.leader_xy
+        buf["controls"][:, k] = saturate(controls, config.v_max, config.omega_max)
+        buf["rewards"][:, k] = reward
+        for key in METRIC_ARRAYS:
+            if key in buf:
+                buf[key][:, k] = met[key]
+        if k >= limit:
+            ended[:] = True
+        lengths[active] = k + 1
+        active &= ~ended
+        if not active.any():
+            break
+        controls[~active] = 0.0
+        result = sim.step(controls)
+        reward = result.reward
+        refinements += (result.refinements != 0) & active
+        k += 1
+        newly = active & result.terminated & (terminated_at < 0)
+        terminated_at[newly] = k
+        if steps is None:
+            ended |= active & (result.terminated | result.truncated)
+    t_max = int(lengths.max())
+    arrays = {}
+    for key, a in buf.items():
+        a = a[:, :t_max].copy()  # a copy: a view would keep the whole buffer alive
+        for i in range(n):
+            a[i, lengths[i]:] = np.nan
+        arrays[key] = a
+    return Recording(config, list(seeds), arrays, lengths, terminated_at, refinements,
+                     sim.obstacles.astype(np.float64))
+
+
+def policy_controls(policy: Any, config: ScenarioConfig, seed: int | None) -> ControlsFn:
+    """Turn a :func:`simulate` policy into a :data:`ControlsFn` (physical controls).
+
+    ``"expert"`` computes Algorithm III.1 from the float64 observations, in physical
+    units (exact even with unlimited controls); ``"zero"``; ``"random"`` draws
+    uniform normalised actions from ``default_rng(seed + RANDOM_POLICY_SEED_OFFSET)``;
+    an object with ``predict(obs, deterministic=True)`` or a callable maps per-robot
+    observations ``(N, D)`` to normalised actions ``(N, 2)``.
+    """
     if isinstance(policy, str):
         if policy == "expert":
-            return sim.expert
+            return lambda sim, obs, active: sim.expert(obs)
         if policy == "zero":
-            return lambda obs: np.zeros((*obs.shape[:-1], 2))
+            return lambda sim, obs, active: np.zeros((*obs.shape[:-1], 2))
         if policy == "random":
-            scale = sim.config.action_scale
-            return lambda obs: rng.uniform(-1.0, 1.0, size=(*obs.shape[:-1], 2)) * scale
+            rng = np.random.default_rng(None if seed is None else seed + RANDOM_POLICY_SEED_OFFSET)
+            scale = config.action_scale
+            return lambda sim, obs, active: rng.uniform(-1.0, 1.0, (*obs.shape[:-1], 2)) * scale
         raise ValueError(
             f"policy: expected 'expert', 'random', 'zero', an object with predict() or a "
             f"callable, got {policy!r}"
         )
-    scale = sim.config.action_scale
-    if hasattr(policy, "predict"):
-        def fn(obs: np.ndarray) -> np.ndarray:
-            action, _ = policy.predict(obs[0].astype(sim.config.observation.dtype),
-                                       deterministic=True)
-            return np.clip(np.asarray(action, dtype=np.float64).reshape((*obs.shape[:-1], 2)),
-                           -1.0, 1.0) * scale
-        return fn
-    if callable(policy):
-        def call(obs: np.ndarray) -> np.ndarray:
-            action = np.asarray(policy(obs[0]), dtype=np.float64)
-            return np.clip(action.reshape((*obs.shape[:-1], 2)), -1.0, 1.0) * scale
-        return call
-    raise ValueError(f"policy: unsupported policy {policy!r}")
+    if not (hasattr(policy, "predict") or callable(policy)):
+        raise ValueError(f"policy: unsupported policy {policy!r}")
+    scale = config.action_scale
+    dtype = config.observation.dtype
+
+    def fn(sim: FormationSim, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+        rows = obs.reshape(-1, obs.shape[-1])
+        if hasattr(policy, "predict"):
+            action = policy.predict(rows.astype(dtype), deterministic=True)[0]
+        else:
+            action = policy(rows)
+        action = np.asarray(action, dtype=np.float64).reshape(*obs.shape[:-1], 2)
+        return np.clip(action, -1.0, 1.0) * scale
+
+    return fn
 
 
 def simulate(
@@ -181,7 +314,7 @@ def simulate(
     seed: int | None = 0,
     **overrides: Any,
 ) -> Trajectory:
-    """Run one closed-loop episode and record it.
+    """Run one closed-loop episode and record it (through :func:`record_episodes`).
 
     Args:
         config: A :class:`ScenarioConfig` or a scenario name.
@@ -205,45 +338,5 @@ def simulate(
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer))
                               or steps < 0):
         raise ValueError(f"steps: expected a non-negative integer or None, got {steps!r}")
-    sim = FormationSim(config, num_envs=1, seed=seed)
-    rng = np.random.default_rng(None if seed is None else seed + RANDOM_POLICY_SEED_OFFSET)
-    act = _physical_policy(policy, sim, rng)
-    limit = config.max_cycles if steps is None else int(steps)
-    rec: dict[str, list[np.ndarray]] = {k: [] for k in TRAJECTORY_ARRAYS}
-    terminated_at = None
-    refinements = 0
-    reward = np.zeros(config.m)
-
-    def record(t: float, controls: np.ndarray) -> None:
-        met = sim.metrics()
-        rec["t"].append(np.array(t))
-        rec["poses"].append(sim.pose[0].copy())
-        rec["refs"].append(sim.refs_world[0].copy())
-        rec["leader"].append(sim.leader_xy[0].copy())
-        rec["controls"].append(controls[0].copy())
-        rec["rewards"].append(reward.copy())
-        for key in ("leader_s", "rho", "F_refs", "F_robots", "grad_norm", "heading_error",
-                    "clearance", "separation"):
-            if key in met:
-                rec[key].append(np.array(met[key][0], copy=True))
-
-    k = 0
-    while True:
-        controls = sim.check_controls(act(sim.observe()))
-        record(k * config.dt, saturate(controls, config.v_max, config.omega_max))
-        if k >= limit or (steps is None and terminated_at is not None):
-            break
-        result = sim.step(controls)
-        reward = result.reward[0]
-        refinements += int(result.refinements[0] != 0)
-        k += 1
-        if terminated_at is None and result.terminated[0]:
-            terminated_at = k
-    arrays = {key: (np.stack(vals) if vals else None) for key, vals in rec.items()}
-    return Trajectory(
-        **arrays,
-        obstacles=sim.obstacles.copy(),
-        terminated_at=terminated_at,
-        refinements=refinements,
-        config=config,
-    )
+    fn = policy_controls(policy, config, seed)
+    return record_episodes(config, fn, [seed], steps=steps).trajectory(0)
