@@ -8,7 +8,8 @@ and counts non-finite values in observations, rewards and infos (must be 0).
 Usage::
 
     python benchmarks/long_run.py                      # 1e7 agent-steps per policy
-    python benchmarks/long_run.py --agent-steps 1e5    # what the test runs
+    python benchmarks/long_run.py --max-cycles 100     # 100-step episodes: many autoresets
+    python benchmarks/long_run.py --agent-steps 1e5    # about what the test runs
 """
 
 from __future__ import annotations
@@ -76,9 +77,11 @@ def main() -> None:
     parser.add_argument("--agent-steps", type=float, default=1e7, help="per policy")
     parser.add_argument("--batch", type=int, default=512)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-cycles", type=int, help="shorter episodes: more autoresets")
     parser.add_argument("--json", help="also write the tallies here")
     args = parser.parse_args()
-    results = [long_run(p, args.agent_steps, args.batch, args.seed) for p in ("random", "expert")]
+    results = [long_run(p, args.agent_steps, args.batch, args.seed, max_cycles=args.max_cycles)
+               for p in ("random", "expert")]
     for r in results:
         print(f"{r['policy']:7s} agent-steps {r['agent_steps']:>12,d}  env-steps {r['env_steps']:>10,d}"
               f"  episodes ended {r['episodes_ended']:>7,d}  non-finite values {r['nonfinite']}"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
@@ -16,7 +17,9 @@ from formation_envs.config import Gains, ScenarioConfig
 from formation_envs.coordination import DESCENT_RTOL, DESCENT_RTOL_FLOAT32
 from formation_envs.envs.vector import FormationVectorEnv
 
-SETTINGS = settings(max_examples=60, deadline=None,
+#: Examples per property (raise it for a long fuzzing run: FORMATION_HYPOTHESIS_EXAMPLES=2000).
+EXAMPLES = int(os.environ.get("FORMATION_HYPOTHESIS_EXAMPLES", "60"))
+SETTINGS = settings(max_examples=EXAMPLES, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 pos = st.floats(0.05, 3.0)
@@ -166,7 +169,7 @@ def invalid_override(draw):
                         draw(st.one_of(st.floats(max_value=-1e-9), st.just(np.nan), st.just("x")))}}
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=5 * EXAMPLES, deadline=None)
 @given(overrides=invalid_override(), name=st.sampled_from(scenarios.names()))
 def test_invalid_configurations_always_raise_value_error(overrides, name):
     base = scenarios.get(name)
@@ -186,7 +189,7 @@ def test_invalid_configurations_always_raise_value_error(overrides, name):
         raise AssertionError(f"accepted invalid overrides {overrides!r}")
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=5 * EXAMPLES, deadline=None)
 @given(overrides=st.dictionaries(
     st.sampled_from([*sorted(ScenarioConfig.__dataclass_fields__), "bogus"]),
     st.one_of(st.none(), st.booleans(), st.integers(-5, 5), st.floats(allow_nan=True),
