@@ -51,7 +51,7 @@ def test_max_cycles(name):
     max_cycles_test(mod)
 
 
-@pytest.mark.parametrize("name", ["triangle", "triangle_obstacle", "octagon_circle"])
+@pytest.mark.parametrize("name", NAMES)
 def test_render(name):
     render_test(lambda render_mode=None: fe.env(name, render_mode=render_mode))
 
