@@ -45,12 +45,6 @@ DESCENT_RTOL_FLOAT32 = 1e-5
 MAX_REFINEMENTS = 6
 
 
-def sqnorm(a: np.ndarray) -> np.ndarray:
-    """Squared Euclidean norm over a last axis of length 2."""
-    x, y = a[..., 0], a[..., 1]
-    return x * x + y * y
-
-
 class RobotMotion:
     """The robots' zero-order-hold motion over one step (shared by every RK4 stage).
 

@@ -172,14 +172,6 @@ class Geometry:
     obstacle_diff: np.ndarray
     obstacle_clearance: np.ndarray
 
-    @classmethod
-    def of(cls, xy: np.ndarray, obstacles: np.ndarray, robot_radius: float) -> Geometry:
-        """Compute from robot positions ``(B, m, 2)`` and obstacles ``(K, 3)``."""
-        return GeometryKernel(xy.shape[1], obstacles, robot_radius)(xy)
-
-    def take(self, idx: np.ndarray) -> Geometry:
-        return Geometry(*(getattr(self, k)[idx] for k in vars(self)))
-
     def put(self, idx: np.ndarray, other: Geometry) -> None:
         for k in vars(self):
             getattr(self, k)[idx] = getattr(other, k)

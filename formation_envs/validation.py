@@ -128,13 +128,6 @@ def as_tuple(arr: np.ndarray) -> tuple:
     return tuple(map(float, arr)) if arr.ndim == 1 else tuple(as_tuple(row) for row in arr)
 
 
-def frozen_array(value: tuple | np.ndarray) -> np.ndarray:
-    """A read-only float64 array view of nested-tuple config storage."""
-    arr = np.array(value, dtype=np.float64)
-    arr.setflags(write=False)
-    return arr
-
-
 FLOAT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
