@@ -4,7 +4,7 @@ Examples::
 
     python -m baselines.evaluate --scenario triangle --policy expert --episodes 10 \\
         --plot docs/figures/expert_triangle.png
-    python -m baselines.evaluate --scenario FormationEnvs/TriangleObstacle-v0 --policy random
+    python -m baselines.evaluate --scenario FormationEnvs/TriangleObstacle-v1 --policy random
     python -m baselines.evaluate --policy runs/ppo_triangle --episodes 20 --out ppo.json
     python -m baselines.evaluate --set gains.gamma=10 --set dt=0.02 --save-trajectories t.npz
 

@@ -23,7 +23,7 @@ from formation_envs.config import ScenarioConfig
 def resolve_scenario(name: str) -> str:
     """The scenario name for a name or a Gymnasium ID.
 
-    ``"triangle"`` and ``"FormationEnvs/Triangle-v0"`` both give ``"triangle"``.
+    ``"triangle"`` and ``"FormationEnvs/Triangle-v1"`` both give ``"triangle"``.
 
     Raises:
         ValueError: neither a scenario name nor a registered ID.

@@ -110,7 +110,7 @@ def bench_vector(batch: int, seconds: float, precision: str = "float64") -> floa
 
     import formation_envs  # noqa: F401
 
-    envs = gym.make_vec("FormationEnvs/Triangle-v0", num_envs=batch, precision=precision)
+    envs = gym.make_vec("FormationEnvs/Triangle-v1", num_envs=batch, precision=precision)
     envs.reset(seed=0)
     rng = np.random.default_rng(0)
     pool = rng.uniform(-1, 1, (8, *envs.action_space.shape)).astype(np.float32)

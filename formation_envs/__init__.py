@@ -3,7 +3,7 @@
 Public entry points:
 
 * :func:`parallel_env` / :func:`env` — PettingZoo ParallelEnv / AEC env, one agent per robot;
-* ``gymnasium.make("FormationEnvs/Triangle-v0")`` — the centralised Gymnasium view (IDs are
+* ``gymnasium.make("FormationEnvs/Triangle-v1")`` — the centralised Gymnasium view (IDs are
   registered on import), ``gymnasium.make_vec`` — the batched vector env;
 * :class:`ExpertPolicy` — Algorithm III.1 as a policy with SB3's ``predict`` signature;
 * :func:`simulate` — one closed-loop episode as a :class:`Trajectory`;

@@ -304,6 +304,15 @@ class ScenarioConfig:
 # ----------------------------------------------------------------------------------------------
 
 
+class UnknownConfigKeyError(ValueError, TypeError):
+    """An override names a field the config does not have.
+
+    Both a :class:`ValueError` (what every invalid configuration raises here) and a
+    :class:`TypeError` (what Python raises for an unexpected keyword argument, and what
+    clients such as TorchRL's ``GymEnv`` probe for when they try optional keywords).
+    """
+
+
 def _replace(obj: Any, overrides: Mapping[str, Any], prefix: str) -> Any:
     """``dataclasses.replace`` with nested dicts, refusing unknown keys."""
     if not dataclasses.is_dataclass(obj):
@@ -314,7 +323,7 @@ def _replace(obj: Any, overrides: Mapping[str, Any], prefix: str) -> Any:
         dotted = f"{prefix}.{key}" if prefix else key
         if key not in fields:
             allowed = ", ".join(sorted(fields))
-            raise ValueError(f"{dotted}: unknown configuration key (allowed: {allowed})")
+            raise UnknownConfigKeyError(f"{dotted}: unknown configuration key (allowed: {allowed})")
         current = getattr(obj, key)
         if isinstance(value, Mapping) and dataclasses.is_dataclass(current):
             changes[key] = _replace(current, value, dotted)

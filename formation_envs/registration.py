@@ -7,11 +7,11 @@ import gymnasium as gym
 from . import scenarios
 
 NAMESPACE = "FormationEnvs"
-VERSION = 0
+VERSION = 1
 
 
 def env_id(scenario: str) -> str:
-    """``"triangle_obstacle" -> "FormationEnvs/TriangleObstacle-v0"``."""
+    """``"triangle_obstacle" -> "FormationEnvs/TriangleObstacle-v1"``."""
     return f"{NAMESPACE}/{scenarios.camel_case(scenario)}-v{VERSION}"
 
 

@@ -171,6 +171,49 @@ class FormationSim:
         else:
             self.derived.put(idx, derived)
 
+    def set_state(
+        self,
+        pose: np.ndarray,
+        xt: np.ndarray,
+        s0: np.ndarray,
+        controls: np.ndarray | None = None,
+    ) -> None:
+        """Place every env in a given state (for tests, oracles and analysis).
+
+        Derived quantities (rates, reference velocity and acceleration, geometry) are
+        recomputed; the step counter and the leader's travelled distance restart at 0.
+
+        Args:
+            pose: ``(B, m, 3)`` robot poses (x [m], y [m], phi [rad]).
+            xt: ``(B, m, 2)`` references in the leader frame [m].
+            s0: ``(B,)`` leader path parameters (in ``[0, L]``).
+            controls: ``(B, m, 2)`` controls of the last step (v [m/s], omega [rad/s]),
+                used by the reference acceleration; default zeros.
+        """
+        b, m = self.num_envs, self.m
+        arrays = {
+            "pose": (pose, (b, m, 3)), "xt": (xt, (b, m, 2)), "s0": (s0, (b,)),
+            "controls": (np.zeros((b, m, 2)) if controls is None else controls, (b, m, 2)),
+        }
+        checked = {}
+        for name, (value, shape) in arrays.items():
+            a = np.asarray(value, dtype=self.dtype)
+            if a.shape != shape or not np.isfinite(a).all():
+                raise ValueError(f"{name}: expected a finite array of shape {shape}, got "
+                                 f"{a.shape}")
+            checked[name] = a
+        s0 = checked["s0"]
+        if np.any(s0 < 0) or np.any(s0 > self.coordination.length):
+            raise ValueError(f"s0: must lie in [0, L = {self.coordination.length:g}]")
+        pose = checked["pose"].copy()
+        pose[..., 2] = wrap_angle(pose[..., 2])
+        self.pose, self.xt, self.s0 = pose, checked["xt"].copy(), s0.copy()
+        self.controls = checked["controls"].copy()
+        self.arc = np.zeros(b, dtype=self.dtype)
+        self.steps = np.zeros(b, dtype=np.int64)
+        rates = self.coordination.rates(self.s0, self.xt, pose[..., :2], order=2)
+        self.derived = self._derive(rates, pose, self.xt, unit(pose[..., 2]), self.controls)
+
     def _derive(
         self, rates: Rates, pose: np.ndarray, xt: np.ndarray, heading: np.ndarray,
         controls: np.ndarray,

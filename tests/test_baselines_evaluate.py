@@ -61,7 +61,7 @@ def test_expert_on_triangle_reproduces_the_core_numbers(tmp_path, capsys):
 
 def test_result_schema_is_stable(tmp_path):
     out = tmp_path / "r.json"
-    assert evaluate.main(["--scenario", "FormationEnvs/TriangleObstacle-v0", "--policy", "random",
+    assert evaluate.main(["--scenario", "FormationEnvs/TriangleObstacle-v1", "--policy", "random",
                           "--episodes", "2", "--seed", "4", "--set", "max_cycles=30",
                           "--set", "gains.gamma=4", "--quiet", "--out", str(out)]) == 0
     text = out.read_text()

@@ -47,9 +47,9 @@ def test_config_layer_names_the_dotted_field():
 
 def test_scenario_names_and_gym_ids():
     assert resolve_scenario("triangle") == "triangle"
-    assert resolve_scenario("FormationEnvs/TriangleObstacle-v0") == "triangle_obstacle"
-    assert resolve_scenario("FormationEnvs/GridNine-v0") == "grid_nine"
-    for bad in ("nope", "FormationEnvs/Triangle-v9", "Triangle-v0"):
+    assert resolve_scenario("FormationEnvs/TriangleObstacle-v1") == "triangle_obstacle"
+    assert resolve_scenario("FormationEnvs/GridNine-v1") == "grid_nine"
+    for bad in ("nope", "FormationEnvs/Triangle-v0", "Triangle-v0"):
         with pytest.raises(ValueError, match="^scenario: unknown name"):
             resolve_scenario(bad)
 

@@ -84,7 +84,7 @@ def test_metric_definitions_on_a_recorded_episode():
     # the return is what the Gymnasium view's rewards add up to
     import gymnasium as gym
 
-    env = gym.make("FormationEnvs/TriangleObstacle-v0", observation={"dtype": "float64"})
+    env = gym.make("FormationEnvs/TriangleObstacle-v1", observation={"dtype": "float64"})
     obs, _ = env.reset(seed=3)
     from formation_envs import ExpertPolicy
 

@@ -44,7 +44,7 @@ def test_float32_observations_stay_close_to_simulate():
 
 def test_gym_view_joint_actions_reproduce_simulate():
     traj = simulate("triangle_obstacle", seed=1)
-    env = gym.make("FormationEnvs/TriangleObstacle-v0", **F64)
+    env = gym.make("FormationEnvs/TriangleObstacle-v1", **F64)
     policy = ExpertPolicy(env)
     obs, _ = env.reset(seed=1)
     for k in range(len(traj) - 1):
@@ -56,7 +56,7 @@ def test_gym_view_joint_actions_reproduce_simulate():
 
 
 def test_vector_env_batch_matches_single_episodes():
-    envs = gym.make_vec("FormationEnvs/Triangle-v0", num_envs=3, **F64)
+    envs = gym.make_vec("FormationEnvs/Triangle-v1", num_envs=3, **F64)
     policy = ExpertPolicy(envs)
     obs, _ = envs.reset(seed=10)
     trajs = [simulate("triangle", seed=10 + i) for i in range(3)]

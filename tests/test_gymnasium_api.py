@@ -18,7 +18,7 @@ IDS = fe.env_ids()
 
 
 def test_one_id_per_scenario():
-    assert IDS[:2] == ["FormationEnvs/Triangle-v0", "FormationEnvs/TriangleObstacle-v0"]
+    assert IDS[:2] == ["FormationEnvs/Triangle-v1", "FormationEnvs/TriangleObstacle-v1"]
     assert len(IDS) == len(fe.scenarios.names())
     for ident in IDS:
         assert ident in gym.registry
@@ -39,7 +39,7 @@ def test_gymnasium_check_env_passes_without_warnings(ident):
 
 
 def test_check_env_with_rendering():
-    env = gym.make("FormationEnvs/Triangle-v0", render_mode="rgb_array")
+    env = gym.make("FormationEnvs/Triangle-v1", render_mode="rgb_array")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped)
@@ -61,21 +61,21 @@ def test_make_vec_returns_the_batched_env(ident):
 
 
 def test_namespaced_make_without_prior_import():
-    code = ("import gymnasium as gym; e = gym.make('formation_envs:FormationEnvs/Triangle-v0'); "
+    code = ("import gymnasium as gym; e = gym.make('formation_envs:FormationEnvs/Triangle-v1'); "
             "o, _ = e.reset(seed=0); print(o.shape)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "(45,)"
 
 
 def test_overrides_through_make_and_bad_keys():
-    env = gym.make("FormationEnvs/Triangle-v0", dt=0.02, gains={"gamma": 3.0}, max_cycles=7)
+    env = gym.make("FormationEnvs/Triangle-v1", dt=0.02, gains={"gamma": 3.0}, max_cycles=7)
     assert env.unwrapped.config.dt == 0.02 and env.unwrapped.config.gains.gamma == 3.0
     env.reset(seed=0)
     for _k in range(7):
         *_, term, trunc, _ = env.step(np.zeros(6, dtype=np.float32))
     assert trunc and not term
     with pytest.raises(ValueError, match="gains.gama"):
-        gym.make("FormationEnvs/Triangle-v0", gains={"gama": 3.0})
+        gym.make("FormationEnvs/Triangle-v1", gains={"gama": 3.0})
 
 
 def test_sb3_check_env_on_the_gymnasium_view():
@@ -83,5 +83,5 @@ def test_sb3_check_env_on_the_gymnasium_view():
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        sb3_check_env(gym.make("FormationEnvs/TriangleObstacle-v0").unwrapped, warn=True)
+        sb3_check_env(gym.make("FormationEnvs/TriangleObstacle-v1").unwrapped, warn=True)
     assert [str(w.message) for w in caught] == []

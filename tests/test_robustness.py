@@ -108,7 +108,7 @@ def test_nan_actions_can_be_replaced_and_counted():
                                   "robot_1": np.array([0.5, 0.0]), "robot_2": np.zeros(2)})
     assert infos["robot_0"]["invalid_actions"] == 2
     assert env.sim.controls[0, 0].tolist() == [0.0, 0.0]
-    genv = gym.make("FormationEnvs/Triangle-v0")
+    genv = gym.make("FormationEnvs/Triangle-v1")
     genv.reset(seed=0)
     with pytest.raises(ValueError, match="non-finite"):
         genv.step(np.array([np.nan] + [0.0] * 5, dtype=np.float32))
@@ -129,8 +129,8 @@ def test_reset_seed_never_touches_global_rngs():
     np.random.seed(123)  # noqa: NPY002 - the legacy global RNG is what must stay untouched
     random.seed(123)
     state_np, state_py = np.random.get_state()[1].copy(), random.getstate()  # noqa: NPY002
-    for make in (lambda: fe.parallel_env("triangle"), lambda: gym.make("FormationEnvs/Triangle-v0"),
-                 lambda: gym.make_vec("FormationEnvs/Triangle-v0", num_envs=3)):
+    for make in (lambda: fe.parallel_env("triangle"), lambda: gym.make("FormationEnvs/Triangle-v1"),
+                 lambda: gym.make_vec("FormationEnvs/Triangle-v1", num_envs=3)):
         env = make()
         env.reset(seed=5)
         env.reset()
@@ -160,7 +160,7 @@ def test_sb3_subproc_vec_env():
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     # the "module:ID" form imports formation_envs inside the spawned workers
-    fns = [lambda: gym.make("formation_envs:FormationEnvs/Triangle-v0") for _ in range(2)]
+    fns = [lambda: gym.make("formation_envs:FormationEnvs/Triangle-v1") for _ in range(2)]
     sub, dummy = SubprocVecEnv(fns, start_method="spawn"), DummyVecEnv(fns)
     try:
         sub.seed(3)
@@ -177,8 +177,8 @@ def test_sb3_subproc_vec_env():
 
 
 def test_gymnasium_async_vector_env():
-    envs = gym.make_vec("FormationEnvs/Triangle-v0", num_envs=2, vectorization_mode="async")
-    batched = gym.make_vec("FormationEnvs/Triangle-v0", num_envs=2)
+    envs = gym.make_vec("FormationEnvs/Triangle-v1", num_envs=2, vectorization_mode="async")
+    batched = gym.make_vec("FormationEnvs/Triangle-v1", num_envs=2)
     try:
         o1, _ = envs.reset(seed=4)
         o2, _ = batched.reset(seed=4)

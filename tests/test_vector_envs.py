@@ -10,7 +10,7 @@ from formation_envs.envs.vector import FormationVectorEnv
 
 
 def _single_episode(seed, actions, max_cycles):
-    env = gym.make("FormationEnvs/Triangle-v0", max_cycles=max_cycles)
+    env = gym.make("FormationEnvs/Triangle-v1", max_cycles=max_cycles)
     obs, _ = env.reset(seed=seed)
     out = [(obs, 0.0, False, False)]
     for a in actions:
@@ -49,7 +49,7 @@ def test_seed_integer_and_partial_reset():
     oa, _ = a.reset(seed=3)
     ob, _ = b.reset(seed=[3, 4, 5, 6])
     np.testing.assert_array_equal(oa, ob)
-    single = gym.make("FormationEnvs/TriangleObstacle-v0")
+    single = gym.make("FormationEnvs/TriangleObstacle-v1")
     np.testing.assert_array_equal(single.reset(seed=5)[0], oa[2])
     a.step(a.action_space.sample())
     mask = np.array([True, False, False, True])
@@ -60,7 +60,7 @@ def test_seed_integer_and_partial_reset():
 
 
 def test_vector_infos_follow_gymnasium_layout():
-    envs = gym.make_vec("FormationEnvs/TriangleObstacle-v0", num_envs=2)
+    envs = gym.make_vec("FormationEnvs/TriangleObstacle-v1", num_envs=2)
     envs.reset(seed=0)
     *_, info = envs.step(envs.action_space.sample())
     assert info["rho"].shape == (2, 3) and info["_rho"].all()
@@ -93,7 +93,7 @@ def test_sb3_vecenv_seeding_both_ways():
     np.testing.assert_array_equal(a, c)
     assert a.shape == (31, 9, 15)
     # copy b is seeded with seed + b * m, i.e. SB3's seed for its first row
-    single = gym.make("FormationEnvs/Triangle-v0")
+    single = gym.make("FormationEnvs/Triangle-v1")
     np.testing.assert_array_equal(a[0, 3:6].reshape(-1), single.reset(seed=14)[0])
 
 

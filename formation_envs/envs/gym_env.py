@@ -28,8 +28,8 @@ class FormationGymEnv(SimView, gym.Env):
     The same task as :class:`~formation_envs.envs.parallel.FormationParallelEnv`
     (Egerstedt & Hu 2001: a virtual leader on a path, virtual references
     descending the formation function ``F``, unicycle robots tracking them),
-    seen by a single controller. Registered as ``FormationEnvs/<Scenario>-v0``
-    for every scenario, e.g. ``gymnasium.make("FormationEnvs/Triangle-v0")``.
+    seen by a single controller. Registered as ``FormationEnvs/<Scenario>-v1``
+    for every scenario, e.g. ``gymnasium.make("FormationEnvs/Triangle-v1")``.
 
     ## Action Space
 

@@ -113,7 +113,7 @@ class FormationParallelEnv(SimView, ParallelEnv):
 
     metadata = {
         "render_modes": list(RENDER_MODES),
-        "name": "formation_v0",
+        "name": "formation_v1",
         "is_parallelizable": True,
         "render_fps": RENDER_FPS,
     }

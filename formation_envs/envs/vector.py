@@ -42,7 +42,7 @@ class FormationVectorEnv(SimView, VectorEnv):
     observations, rewards and infos are exactly those of ``num_envs`` single
     envs (``reset(seed=s)`` seeds copy ``i`` with ``s + i``, as Gymnasium's
     ``SyncVectorEnv`` does), without a Python loop over copies. This is what
-    ``gymnasium.make_vec("FormationEnvs/<Scenario>-v0", num_envs=B)`` returns.
+    ``gymnasium.make_vec("FormationEnvs/<Scenario>-v1", num_envs=B)`` returns.
 
     Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after
     a copy terminates or truncates resets it (its action is ignored) and
