@@ -18,7 +18,7 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -58,35 +58,128 @@ class Gains:
 
 @dataclass(frozen=True)
 class RewardWeights:
-    r"""Weights (>= 0) of the named per-robot reward terms.
+    r"""Weights (>= 0) and scales of the named per-robot reward terms.
 
-    The reward of robot :math:`i` after a step is the sum of
+    The reward of robot :math:`i` after a step is the sum of the terms below. Every
+    term is bounded, so the total lies in :meth:`bounds` for every state and action
+    (with the default weights within [-8.6, 1] ⊂ [-10, 10]). Tracking and formation
+    errors enter through the saturating map :math:`x / (x + 1)`, which keeps small
+    errors apart (:math:`
+ho = 0.01` m costs 0.09, :math:`
+ho = 0.05` m 0.33 with the
+    default scale) and still grows with large ones without ever exceeding 1.
 
-    ============================  ===================================================  =========
-    term                          value                                                range
-    ============================  ===================================================  =========
-    ``tracking``                  :math:`-w\,\rho_i` (distance to its reference)         ≤ 0
-    ``formation``                 :math:`-w\,F(x - x_0)` of the real robots (shared)     ≤ 0
-    ``progress``                  :math:`+w\,\Delta\ell_0/(c_0\,dt)`, leader's distance  [0, w]
-                                  along the path this step, 1 at full speed (shared)
-    ``control``                   :math:`-w\,(\hat v^2 + \hat\omega^2)/2`, normalised    [-w, 0]
-                                  controls (``v/v_max``; physical units if unlimited)
-    ``obstacle_collision``        :math:`-w` while robot :math:`i` overlaps an obstacle  {-w, 0}
-    ``robot_collision``           :math:`-w` while it overlaps another robot             {-w, 0}
-    ============================  ===================================================  =========
+    ======================  ==============================================================  ===========  ======
+    term                    value                                                           range        weight
+    ======================  ==============================================================  ===========  ======
+    ``tracking``            :math:`-w\,\hat
+ho/(1+\hat
+ho)`, :math:`\hat
+ho = 
+ho_i/
+ho_s`  [-w, 0]      1
+                            (distance to its reference over ``tracking_scale``)
+    ``formation``           :math:`-w\,e/(1+e)`, :math:`e = \sqrt{F(x-x_0)/F_s}` with            [-w, 0]      1
+                            :math:`F_s` = F of the shape grown by ``formation_scale``
+                            (dimensionless; shared by all robots)
+    ``progress``            :math:`+w\,\Delta\ell_0/(c_0\,dt)`: the leader's distance along      [0, w]       1
+                            its path this step, 1 at full speed (shared)
+    ``control``             :math:`-w\,(\hat v^2+\hat\omega^2)/2` of the commanded controls      [-w, 0]      0.1
+                            normalised by the limits (``v/v_max``; physical if unlimited,
+                            clipped to 1)
+    ``smoothness``          :math:`-w\,\lVert\hat u_t-\hat u_{t-1}
+Vert^2/8`: change of the     [-w, 0]      0.5
+                            normalised controls since the last step (bang-bang pays 1)
+    ``obstacle_margin``     :math:`-w\,\min(1, \max(0, 1 - c_i/d_s))`: clearance :math:`c_i`     [-w, 0]      1
+                            to the nearest obstacle surface below ``safety_distance``
+    ``robot_margin``        the same for the gap to the nearest other robot's body             [-w, 0]      1
+    ``obstacle_collision``  :math:`-w` while robot :math:`i` overlaps an obstacle              {-w, 0}      2
+    ``robot_collision``     :math:`-w` while it overlaps another robot                        {-w, 0}      2
+    ======================  ==============================================================  ===========  ======
+
+    Attributes:
+        tracking_scale: :math:`
+ho_s`, the tracking error that costs half the
+            tracking weight [m].
+        formation_scale: :math:`s`, relative growth of the shape that counts as
+            formation error 1 (0.1: the shape 10 % too large) [1].
+        safety_distance: :math:`d_s`, the margin below which approaching an obstacle
+            or another robot is penalised [m] (the expert keeps about 0.16 m on
+            ``triangle_obstacle``).
     """
 
     tracking: float = 1.0
     formation: float = 1.0
     progress: float = 1.0
-    control: float = 0.01
-    obstacle_collision: float = 10.0
-    robot_collision: float = 10.0
+    control: float = 0.1
+    smoothness: float = 0.5
+    obstacle_margin: float = 1.0
+    robot_margin: float = 1.0
+    obstacle_collision: float = 2.0
+    robot_collision: float = 2.0
+    tracking_scale: float = 0.1
+    formation_scale: float = 0.1
+    safety_distance: float = 0.1
+
+    #: The scale parameters (everything else is a weight).
+    SCALES: ClassVar[tuple[str, ...]] = ("tracking_scale", "formation_scale", "safety_distance")
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             name = f"rewards.{f.name}"
-            object.__setattr__(self, f.name, val.nonnegative(name, getattr(self, f.name)))
+            check = val.positive if f.name in self.SCALES else val.nonnegative
+            object.__setattr__(self, f.name, check(name, getattr(self, f.name)))
+
+    @property
+    def weights(self) -> dict[str, float]:
+        """Weight of every term, by term name."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if f.name not in self.SCALES}
+
+    def bounds(self) -> tuple[float, float]:
+        """``(low, high)`` of one robot's reward per step, for every state and action."""
+        w = self.weights
+        return -sum(v for k, v in w.items() if k != "progress"), w["progress"]
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Measurement and actuation noise (zero-mean Gaussian, standard deviations, all >= 0).
+
+    Drawn every step (and at reset) from each env's own generator, so the same seed
+    gives the same noise in every view. Measurement noise perturbs what each robot
+    observes, not the simulated state: robot :math:`j`'s position is measured as
+    :math:`x_j + n_j` and robot :math:`i`'s heading as :math:`\varphi_i + \eta_i`, and
+    every relative vector of robot :math:`i`'s observation is formed from measured
+    positions and rotated by its measured heading. Actuation noise is added to the
+    commanded ``v`` and ``omega`` before they are applied (after saturation).
+
+    Attributes:
+        position: σ of each measured position component [m].
+        heading: σ of each measured heading [rad].
+        speed: σ added to the applied speed [m/s].
+        turn_rate: σ added to the applied turn rate [rad/s].
+    """
+
+    position: float = 0.0
+    heading: float = 0.0
+    speed: float = 0.0
+    turn_rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, val.real(f"noise.{f.name}", getattr(self, f.name),
+                                                      low=0.0, high=10.0))
+
+    @property
+    def measurement(self) -> bool:
+        """Whether observations are perturbed."""
+        return self.position > 0.0 or self.heading > 0.0
+
+    @property
+    def actuation(self) -> bool:
+        """Whether applied controls are perturbed."""
+        return self.speed > 0.0 or self.turn_rate > 0.0
 
 
 @dataclass(frozen=True)
@@ -123,6 +216,10 @@ class ObservationConfig:
                 self, name, val.positive(f"observation.{name}", getattr(self, name))
             )
         val.choice("observation.dtype", self.dtype, ["float32", "float64"])
+
+
+#: The scenario splits: nominal training conditions and held-out test conditions.
+SPLITS: tuple[str, ...] = ("train", "test")
 
 
 def _obstacles(value: Any) -> tuple[tuple[float, float, float], ...]:
@@ -165,6 +262,16 @@ class ScenarioConfig:
         terminate_on_collision: End the episode when any robot collides.
         invalid_actions: ``"raise"`` refuses NaN/inf actions; ``"zero"`` replaces
             them by 0 and counts them in ``info["invalid_actions"]``.
+        noise: Measurement and actuation noise (:class:`NoiseConfig`; default none).
+        disturbance: ``(vx, vy)`` constant drift [m/s] added to every robot's world
+            velocity, :math:`\dot x_i = v_i(\cos\varphi_i, \sin\varphi_i) + d`
+            (default none). The controllers do not know it.
+        split: ``"train"`` (the scenario's nominal distribution) or ``"test"`` (its
+            held-out conditions); set through ``scenarios.get(name, split=...)``,
+            recorded here.
+        procedural: For the ``procedural`` scenario, the generator that draws a new
+            task at every reset (:class:`formation_envs.procedural.ProceduralSpec`);
+            ``None`` for fixed scenarios.
         rewards: Reward weights (:class:`RewardWeights`).
         observation: Observation options (:class:`ObservationConfig`).
         description: One paragraph for the docs.
@@ -189,6 +296,10 @@ class ScenarioConfig:
     max_cycles: int = 1000
     terminate_on_collision: bool = False
     invalid_actions: str = "raise"
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    disturbance: tuple[float, float] = (0.0, 0.0)
+    split: str = "train"
+    procedural: Any = None
     rewards: RewardWeights = field(default_factory=RewardWeights)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     description: str = ""
@@ -201,7 +312,7 @@ class ScenarioConfig:
         if not isinstance(self.path, Path):
             raise ValueError("path: expected a formation_envs.paths.Path")
         for name, cls in (("gains", Gains), ("rewards", RewardWeights),
-                          ("observation", ObservationConfig)):
+                          ("observation", ObservationConfig), ("noise", NoiseConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"{name}: expected a {cls.__name__}")
         m = self.formation.m
@@ -226,6 +337,17 @@ class ScenarioConfig:
         set_(self, "terminate_on_collision", val.boolean("terminate_on_collision",
                                                          self.terminate_on_collision))
         val.choice("invalid_actions", self.invalid_actions, ["raise", "zero"])
+        drift = val.array("disturbance", self.disturbance, (2,))
+        if np.hypot(*drift) > 10.0:
+            raise ValueError(f"disturbance: |d| must be <= 10 m/s, got {np.hypot(*drift):g}")
+        set_(self, "disturbance", (float(drift[0]), float(drift[1])))
+        val.choice("split", self.split, list(SPLITS))
+        if self.procedural is not None:
+            from .procedural import ProceduralSpec
+
+            if not isinstance(self.procedural, ProceduralSpec):
+                raise ValueError("procedural: expected a formation_envs.procedural.ProceduralSpec "
+                                 "or None")
         if not isinstance(self.description, str):
             raise ValueError("description: expected a string")
         if math.isinf(self.v_max) and self.gains.gamma * self.dt >= 2.0:
@@ -350,4 +472,10 @@ def with_overrides(config: ScenarioConfig, **overrides: Any) -> ScenarioConfig:
     Raises:
         ValueError: unknown key or invalid value (message names the dotted field).
     """
+    if "split" in overrides and overrides["split"] != config.split:
+        raise ValueError(
+            f"split: a config's split is chosen when it is built: use "
+            f"formation_envs.scenarios.get({config.name!r}, split={overrides['split']!r}) "
+            f"(allowed: {', '.join(SPLITS)})"
+        )
     return _replace(config, overrides, "")

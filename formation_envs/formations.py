@@ -75,6 +75,16 @@ class Formation(ABC):
         """A characteristic size of the formation [m] (for plots and tolerances)."""
         return 1.0
 
+    @abstractmethod
+    def scaled_value(self, s: float) -> float:
+        r""":math:`F` of the desired shape scaled uniformly by :math:`1 + s` about the leader.
+
+        The reward's formation term divides :math:`F(x - x_0)` by this value (with
+        ``s = rewards.formation_scale``), which makes the formation error dimensionless and
+        the same for every formation: error 1 means "as far off as the shape grown by
+        :math:`100\,s` %".
+        """
+
 
 # ----------------------------------------------------------------------------------------------
 # Rigid-body form (Section IV)
@@ -256,6 +266,11 @@ class RigidFormation(Formation):
     def scale(self) -> float:
         return float(max(np.sqrt(self._d2e.max(initial=0.0)), 1e-3))
 
+    def scaled_value(self, s: float) -> float:
+        r"""Every edge error becomes :math:`e_e = ((1+s)^2 - 1)\,d_e^2`, so
+        :math:`F = ((1+s)^2-1)^2\sum_e w_e d_e^4`."""
+        return float(((1.0 + s) ** 2 - 1.0) ** 2 * np.sum(self._we * self._d2e**2))
+
     def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         diff, e, c = self._edges(x)
         diff *= e @ c[3]
@@ -345,6 +360,13 @@ class OffsetFormation(Formation):
     def scale(self) -> float:
         return float(max(np.linalg.norm(self._a, axis=1).max(), 1e-3))
 
+    def scaled_value(self, s: float) -> float:
+        r""":math:`\tilde x_i = (1+s)a_i` gives :math:`F = s^2\sum_i w_i\lVert a_i\rVert^2`
+        (floored at the value of a shift by ``s * scale`` for offsets all at the leader)."""
+        a2 = float(np.sum(self._w * self._a.reshape(-1) ** 2))
+        floor = float(np.sum(self._w)) * 0.5 * (s * self.scale) ** 2
+        return max(s * s * a2, floor)
+
     def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a, w = self._typed(x.dtype, ("_a", "_w"))
         r = (x - a).reshape(x.shape[0], -1)
@@ -390,6 +412,10 @@ class CallableFormation(Formation):
         check_gradient: Compare ``gradient_fn`` with central finite differences
             of ``value_fn`` at construction and refuse a mismatch.
         scale: Characteristic size [m] (used for the probe points).
+        error_unit: The value of :math:`F` that counts as formation error 1 in the
+            reward (:meth:`scaled_value`, which cannot be derived for an arbitrary
+            :math:`F`); ``None``: ``s²`` times the mean of :math:`F` at the construction
+            probes (random positions of size ``scale``), a rough stand-in: pass it.
     """
 
     m: int
@@ -398,10 +424,14 @@ class CallableFormation(Formation):
     hvp_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
     check_gradient: bool = True
     scale: float = 1.0
+    error_unit: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "m", val.integer("formation.m", self.m, low=1))
         object.__setattr__(self, "scale", val.positive("formation.scale", self.scale))
+        if self.error_unit is not None:
+            object.__setattr__(self, "error_unit", val.positive("formation.error_unit",
+                                                                self.error_unit))
         for name in ("value_fn", "gradient_fn"):
             if not callable(getattr(self, name)):
                 raise ValueError(f"formation.{name}: expected a callable")
@@ -422,6 +452,7 @@ class CallableFormation(Formation):
             )
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(g)) and np.all(f >= 0)):
             raise ValueError("formation: F must be finite and >= 0, its gradient finite")
+        object.__setattr__(self, "_probe_value", float(np.mean(f)))
         if val.boolean("formation.check_gradient", self.check_gradient):
             fd = finite_difference_gradient(self.value, x)
             err = np.abs(fd - g).max() / max(np.abs(fd).max(), 1e-8)
@@ -430,6 +461,11 @@ class CallableFormation(Formation):
                     f"formation.gradient_fn: disagrees with finite differences of value_fn "
                     f"(relative error {err:.2e} > 1e-4)"
                 )
+
+    def scaled_value(self, s: float) -> float:
+        if self.error_unit is not None:
+            return float(self.error_unit)
+        return max(s * s * self._probe_value, 1e-300)
 
     def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         f = np.asarray(self.value_fn(x), dtype=x.dtype)

@@ -9,27 +9,71 @@ Every scenario is a function returning a validated
 :class:`~formation_envs.config.ScenarioConfig`; :func:`get` applies keyword
 overrides named after the config's fields (nested groups as dicts) and refuses
 unknown keys and unknown names with :class:`ValueError`.
+
+**Splits.** ``get(name)`` is the ``"train"`` split: the scenario's nominal
+distribution. ``get(name, split="test")`` gives its held-out test conditions, the
+same for every scenario except for the path (defined beside each scenario, see
+:func:`test_conditions`):
+
+* headings drawn anywhere in :math:`[-\pi, \pi)` (``init_heading_noise = π``) and
+  start positions spread ±0.25 m per axis (train: ±0.05 m, ±0.1 rad);
+* the path's parameters perturbed (amplitude, wavelength, radius, heading, waypoints);
+* modest noise: positions σ = 0.01 m, headings 0.02 rad, speed 0.02 m/s, turn rate
+  0.05 rad/s;
+* a small constant drift ``disturbance = (0.03, -0.02)`` m/s.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from . import formations as fm
 from . import paths
-from .config import Gains, ScenarioConfig, with_overrides
-from .validation import as_tuple
+from .config import SPLITS, Gains, ScenarioConfig, with_overrides
+from .validation import as_tuple, choice
 
-_REGISTRY: dict[str, Callable[[], ScenarioConfig]] = {}
+#: Held-out conditions shared by every scenario's ``"test"`` split (module docstring).
+TEST_CONDITIONS: Mapping[str, Any] = MappingProxyType({
+    "init_position_noise": 0.25,
+    "init_heading_noise": math.pi,
+    "noise": {"position": 0.01, "heading": 0.02, "speed": 0.02, "turn_rate": 0.05},
+    "disturbance": (0.03, -0.02),
+})
 
 
-def _scenario(func: Callable[[], ScenarioConfig]) -> Callable[[], ScenarioConfig]:
-    _REGISTRY[func.__name__] = func
-    return func
+@dataclass(frozen=True)
+class _Entry:
+    """A registered scenario: its train config and its test split's own overrides, or a
+    ``custom`` getter ``(split, **overrides) -> ScenarioConfig`` that handles both."""
+
+    build: Callable[[], ScenarioConfig] | None
+    test: Mapping[str, Any]
+    custom: Callable[..., ScenarioConfig] | None = None
+
+
+_REGISTRY: dict[str, _Entry] = {}
+
+
+def _scenario(test: Mapping[str, Any]) -> Callable[[Callable[[], ScenarioConfig]],
+                                                  Callable[[], ScenarioConfig]]:
+    """Register a scenario function with the path perturbation of its test split."""
+
+    def register(func: Callable[[], ScenarioConfig]) -> Callable[[], ScenarioConfig]:
+        _REGISTRY[func.__name__] = _Entry(func, MappingProxyType(dict(test)))
+        return func
+
+    return register
+
+
+def register_custom(name: str, getter: Callable[..., ScenarioConfig]) -> None:
+    """Register a scenario built by ``getter(split=..., **overrides)`` (e.g. ``procedural``)."""
+    _REGISTRY[name] = _Entry(None, MappingProxyType({}), getter)
 
 
 def _start_poses(
@@ -48,7 +92,7 @@ def _start_poses(
     return as_tuple(np.column_stack([xy, phi]))
 
 
-@_scenario
+@_scenario(test={"path": {"amplitude": 0.8, "wavelength": 5.0}})
 def triangle() -> ScenarioConfig:
     path = paths.SinePath(amplitude=0.6, wavelength=6.0, length=4.0)
     return ScenarioConfig(
@@ -69,7 +113,7 @@ def triangle() -> ScenarioConfig:
     )
 
 
-@_scenario
+@_scenario(test={"path": {"heading": 0.1}})
 def triangle_obstacle() -> ScenarioConfig:
     path = paths.StraightPath(length=4.0, start=(-1.0, 0.0), heading=0.0)
     tri = fm.regular_polygon(3, 1.0)  # one vertex ahead, on the path
@@ -116,7 +160,7 @@ def _shape_scenario(
     )
 
 
-@_scenario
+@_scenario(test={"path": {"amplitude": 1.25, "wavelength": 7.0}})
 def line_sine() -> ScenarioConfig:
     return _shape_scenario(
         "line_sine",
@@ -128,7 +172,7 @@ def line_sine() -> ScenarioConfig:
     )
 
 
-@_scenario
+@_scenario(test={"path": {"waypoints": ((0, 0), (2.5, 1.1), (5, -0.2), (7.5, -1.2), (10, 0))}})
 def wedge_waypoints() -> ScenarioConfig:
     return _shape_scenario(
         "wedge_waypoints",
@@ -142,7 +186,7 @@ def wedge_waypoints() -> ScenarioConfig:
     )
 
 
-@_scenario
+@_scenario(test={"path": {"radius": 2.6}})
 def octagon_circle() -> ScenarioConfig:
     return _shape_scenario(
         "octagon_circle",
@@ -154,7 +198,7 @@ def octagon_circle() -> ScenarioConfig:
     )
 
 
-@_scenario
+@_scenario(test={"path": {"size": 2.6}})
 def square_figure_eight() -> ScenarioConfig:
     pts = fm.square(0.8)
     return _shape_scenario(
@@ -169,7 +213,7 @@ def square_figure_eight() -> ScenarioConfig:
     )
 
 
-@_scenario
+@_scenario(test={"path": {"heading": 0.05}})
 def column_obstacles() -> ScenarioConfig:
     return _shape_scenario(
         "column_obstacles",
@@ -183,7 +227,7 @@ def column_obstacles() -> ScenarioConfig:
     )
 
 
-@_scenario
+@_scenario(test={"path": {"amplitude": 1.0, "wavelength": 9.0}})
 def grid_nine() -> ScenarioConfig:
     return _shape_scenario(
         "grid_nine",
@@ -205,15 +249,41 @@ def camel_case(name: str) -> str:
     return "".join(part.capitalize() for part in name.split("_"))
 
 
-def get(name: str, /, **overrides: Any) -> ScenarioConfig:
-    """The validated config of scenario ``name`` with keyword overrides applied.
-
-    Raises:
-        ValueError: unknown scenario, unknown override key or invalid value.
-    """
+def _entry(name: str) -> _Entry:
     if not isinstance(name, str) or name not in _REGISTRY:
         raise ValueError(f"scenario: unknown name {name!r}; available: {', '.join(_REGISTRY)}")
-    config = _REGISTRY[name]()
+    return _REGISTRY[name]
+
+
+def test_conditions(name: str) -> dict[str, Any]:
+    """The overrides that turn scenario ``name``'s train split into its test split."""
+    entry = _entry(name)
+    if entry.custom is not None:
+        raise ValueError(f"scenario {name!r}: its test split is drawn by its generator "
+                         "(see formation_envs.procedural)")
+    return {**TEST_CONDITIONS, **entry.test}
+
+
+def get(name: str, /, *, split: str = "train", **overrides: Any) -> ScenarioConfig:
+    """The validated config of scenario ``name`` and ``split``, with keyword overrides applied.
+
+    Args:
+        name: A name from :func:`names`.
+        split: ``"train"`` (nominal) or ``"test"`` (held-out conditions, see the module
+            docstring); user overrides apply on top of either.
+        **overrides: Config fields (nested groups as dicts).
+
+    Raises:
+        ValueError: unknown scenario or split, unknown override key or invalid value.
+    """
+    entry = _entry(name)
+    choice("split", split, list(SPLITS))
+    if entry.custom is not None:
+        return entry.custom(split=split, **overrides)
+    assert entry.build is not None
+    config = entry.build()
+    if split != config.split:
+        config = with_overrides(replace(config, split=split), **test_conditions(name))
     return with_overrides(config, **overrides) if overrides else config
 
 
