@@ -62,50 +62,43 @@ class RewardWeights:
 
     The reward of robot :math:`i` after a step is the sum of the terms below. Every
     term is bounded, so the total lies in :meth:`bounds` for every state and action
-    (with the default weights within [-8.6, 1] ⊂ [-10, 10]). Tracking and formation
-    errors enter through the saturating map :math:`x / (x + 1)`, which keeps small
-    errors apart (:math:`
-ho = 0.01` m costs 0.09, :math:`
-ho = 0.05` m 0.33 with the
-    default scale) and still grows with large ones without ever exceeding 1.
+    (with the default weights in [-8.6, 1], inside [-10, 10]). Tracking and formation
+    errors enter through the saturating map :math:`x / (1 + x)`, which keeps small
+    errors apart (:math:`\rho = 0.01` m costs 0.09, :math:`\rho = 0.05` m costs 0.33
+    with the default scale) and still grows with large ones without exceeding 1.
 
-    ======================  ==============================================================  ===========  ======
-    term                    value                                                           range        weight
-    ======================  ==============================================================  ===========  ======
-    ``tracking``            :math:`-w\,\hat
-ho/(1+\hat
-ho)`, :math:`\hat
-ho = 
-ho_i/
-ho_s`  [-w, 0]      1
-                            (distance to its reference over ``tracking_scale``)
-    ``formation``           :math:`-w\,e/(1+e)`, :math:`e = \sqrt{F(x-x_0)/F_s}` with            [-w, 0]      1
-                            :math:`F_s` = F of the shape grown by ``formation_scale``
-                            (dimensionless; shared by all robots)
-    ``progress``            :math:`+w\,\Delta\ell_0/(c_0\,dt)`: the leader's distance along      [0, w]       1
-                            its path this step, 1 at full speed (shared)
-    ``control``             :math:`-w\,(\hat v^2+\hat\omega^2)/2` of the commanded controls      [-w, 0]      0.1
-                            normalised by the limits (``v/v_max``; physical if unlimited,
-                            clipped to 1)
-    ``smoothness``          :math:`-w\,\lVert\hat u_t-\hat u_{t-1}
-Vert^2/8`: change of the     [-w, 0]      0.5
-                            normalised controls since the last step (bang-bang pays 1)
-    ``obstacle_margin``     :math:`-w\,\min(1, \max(0, 1 - c_i/d_s))`: clearance :math:`c_i`     [-w, 0]      1
-                            to the nearest obstacle surface below ``safety_distance``
-    ``robot_margin``        the same for the gap to the nearest other robot's body             [-w, 0]      1
-    ``obstacle_collision``  :math:`-w` while robot :math:`i` overlaps an obstacle              {-w, 0}      2
-    ``robot_collision``     :math:`-w` while it overlaps another robot                        {-w, 0}      2
-    ======================  ==============================================================  ===========  ======
+    ======================  ===================================================  =======  ======
+    term                    value                                                range    weight
+    ======================  ===================================================  =======  ======
+    ``tracking``            :math:`-w\,\hat\rho/(1+\hat\rho)`,                   [-w, 0]  1
+                            :math:`\hat\rho = \rho_i/\rho_s` (``tracking_scale``)
+    ``formation``           :math:`-w\,e/(1+e)`, :math:`e=\sqrt{F(x-x_0)/F_s}`,  [-w, 0]  1
+                            :math:`F_s` = F of the shape grown by
+                            ``formation_scale`` (dimensionless; shared)
+    ``progress``            :math:`+w\,\Delta\ell_0/(c_0\,dt)`, the leader's     [0, w]   1
+                            distance along its path this step (1 at full
+                            speed; shared)
+    ``control``             :math:`-w\,(\hat v^2+\hat\omega^2)/2`, commanded     [-w, 0]  0.1
+                            controls over the limits (clipped to 1)
+    ``smoothness``          :math:`-w\,\lVert\hat u_t-\hat u_{t-1}\rVert^2/8`,   [-w, 0]  0.5
+                            change of the normalised controls (bang-bang: -w)
+    ``obstacle_margin``     :math:`-w\,\min(1,\max(0, 1 - c_i/d_s))`, clearance  [-w, 0]  1
+                            :math:`c_i` to the nearest obstacle's surface
+                            below ``safety_distance`` :math:`d_s`
+    ``robot_margin``        the same for the gap between robot bodies            [-w, 0]  1
+    ``obstacle_collision``  :math:`-w` while robot :math:`i` overlaps an         {-w, 0}  2
+                            obstacle
+    ``robot_collision``     :math:`-w` while it overlaps another robot           {-w, 0}  2
+    ======================  ===================================================  =======  ======
 
     Attributes:
-        tracking_scale: :math:`
-ho_s`, the tracking error that costs half the
+        tracking_scale: :math:`\rho_s`, the tracking error that costs half the
             tracking weight [m].
         formation_scale: :math:`s`, relative growth of the shape that counts as
             formation error 1 (0.1: the shape 10 % too large) [1].
         safety_distance: :math:`d_s`, the margin below which approaching an obstacle
-            or another robot is penalised [m] (the expert keeps about 0.16 m on
-            ``triangle_obstacle``).
+            or another robot is penalised [m] (the expert keeps about 0.16 m from the
+            obstacle on ``triangle_obstacle``).
     """
 
     tracking: float = 1.0
@@ -144,7 +137,7 @@ ho_s`, the tracking error that costs half the
 
 @dataclass(frozen=True)
 class NoiseConfig:
-    """Measurement and actuation noise (zero-mean Gaussian, standard deviations, all >= 0).
+    r"""Measurement and actuation noise (zero-mean Gaussian, standard deviations, all >= 0).
 
     Drawn every step (and at reset) from each env's own generator, so the same seed
     gives the same noise in every view. Measurement noise perturbs what each robot
@@ -264,7 +257,7 @@ class ScenarioConfig:
             them by 0 and counts them in ``info["invalid_actions"]``.
         noise: Measurement and actuation noise (:class:`NoiseConfig`; default none).
         disturbance: ``(vx, vy)`` constant drift [m/s] added to every robot's world
-            velocity, :math:`\dot x_i = v_i(\cos\varphi_i, \sin\varphi_i) + d`
+            velocity, :math:`\\dot x_i = v_i(\\cos\\varphi_i, \\sin\\varphi_i) + d`
             (default none). The controllers do not know it.
         split: ``"train"`` (the scenario's nominal distribution) or ``"test"`` (its
             held-out conditions); set through ``scenarios.get(name, split=...)``,

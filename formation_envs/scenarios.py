@@ -1,4 +1,4 @@
-"""Named scenarios: the paper's figures and more.
+r"""Named scenarios: the paper's figures and more.
 
 >>> from formation_envs import scenarios
 >>> scenarios.names()[:2]
