@@ -102,8 +102,8 @@ def test_expert_solves_the_papers_scenarios_through_the_env(name):
             obs, _rew, term, _trunc, infos = env.step(
                 dict(zip(env.agents, policy.predict(batch)[0], strict=True)))
             for info in infos.values():
-                collisions += info["rewards"]["obstacle_collision"] < 0
-                collisions += info["rewards"]["robot_collision"] < 0
+                collisions += info["reward_obstacle_collision"] < 0
+                collisions += info["reward_robot_collision"] < 0
                 min_clear = min(min_clear, info.get("clearance", np.inf))
         assert all(term.values()), "episode must end with the leader at the end of its path"
         assert infos["robot_0"]["F_robots"] < 0.01  # formation reached

@@ -99,8 +99,9 @@ def test_agents_state_and_infos():
     _obs, rew, term, _trunc, infos = env.step({a: np.zeros(2) for a in env.agents})
     info = infos["robot_1"]
     assert set(info) >= {"rho", "F_refs", "F_robots", "leader_s", "clearance", "separation",
-                         "rewards", "path_progress"}
-    assert rew["robot_1"] == pytest.approx(sum(info["rewards"].values()))
+                         "reward_tracking", "path_progress"}
+    terms = [v for k, v in info.items() if k.startswith("reward_")]
+    assert rew["robot_1"] == pytest.approx(sum(terms))
     assert isinstance(term["robot_0"], bool) and isinstance(rew["robot_0"], float)
 
 

@@ -65,7 +65,8 @@ def test_vector_infos_follow_gymnasium_layout():
     *_, info = envs.step(envs.action_space.sample())
     assert info["rho"].shape == (2, 3) and info["_rho"].all()
     assert info["F_refs"].shape == (2,) and info["clearance"].shape == (2, 3)
-    assert set(info["rewards"]) >= {"tracking", "_tracking", "progress"}
+    assert info["reward_tracking"].shape == (2,) and info["_reward_tracking"].all()
+    assert "reward_progress" in info and "rewards" not in info
 
 
 def test_sb3_vecenv_seeding_both_ways():

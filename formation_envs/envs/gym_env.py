@@ -48,7 +48,8 @@ class FormationGymEnv(SimView, gym.Env):
 
     The mean over robots of the per-robot reward (tracking, formation,
     progress, control effort, collisions; weights in ``config.rewards``).
-    ``info["rewards"]`` holds each term's mean over robots; ``info`` also has
+    ``info["reward_<term>"]`` (e.g. ``reward_tracking``) holds each term's mean over
+    robots; ``info`` also has
     ``rho (m,)``, ``F_refs``, ``F_robots``, ``leader_s``, ``path_progress``,
     ``clearance (m,)`` (if obstacles), ``separation (m,)`` (if m > 1).
 

@@ -20,6 +20,7 @@ from .common import (
     decode_actions,
     info_arrays,
     observation_box,
+    reward_info_key,
 )
 
 
@@ -155,8 +156,7 @@ class FormationVectorEnv(SimView, VectorEnv):
             out[k], out[f"_{k}"] = np.array(arrays[k], dtype=np.float64), ones.copy()
         for k in COUNTER_KEYS:
             out[k], out[f"_{k}"] = np.array(arrays[k], dtype=np.int64), ones.copy()
-        rewards: dict[str, Any] = {}
         for t, v in arrays["rewards"].items():
-            rewards[t], rewards[f"_{t}"] = v.mean(axis=1), ones.copy()
-        out["rewards"], out["_rewards"] = rewards, ones.copy()
+            k = reward_info_key(t)
+            out[k], out[f"_{k}"] = v.mean(axis=1), ones.copy()
         return out
