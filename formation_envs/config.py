@@ -188,6 +188,8 @@ class ObservationConfig:
         velocity_clip: Velocities (and last controls of unlimited robots) to
             ``±velocity_clip`` [m/s or rad/s].
         acceleration_clip: Accelerations to ``±acceleration_clip`` [m/s²].
+        max_obstacle_radius: Upper bound of the ``obstacle_radius`` slots [m]; ``None``:
+            the largest obstacle of the scenario (a generator of random obstacles sets it).
         dtype: ``"float32"`` (default, what RL libraries expect) or ``"float64"``
             (bit-faithful observations, e.g. to reproduce :func:`simulate` exactly).
     """
@@ -197,6 +199,7 @@ class ObservationConfig:
     position_clip: float = 20.0
     velocity_clip: float = 20.0
     acceleration_clip: float = 200.0
+    max_obstacle_radius: float | None = None
     dtype: str = "float32"
 
     def __post_init__(self) -> None:
@@ -208,6 +211,9 @@ class ObservationConfig:
             object.__setattr__(
                 self, name, val.positive(f"observation.{name}", getattr(self, name))
             )
+        if self.max_obstacle_radius is not None:
+            object.__setattr__(self, "max_obstacle_radius", val.nonnegative(
+                "observation.max_obstacle_radius", self.max_obstacle_radius))
         val.choice("observation.dtype", self.dtype, ["float32", "float64"])
 
 

@@ -80,7 +80,8 @@ class ObservationLayout:
         n_nb, n_ob = config.n_neighbors, config.n_observed_obstacles
         v_bound = config.v_max if math.isfinite(config.v_max) else oc.velocity_clip
         w_bound = config.omega_max if math.isfinite(config.omega_max) else oc.velocity_clip
-        r_bound = max([r for _, _, r in config.obstacles], default=0.0)
+        r_bound = (max([r for _, _, r in config.obstacles], default=0.0)
+                   if oc.max_obstacle_radius is None else oc.max_obstacle_radius)
         pc, vc, ac = oc.position_clip, oc.velocity_clip, oc.acceleration_clip
         spec = (  # name, shape, low, high (per entry)
             ("ref_pos", (2,), -pc, pc),

@@ -13,7 +13,7 @@ import numpy as np
 from . import scenarios
 from .config import ScenarioConfig, with_overrides
 from .dynamics import saturate
-from .sim import FormationSim
+from .sim import FormationSim, make_sim
 
 #: Array names shared by trajectories, ``--save-trajectories`` files and docs.
 TRAJECTORY_ARRAYS: tuple[str, ...] = (
@@ -210,7 +210,7 @@ def record_episodes(
         hook: Optional ``hook(sim, obs, controls, active)`` before every step.
     """
     n, m = len(seeds), config.m
-    sim = FormationSim(config, num_envs=n)
+    sim = make_sim(config, num_envs=n)
     sim.reset(seeds=list(seeds))
     limit = config.max_cycles if steps is None else int(steps)
     probe = sim.metrics()

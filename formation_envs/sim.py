@@ -380,3 +380,17 @@ class FormationSim:
             bearing = np.angle(as_complex(r.delta))
             out["heading_error"] = wrap_angle(bearing - self.pose[..., 2])
         return out
+
+
+def make_sim(
+    config: ScenarioConfig, num_envs: int = 1, seed: int | None = None
+) -> FormationSim:
+    """The simulator of ``config``: a :class:`FormationSim`, or for a procedural config
+    (``config.procedural`` set) a :class:`~formation_envs.procedural.ProceduralSim`,
+    which draws a new task for every env at every reset. Every view builds its
+    simulator here."""
+    if getattr(config, "procedural", None) is not None:
+        from .procedural import ProceduralSim
+
+        return ProceduralSim(config, num_envs=num_envs, seed=seed)
+    return FormationSim(config, num_envs=num_envs, seed=seed)

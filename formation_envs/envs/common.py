@@ -32,7 +32,7 @@ from ..config import ScenarioConfig, with_overrides
 from ..observations import ObservationLayout
 from ..render import Renderer
 from ..rewards import REWARD_TERMS
-from ..sim import FormationSim, StepResult
+from ..sim import FormationSim, StepResult, make_sim
 
 
 def resolve_config(scenario: str | ScenarioConfig, overrides: Mapping[str, Any]) -> ScenarioConfig:
@@ -66,7 +66,7 @@ class SimView:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode: must be None, 'human' or 'rgb_array', got {render_mode!r}")
         self.config = resolve_config(scenario, overrides)
-        self.sim = FormationSim(self.config, num_envs=num_envs)
+        self.sim = make_sim(self.config, num_envs=num_envs)
         self.layout = self.sim.layout
         self.render_mode = render_mode
         self._obs_dtype = np.dtype(self.config.observation.dtype)
