@@ -381,6 +381,15 @@ class FormationSim:
             out["heading_error"] = wrap_angle(bearing - self.pose[..., 2])
         return out
 
+    @property
+    def rngs(self) -> list[np.random.Generator]:
+        """The per-env generators the reset noise is drawn from (env ``i``: ``rngs[i]``).
+
+        The list itself, not a copy: ``sim.rngs[i] = generator`` makes env ``i`` draw
+        its next starts from ``generator`` (the Gymnasium view installs its ``np_random``).
+        """
+        return self._rngs
+
 
 def make_sim(
     config: ScenarioConfig, num_envs: int = 1, seed: int | None = None

@@ -1,7 +1,12 @@
-"""Gymnasium view: the centralised single-agent env (joint observation and action)."""
+"""Gymnasium view: the centralised single-agent env (joint observation and action).
+
+Also the reset options every view that takes ``options`` shares
+(:data:`RESET_OPTIONS`, :func:`initial_poses_option`, :func:`place_robots`).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -18,6 +23,74 @@ from .common import (
     joint_info,
     observation_box,
 )
+
+#: The keys ``reset(options=...)`` accepts (the vector env also takes ``reset_mask``).
+RESET_OPTIONS = ("initial_poses",)
+
+#: ``FormationSim.max_cycles`` meaning "no truncation of the env's own" (``gym.make``'s
+#: ``TimeLimit`` then ends the episodes, see :mod:`formation_envs.registration`).
+NO_TIME_LIMIT = int(np.iinfo(np.int64).max)
+
+
+def sets_max_cycles(scenario: str | ScenarioConfig, overrides: Mapping[str, Any]) -> bool:
+    """Whether a caller chose ``max_cycles`` (a keyword, or inside the config it passed).
+
+    Under ``gymnasium.make`` / ``make_vec`` only such a choice is a time limit of the
+    env's own besides ``max_episode_steps``.
+    """
+    return "max_cycles" in overrides or isinstance(scenario, ScenarioConfig)
+
+
+def initial_poses_option(
+    options: Mapping[str, Any] | None, m: int, extra: Sequence[str] = ()
+) -> np.ndarray | None:
+    """The validated ``options["initial_poses"]`` as a ``(m, 3)`` float64 array, or ``None``.
+
+    Args:
+        options: ``None``, or a dict with keys from :data:`RESET_OPTIONS` (plus ``extra``).
+        m: Number of robots.
+        extra: Further keys the caller handles itself (e.g. ``"reset_mask"``).
+
+    Raises:
+        ValueError: ``options`` is not a dict, has an unknown key, or ``initial_poses``
+            is not a finite ``(m, 3)`` array of (x [m], y [m], phi [rad]).
+    """
+    if options is None:
+        return None
+    if not isinstance(options, Mapping):
+        raise ValueError(f"options: expected None or a dict, got {type(options).__name__}")
+    allowed = (*RESET_OPTIONS, *extra)
+    unknown = sorted(str(k) for k in options if k not in allowed)
+    if unknown:
+        raise ValueError(f"options: unknown key {unknown[0]!r} (allowed: {', '.join(allowed)})")
+    if options.get("initial_poses") is None:
+        return None
+    try:
+        poses = np.array(options["initial_poses"], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"options['initial_poses']: expected numbers, got "
+                         f"{options['initial_poses']!r:.60}") from exc
+    if poses.shape != (m, 3) or not np.isfinite(poses).all():
+        raise ValueError(f"options['initial_poses']: expected a finite array of shape ({m}, 3) "
+                         f"(x [m], y [m], phi [rad] per robot), got shape {poses.shape}")
+    return poses
+
+
+def place_robots(sim: Any, poses: Mapping[int, np.ndarray]) -> None:
+    """Move the robots of env ``b`` to ``poses[b]`` (``(m, 3)``) right after a reset of every env.
+
+    As a reset does, the references start on the robots and the leader at ``s0 = 0``;
+    the other envs keep the start they drew. Only valid straight after
+    ``sim.reset()`` of all envs: :meth:`~formation_envs.sim.FormationSim.set_state`
+    restarts every env's step counter.
+    """
+    if not poses:
+        return
+    pose, xt = sim.pose.copy(), sim.xt.copy()
+    for b, p in poses.items():
+        pose[b] = p
+        xt[b] = p[:, :2] - sim.leader_xy[b]
+    sim.set_state(pose, xt, sim.s0.copy(), sim.controls.copy())
 
 
 class FormationGymEnv(SimView, gym.Env):
@@ -55,23 +128,37 @@ class FormationGymEnv(SimView, gym.Env):
 
     ## Starting State
 
-    The scenario's ``initial_poses`` plus seeded uniform noise; references on
-    the robots; leader at the start of its path.
+    The scenario's ``initial_poses`` plus uniform noise drawn from
+    :attr:`np_random` (``reset(seed=s)`` reseeds it, as Gymnasium documents:
+    the same seed gives the same start, and ``env.np_random`` is the
+    generator the start is drawn from); references on the robots; leader at
+    the start of its path. ``reset(options={"initial_poses": poses})`` starts
+    the robots at ``poses`` ``(m, 3)`` (x [m], y [m], phi [rad]) instead (the
+    noise is still drawn, so later episodes do not depend on the option).
+    ``options`` accepts no other key (``ValueError`` naming the allowed ones).
 
     ## Episode End
 
     Terminated when the leader reaches the end of its path (or on collision
-    with ``terminate_on_collision``); truncated after ``max_cycles`` steps.
+    with ``terminate_on_collision``); truncated by the time limit.
+    Constructed directly, the env truncates after ``max_cycles`` steps. Made
+    with ``gymnasium.make``, the registered ``max_episode_steps`` (the
+    scenario's ``max_cycles``) is the time limit (Gymnasium's ``TimeLimit``,
+    ``env.spec.max_episode_steps``), ``gymnasium.make(id, max_episode_steps=N)``
+    gives episodes of ``N`` steps, and a ``max_cycles=K`` keyword is a limit of
+    the env's own on top: episodes end after ``min(K, N)`` steps, exactly as
+    with ``gymnasium.make_vec`` (see :mod:`formation_envs.registration`).
 
     ## Arguments
 
-    ``gymnasium.make(id, render_mode=None, **overrides)`` with any config field
-    as a keyword (``dt=0.02``, ``gains={"gamma": 5.0}``, ``max_cycles=300``).
+    ``gymnasium.make(id, render_mode=None, max_episode_steps=None, **overrides)``
+    with any config field as a keyword (``dt=0.02``, ``gains={"gamma": 5.0}``).
     ``gymnasium.make_vec(id, num_envs=B)`` returns the batched
     :class:`~formation_envs.envs.vector.FormationVectorEnv`.
 
     ## Version History
 
+    * v1: redesigned reward; ``max_episode_steps`` registered; ``reset`` options.
     * v0: initial release.
     """
 
@@ -88,10 +175,25 @@ class FormationGymEnv(SimView, gym.Env):
         self.observation_space = observation_box(self.layout, self.config.observation.dtype, m)
         self.action_space = action_box(m)
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode (Gymnasium semantics).
+
+        Args:
+            seed: Reseeds :attr:`np_random` (``None``: keep drawing from it).
+            options: ``None``, ``{}`` or ``{"initial_poses": (m, 3)}`` (see the class
+                docstring); any other key raises ``ValueError``.
+
+        Returns:
+            ``(observation, info)``.
+        """
+        poses = initial_poses_option(options, self.config.m)
         super().reset(seed=seed)
-        self.sim.reset(seeds=None if seed is None else [seed])
-        self._np_random = self.sim._rngs[0]  # the generator the start noise is drawn from
+        # The start is drawn from the env's public generator (Gymnasium's ``np_random``):
+        # installed in the simulator, so that ``env.np_random = g`` takes effect too.
+        self.sim.rngs[0] = self.np_random
+        self.sim.reset()
+        if poses is not None:
+            place_robots(self.sim, {0: poses})
         if self._renderer is not None:
             self._renderer.restart(self.sim)
         return self._observation(), joint_info(info_arrays(self.sim, None), 0)
@@ -113,7 +215,6 @@ class FormationGymEnv(SimView, gym.Env):
             bool(result.truncated[0]),
             joint_info(info_arrays(self.sim, result), 0),
         )
-
 
     def _observation(self) -> np.ndarray:
         return self.sim.observe(self._obs_dtype)[0].reshape(-1)

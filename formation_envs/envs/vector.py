@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
+from gymnasium.envs.registration import EnvSpec
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -22,6 +24,7 @@ from .common import (
     observation_box,
     reward_info_key,
 )
+from .gym_env import NO_TIME_LIMIT, initial_poses_option, place_robots, sets_max_cycles
 
 
 def seed_list(seed: int | list[int | None] | None, n: int) -> list[int | None]:
@@ -36,6 +39,18 @@ def seed_list(seed: int | list[int | None] | None, n: int) -> list[int | None]:
     return seeds
 
 
+def _time_limit(max_episode_steps: Any) -> int | None:
+    """``max_episode_steps`` validated: ``None`` or ``-1`` -> ``None``, else an integer >= 1."""
+    if max_episode_steps is None or (isinstance(max_episode_steps, (int, np.integer))
+                                     and max_episode_steps == -1):
+        return None
+    if (isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer))
+            or max_episode_steps < 1):
+        raise ValueError(f"max_episode_steps: expected an integer >= 1, -1 (no limit) or None, "
+                         f"got {max_episode_steps!r}")
+    return int(max_episode_steps)
+
+
 class FormationVectorEnv(SimView, VectorEnv):
     """``num_envs`` copies of :class:`~formation_envs.envs.gym_env.FormationGymEnv`, batched.
 
@@ -47,16 +62,29 @@ class FormationVectorEnv(SimView, VectorEnv):
 
     Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after
     a copy terminates or truncates resets it (its action is ignored) and
-    returns its first observation with reward 0. ``reset(options={"reset_mask":
-    mask})`` resets only the masked copies. Infos are dicts of arrays with
-    leading axis ``num_envs`` and a boolean ``_key`` mask per key, as
-    ``SyncVectorEnv`` builds them. :meth:`render` draws copy 0.
+    returns its first observation with reward 0. ``reset(options=...)`` takes
+    ``reset_mask`` (a ``(B,)`` bool array: reset only those copies) and the
+    single env's ``initial_poses`` (``(m, 3)``, every copy starts there; only
+    when every copy is reset); any other key raises ``ValueError``. Infos are
+    dicts of arrays with leading axis ``num_envs`` and a boolean ``_key`` mask
+    per key, as ``SyncVectorEnv`` builds them. :meth:`render` draws copy 0.
+
+    **Time limit.** Without ``max_episode_steps`` the copies truncate after
+    ``max_cycles`` steps. With ``max_episode_steps=N`` (what ``make_vec``
+    passes: the registered value unless given) the copies truncate as
+    Gymnasium's ``TimeLimit`` wrapper truncates ``gymnasium.make``'s env:
+    ``truncated`` once ``N`` steps have passed (``-1``: never), even on a
+    step that also terminates; ``max_cycles`` then limits the episodes too only
+    if it was chosen (a keyword or a config), so both constructors give
+    ``min(max_cycles, N)``-step episodes. ``spec.max_episode_steps`` reads ``N``
+    (``None`` for ``-1``), as ``gymnasium.make``'s ``env.spec`` does.
 
     Args:
         scenario: Scenario name or config.
         num_envs: Number of copies ``B``.
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
-        max_episode_steps: Overrides ``max_cycles`` when given (``make_vec`` passes it).
+        max_episode_steps: Gymnasium's time limit [steps] (``None``: none besides
+            ``max_cycles``; ``-1``: none at all unless ``max_cycles`` is chosen).
         **overrides: Config fields.
     """
 
@@ -65,6 +93,7 @@ class FormationVectorEnv(SimView, VectorEnv):
         "render_fps": RENDER_FPS,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
+    _spec: EnvSpec | None = None
 
     def __init__(
         self,
@@ -74,9 +103,14 @@ class FormationVectorEnv(SimView, VectorEnv):
         max_episode_steps: int | None = None,
         **overrides: Any,
     ) -> None:
-        if max_episode_steps is not None:
-            overrides["max_cycles"] = max_episode_steps
+        limit = _time_limit(max_episode_steps)
+        own_limit = max_episode_steps is None or sets_max_cycles(scenario, overrides)
         self._init_view(scenario, overrides, num_envs, render_mode)
+        #: Gymnasium's ``max_episode_steps`` [steps] (``None``: no time limit besides
+        #: the simulator's own ``sim.max_cycles``).
+        self.max_episode_steps = limit
+        if not own_limit:
+            self.sim.max_cycles = NO_TIME_LIMIT
         self.num_envs = self.sim.num_envs
         m = self.config.m
         self.single_observation_space = observation_box(self.layout, self.config.observation.dtype, m)
@@ -85,8 +119,21 @@ class FormationVectorEnv(SimView, VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
 
+    @property
+    def spec(self) -> EnvSpec | None:
+        """The env's spec (set by ``make_vec``), with ``max_episode_steps`` = the time limit."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        # make_vec copies the registered spec; its max_episode_steps is made this env's
+        # time limit, so that it reads as gymnasium.make's env.spec does.
+        if value is not None and value.max_episode_steps != self.max_episode_steps:
+            value = dataclasses.replace(value, max_episode_steps=self.max_episode_steps)
+        self._spec = value
+
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
-        super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
+        poses = initial_poses_option(options, self.config.m, extra=("reset_mask",))
         seeds = seed_list(seed, self.num_envs)
         mask = None if options is None else options.get("reset_mask")
         if mask is not None:
@@ -94,10 +141,19 @@ class FormationVectorEnv(SimView, VectorEnv):
             if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
                 raise ValueError(f"options['reset_mask']: expected a bool array of shape "
                                  f"({self.num_envs},), got {mask.dtype} {mask.shape}")
+            if mask.all():
+                mask = None
+            elif poses is not None:
+                raise ValueError("options['initial_poses']: only with a reset of every copy "
+                                 "(drop reset_mask or make it all True)")
+        super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
+        if mask is not None:
             self.sim.reset(mask=mask, seeds=[s for s, k in zip(seeds, mask, strict=True) if k])
             self._autoreset[mask] = False
         else:
             self.sim.reset(seeds=seeds)
+            if poses is not None:
+                place_robots(self.sim, dict.fromkeys(range(self.num_envs), poses))
             self._autoreset[:] = False
         if self._renderer is not None:
             self._renderer.restart(self.sim)
@@ -114,6 +170,8 @@ class FormationVectorEnv(SimView, VectorEnv):
         result = self.sim.step(decode_actions(self.sim, a))
         reward = result.reward.mean(axis=1)
         terminated, truncated = result.terminated.copy(), result.truncated.copy()
+        if self.max_episode_steps is not None:  # as TimeLimit: also on a terminating step
+            truncated |= self.sim.steps >= self.max_episode_steps
         if pending.any():
             self.sim.reset(mask=pending)
             reward[pending] = 0.0
