@@ -145,6 +145,7 @@ class PolicyInfo:
         model_path: Absolute path of the model file.
         vecnormalize_path: Absolute path of the VecNormalize statistics used, if any.
         run_dir: The model's run directory, if it has a ``run.json``.
+        framework: ``rllib`` for an RLlib model (``None``: stable-baselines3).
     """
 
     spec: str
@@ -153,6 +154,7 @@ class PolicyInfo:
     model_path: str | None = None
     vecnormalize_path: str | None = None
     run_dir: str | None = None
+    framework: str | None = None
 
     @property
     def label(self) -> str:
@@ -161,12 +163,16 @@ class PolicyInfo:
             return self.kind
         stem = os.path.basename(self.run_dir) if self.run_dir else os.path.splitext(
             os.path.basename(self.model_path or self.spec))[0]
-        return f"{self.algo}:{stem}" if self.algo else stem
+        algo = f"{self.framework}-{self.algo}" if self.framework and self.algo else self.algo
+        return f"{algo}:{stem}" if algo else stem
 
     def to_json(self) -> dict[str, Any]:
-        return {"spec": self.spec, "kind": self.kind, "label": self.label, "algo": self.algo,
-                "model_path": self.model_path, "vecnormalize_path": self.vecnormalize_path,
-                "run_dir": self.run_dir}
+        out = {"spec": self.spec, "kind": self.kind, "label": self.label, "algo": self.algo,
+               "model_path": self.model_path, "vecnormalize_path": self.vecnormalize_path,
+               "run_dir": self.run_dir}
+        if self.framework:
+            out["framework"] = self.framework
+        return out
 
 
 def read_run_file(run_dir: str) -> dict[str, Any] | None:
@@ -192,12 +198,19 @@ def find_model(path: str) -> tuple[str, str | None]:
     """``(model_file, run_dir)`` for a model file, a checkpoint or a run directory.
 
     The run directory is the model's folder, or its parent for a file in
-    ``checkpoints/``, when it holds a ``run.json``.
+    ``checkpoints/``, when it holds a ``run.json``. RLlib runs and checkpoints
+    give their module folder (:func:`baselines.rllib_policy.find_rllib_model`).
 
     Raises:
         ValueError: no such file, or a directory without ``model.zip``.
     """
     path = os.path.abspath(os.fspath(path))
+    if os.path.isdir(path) and not os.path.isfile(os.path.join(path, MODEL_FILE)):
+        from .rllib_policy import find_rllib_model  # no ray import
+
+        found = find_rllib_model(path)
+        if found is not None:
+            return found
     if os.path.isdir(path):
         model = os.path.join(path, MODEL_FILE)
         if not os.path.isfile(model):
@@ -291,6 +304,10 @@ def load_actor(spec: str, config: ScenarioConfig, algo: str | None = None,
     if spec in simple:
         return simple[spec](), PolicyInfo(spec=spec, kind=spec)
     model_path, run_dir = find_model(spec)
+    if os.path.isdir(model_path):  # only RLlib models are folders
+        from .rllib_policy import load_rllib_actor
+
+        return load_rllib_actor(spec, model_path, run_dir, config, algo, deterministic)
     run = read_run_file(run_dir) if run_dir else None
     if run is not None and run.get("algo"):
         run_algo = check_algo(run["algo"])

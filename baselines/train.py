@@ -8,6 +8,10 @@ Examples::
     python -m baselines.train --algo bc --scenario triangle_obstacle
     python -m baselines.train --run-dir runs/ppo_triangle --resume --timesteps 4000000
     python -m baselines.train --algo sac --hp learning_rate=1e-3 --set max_cycles=400
+    python -m baselines.train --framework rllib --algo ppo --num-env-runners 2 --max-minutes 30
+
+``--framework rllib`` trains multi-agent PPO with RLlib instead (one shared policy,
+or one per robot; a Ray cluster through ``RAY_ADDRESS``): see :mod:`baselines.rllib_train`.
 
 Hyperparameters live in ``baselines/configs/<algo>.yaml`` (or ``--config FILE``);
 ``--hp KEY=VALUE`` and ``-o SECTION.KEY=VALUE`` override single entries. Run
@@ -45,6 +49,9 @@ from .cli import ArgumentParser, nonnegative_int, positive_float, positive_int, 
 from .hyperparams import apply_dotted, config_path, dump, load_config, read_yaml, validate
 from .overrides import json_safe, make_config, merge_overrides, parse_overrides, resolve_scenario
 from .policies import MODEL_FILE, RUN_FILE, VECNORMALIZE_FILE, read_run_file
+
+#: Training frameworks: stable-baselines3 (default) and RLlib (:mod:`baselines.rllib_train`).
+FRAMEWORKS = ("sb3", "rllib")
 
 RUN_SCHEMA_VERSION = 1
 CONFIG_COPY = "config.yaml"
@@ -351,6 +358,11 @@ def build_parser() -> ArgumentParser:
                         help="stop training after this wall time, then save and compare")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
+    parser.add_argument("--framework", choices=FRAMEWORKS,
+                        help="sb3 (default) or rllib: multi-agent PPO on Ray "
+                             "(pip install 'formation-envs[rllib]'; see baselines.rllib_train)")
+    parser.add_argument("--num-env-runners", type=nonnegative_int, metavar="N",
+                        help="rllib: sampling processes (0: in the learner's process)")
     return parser
 
 
@@ -394,7 +406,35 @@ _FRESH_ONLY = ("algo", "config", "scenario", "env", "hp", "override", "seed", "n
                "init_from_expert", "dagger")
 
 
+def framework_of(args: argparse.Namespace) -> str:
+    """``sb3`` or ``rllib``: ``--framework``, else the resumed run's ``run.json``, else a
+    ``--config`` file's ``framework`` key, else ``sb3``.
+
+    Raises:
+        ValueError: ``--framework`` contradicts the run being resumed.
+    """
+    framework = args.framework
+    if args.resume and args.run_dir:
+        info = read_run_file(args.run_dir) or {}
+        trained = info.get("framework", "sb3")
+        if framework is not None and framework != trained:
+            raise ValueError(f"--framework: the run in {args.run_dir} was trained with "
+                             f"{trained!r}, not {framework!r}")
+        framework = trained
+    elif framework is None and args.config:
+        from .rllib_train import is_rllib_config
+
+        framework = "rllib" if is_rllib_config(args.config) else None
+    return framework or "sb3"
+
+
 def _main(args: argparse.Namespace) -> int:
+    if framework_of(args) == "rllib":
+        from .rllib_train import main as rllib_main
+
+        return rllib_main(args)
+    if args.num_env_runners is not None:
+        raise ValueError("--num-env-runners: only with --framework rllib")
     if args.resume:
         if not args.run_dir:
             raise ValueError("--resume: pass the --run-dir to continue")

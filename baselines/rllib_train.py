@@ -1,0 +1,736 @@
+"""``python -m baselines.train --framework rllib``: multi-agent PPO with RLlib on the ParallelEnv.
+
+Examples::
+
+    python -m baselines.train --framework rllib --algo ppo --scenario triangle \\
+        --num-env-runners 2 --max-minutes 30 --run-dir runs/rllib_ppo_triangle
+    python -m baselines.train --run-dir runs/rllib_ppo_triangle --resume --timesteps 6000000
+    python -m baselines.train --framework rllib -o policies=per_robot --hp lr=1e-4
+    RAY_ADDRESS=auto python -m baselines.train --framework rllib --num-env-runners 32
+
+Every robot of the PettingZoo ParallelEnv (wrapped in RLlib's
+``ParallelPettingZooEnv``) is an agent. ``policies: shared`` (the default)
+trains one module ``shared`` that every robot uses (parameter sharing, as the
+SB3 path); ``policies: per_robot`` trains one module per robot
+(``robot_0 ... robot_{m-1}``). The config is ``baselines/configs/rllib/ppo.yaml``
+(or ``--config FILE``), overridden by ``--hp`` (``PPOConfig.training`` keywords),
+``-o`` and ``--set`` as for SB3; ``timesteps`` counts robot-steps, as the SB3
+configs do (one env step of an m-robot scenario is m timesteps).
+
+Run directory layout (beside ``config.yaml`` and ``run.json``, which records
+``framework: rllib``; ``learning_curve.csv``, ``tb/`` and ``evaluation/`` as for SB3)::
+
+    model/                       the final modules (a MultiRLModule checkpoint; evaluate loads it)
+    checkpoints/ckpt_<t>/        the last K full Algorithm checkpoints (--resume continues one)
+
+Every checkpoint and ``model/`` is written into a temporary folder beside its
+target and renamed into place, so a checkpoint folder that exists is complete.
+
+Ray: without ``RAY_ADDRESS`` a local Ray instance is started with this
+machine's CPUs (each env runner takes one). To run the same command on a
+cluster, start Ray there (``ray start --head`` on the head node, ``ray start
+--address=HEAD:6379`` on the others, with this package installed on every node)
+and set ``RAY_ADDRESS`` (``auto`` on a cluster node, or ``ray://HEAD:10001``);
+the command then connects with ``ray.init(address=$RAY_ADDRESS)`` and refuses
+more env runners than the cluster has CPUs. Learning happens in this process
+(``num_learners: 0``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import copy
+import csv
+import inspect
+import logging
+import math
+import os
+import re
+import shutil
+import signal
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping
+from typing import Any
+
+from .atomic import write_text_atomic
+from .callbacks import CURVE_COLUMNS, truncate_curve
+from .hyperparams import CONFIG_DIR, CONFIG_VERSION, apply_dotted, dump, read_yaml
+from .overrides import json_safe, make_config, merge_overrides, parse_overrides, resolve_scenario
+from .rllib_policy import (
+    ALGORITHM_MODULE_PATH,
+    RLLIB_MODEL_DIR,
+    SHARED_POLICY,
+    import_ray,
+    is_algorithm_checkpoint,
+)
+
+FRAMEWORK = "rllib"
+#: Algorithms the RLlib path trains.
+RLLIB_ALGOS = ("ppo",)
+#: ``policies`` modes: one module for every robot, or one per robot.
+POLICY_MODES = ("shared", "per_robot")
+#: Name of the registered env creator.
+ENV_NAME = "formation_envs_parallel"
+RUN_SCHEMA_VERSION = 1
+
+#: Allowed top-level keys of an RLlib config with their defaults.
+DEFAULTS: dict[str, Any] = {
+    "version": None,
+    "framework": FRAMEWORK,
+    "algo": "ppo",
+    "scenario": "triangle",
+    "env": {},
+    "timesteps": 100_000,
+    "seed": 0,
+    "torch_threads": 1,
+    "num_env_runners": 2,
+    "num_envs_per_env_runner": 1,
+    "policies": "shared",
+    "reward_scale": 1.0,
+    "hyperparams": {},
+    "model": {},
+    "checkpoint": {"every": 100_000, "keep": 3},
+    "log": {"every": 10_000},
+    "eval": {"episodes": 20, "seed": 1000},
+}
+SECTION_KEYS: dict[str, tuple[str, ...]] = {
+    "checkpoint": ("every", "keep"),
+    "log": ("every",),
+    "eval": ("episodes", "seed"),
+}
+_INT_KEYS = {"timesteps": 0, "seed": 0, "torch_threads": 1, "num_env_runners": 0,
+             "num_envs_per_env_runner": 1}
+#: ``PPOConfig.training`` keywords the config may not set (owned by this module, or RLlib's
+#: old API stack).
+_RESERVED_HP = frozenset({"self", "kwargs", "model", "learner_class", "learner_connector",
+                          "add_default_connectors_to_learner_pipeline", "learner_config_dict",
+                          "lr_schedule", "entropy_coeff_schedule", "vf_share_layers",
+                          "num_aggregator_actors_per_learner",
+                          "max_requests_in_flight_per_aggregator_actor", "num_sgd_iter",
+                          "max_requests_in_flight_per_sampler_worker", "train_batch_size"})
+
+Log = Callable[[str], None]
+
+
+def config_path(algo: str = "ppo") -> str:
+    """The shipped RLlib config of ``algo`` (``baselines/configs/rllib/<algo>.yaml``)."""
+    return os.path.join(CONFIG_DIR, "rllib", f"{check_rllib_algo(algo)}.yaml")
+
+
+def check_rllib_algo(name: Any) -> str:
+    """The lower-case algorithm name.
+
+    Raises:
+        ValueError: an algorithm the RLlib path does not train.
+    """
+    key = str(name).lower()
+    if key not in RLLIB_ALGOS:
+        raise ValueError(f"algo: framework rllib trains {', '.join(RLLIB_ALGOS)}; got {name!r}")
+    return key
+
+
+def _int(name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{name}: expected an integer >= {low}, got {value!r}")
+    return value
+
+
+def validate(raw: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
+    """Fill defaults and check an RLlib config mapping (``hyperparams`` and ``model``
+    keys are checked against RLlib when the algorithm is built, :func:`ppo_config`).
+
+    Raises:
+        ValueError: wrong version or framework, unknown keys, values of the wrong type
+            (the message starts with the dotted key).
+    """
+    if raw.get("version") != CONFIG_VERSION:
+        raise ValueError(f"version: {source} has version {raw.get('version')!r}; this code "
+                         f"reads version {CONFIG_VERSION}")
+    unknown = sorted(set(raw) - set(DEFAULTS))
+    if unknown:
+        raise ValueError(f"{unknown[0]}: unknown key in RLlib config {source} "
+                         f"(allowed: {', '.join(DEFAULTS)})")
+    cfg: dict[str, Any] = copy.deepcopy(DEFAULTS)
+    for key, value in raw.items():
+        if isinstance(DEFAULTS[key], dict):
+            value = {} if value is None else value
+            if not isinstance(value, Mapping):
+                raise ValueError(f"{key}: expected a mapping, got {value!r}")
+            allowed = SECTION_KEYS.get(key)
+            bad = sorted(set(value) - set(allowed)) if allowed else []
+            if bad:
+                raise ValueError(f"{key}.{bad[0]}: unknown key (allowed: {', '.join(allowed)})")
+            cfg[key] = {**cfg[key], **copy.deepcopy(dict(value))}
+        else:
+            cfg[key] = value
+    if cfg["framework"] != FRAMEWORK:
+        raise ValueError(f"framework: {source} is for {cfg['framework']!r}, expected {FRAMEWORK!r}")
+    cfg["algo"] = check_rllib_algo(cfg["algo"])
+    if not isinstance(cfg["scenario"], str):
+        raise ValueError(f"scenario: expected a name, got {cfg['scenario']!r}")
+    for key, low in _INT_KEYS.items():
+        _int(key, cfg[key], low)
+    if cfg["policies"] not in POLICY_MODES:
+        raise ValueError(f"policies: expected one of {', '.join(POLICY_MODES)}, "
+                         f"got {cfg['policies']!r}")
+    scale = cfg["reward_scale"]
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) \
+            or not 0.0 < scale < math.inf:
+        raise ValueError(f"reward_scale: expected a finite number > 0, got {scale!r}")
+    cfg["reward_scale"] = float(scale)
+    _int("checkpoint.every", cfg["checkpoint"]["every"], 1)
+    _int("checkpoint.keep", cfg["checkpoint"]["keep"], 1)
+    _int("log.every", cfg["log"]["every"], 1)
+    _int("eval.episodes", cfg["eval"]["episodes"], 0)
+    _int("eval.seed", cfg["eval"]["seed"], 0)
+    return cfg
+
+
+def load_config(path: str) -> dict[str, Any]:
+    """Read and validate an RLlib config file."""
+    return validate(read_yaml(path), path)
+
+
+def is_rllib_config(path: str) -> bool:
+    """Whether the YAML file at ``path`` says ``framework: rllib``."""
+    return read_yaml(path).get("framework") == FRAMEWORK
+
+
+# -- the environment and the algorithm --------------------------------------------------------
+
+
+def make_env(env_config: Mapping[str, Any]) -> Any:
+    """RLlib's env creator: ``ParallelPettingZooEnv(formation_envs.parallel_env(...))``.
+
+    ``env_config``: ``scenario`` (name), ``overrides`` (nested config overrides) and
+    ``reward_scale`` (rewards are multiplied by it; 1: unchanged).
+    """
+    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+
+    import formation_envs
+
+    config = make_config(env_config["scenario"], env_config.get("overrides") or {})
+    env = ParallelPettingZooEnv(formation_envs.parallel_env(config))
+    scale = float(env_config.get("reward_scale", 1.0))
+    if scale != 1.0:
+        step = env.step
+
+        def scaled_step(actions: Mapping[str, Any]):
+            obs, rew, term, trunc, info = step(actions)
+            return obs, {a: r * scale for a, r in rew.items()}, term, trunc, info
+
+        env.step = scaled_step
+    return env
+
+
+def agent_ids(m: int) -> list[str]:
+    """The ParallelEnv's agent names."""
+    return [f"robot_{i}" for i in range(m)]
+
+
+def policy_mapping(cfg: Mapping[str, Any], m: int) -> dict[str, str]:
+    """``agent -> module id``: ``shared`` for every robot, or each robot its own."""
+    if cfg["policies"] == "shared":
+        return dict.fromkeys(agent_ids(m), SHARED_POLICY)
+    return {a: a for a in agent_ids(m)}
+
+
+def _shared_policy(agent_id: Any, *args: Any, **kwargs: Any) -> str:
+    return SHARED_POLICY
+
+
+def _own_policy(agent_id: Any, *args: Any, **kwargs: Any) -> str:
+    return str(agent_id)
+
+
+def _check_keys(section: str, given: Mapping[str, Any], allowed: set[str], what: str) -> None:
+    bad = sorted(set(given) - allowed)
+    if bad:
+        raise ValueError(f"{section}.{bad[0]}: unknown for {what} "
+                         f"(allowed: {', '.join(sorted(allowed))})")
+
+
+def hyperparam_keys() -> set[str]:
+    """Keywords of ``PPOConfig.training`` (and ``AlgorithmConfig.training``) a config may set."""
+    from ray.rllib.algorithms.algorithm_config import AlgorithmConfig
+    from ray.rllib.algorithms.ppo import PPOConfig
+
+    keys = set(inspect.signature(PPOConfig.training).parameters)
+    keys |= set(inspect.signature(AlgorithmConfig.training).parameters)
+    return keys - _RESERVED_HP
+
+
+def ppo_config(cfg: Mapping[str, Any], num_env_runners: int, seed: int, verbose: int = 0):
+    """The ``PPOConfig`` of a run.
+
+    Raises:
+        ValueError: an unknown ``hyperparams`` or ``model`` key.
+    """
+    import dataclasses
+
+    from ray.rllib.algorithms.ppo import PPOConfig
+    from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+    from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
+    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+    from ray.tune.registry import register_env
+
+    from .algos import _number
+
+    hp = {k: _number(v) for k, v in cfg["hyperparams"].items()}
+    _check_keys("hyperparams", hp, hyperparam_keys(), "PPOConfig.training")
+    fields = {f.name for f in dataclasses.fields(DefaultModelConfig)}
+    _check_keys("model", cfg["model"], fields, "RLlib's DefaultModelConfig")
+    m = make_config(cfg["scenario"], cfg["env"]).m
+    mapping = policy_mapping(cfg, m)
+    modules = sorted(set(mapping.values()))
+    register_env(ENV_NAME, make_env)
+    env_config = {"scenario": cfg["scenario"], "overrides": json_safe(cfg["env"]),
+                  "reward_scale": cfg["reward_scale"]}
+    model = DefaultModelConfig(**{k: _number(v) for k, v in cfg["model"].items()})
+    spec = MultiRLModuleSpec(rl_module_specs={pid: RLModuleSpec(model_config=model)
+                                              for pid in modules})
+    config = (
+        PPOConfig()
+        .environment(ENV_NAME, env_config=env_config)
+        .framework("torch")
+        .env_runners(num_env_runners=num_env_runners,
+                     num_envs_per_env_runner=cfg["num_envs_per_env_runner"],
+                     num_cpus_per_env_runner=1)
+        .learners(num_learners=0)
+        .multi_agent(policies=set(modules),
+                     policy_mapping_fn=_shared_policy if modules == [SHARED_POLICY]
+                     else _own_policy)
+        .rl_module(rl_module_spec=spec)
+        .debugging(seed=seed, log_level="INFO" if verbose > 1 else "ERROR")
+    )
+    try:
+        config = config.training(**hp)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"hyperparams: {' '.join(str(exc).split())}") from exc
+    return config
+
+
+@contextlib.contextmanager
+def ray_session(num_env_runners: int, verbose: int = 0) -> Iterator[Any]:
+    """Ray, connected for the run: an existing ``ray.init`` is reused; with ``RAY_ADDRESS``
+    the cluster there; else a local instance with this machine's CPUs (shut down after).
+
+    Raises:
+        ImportError: ray is missing (with the install hint).
+        ValueError: more env runners than the Ray instance has CPUs.
+    """
+    ray = import_ray()
+    started = False
+    if not ray.is_initialized():
+        previous = signal.getsignal(signal.SIGTERM)
+        address = os.environ.get("RAY_ADDRESS") or None
+        quiet = {"log_to_driver": verbose > 0, "logging_level": logging.INFO if verbose else
+                 logging.ERROR, "include_dashboard": False}
+        if address:
+            ray.init(address=address, **quiet)
+        else:
+            ray.init(num_cpus=os.cpu_count() or 1, **quiet)
+        started = True
+        # ray.init makes SIGTERM exit at once; keep the handler that saves a checkpoint
+        if threading.current_thread() is threading.main_thread() and callable(previous):
+            signal.signal(signal.SIGTERM, previous)
+    try:
+        cpus = int(ray.cluster_resources().get("CPU", 0))
+        if num_env_runners > cpus:
+            where = os.environ.get("RAY_ADDRESS") or "this machine's Ray instance"
+            raise ValueError(f"num_env_runners: {num_env_runners} env runners need "
+                             f"{num_env_runners} CPUs, {where} has {cpus} (set RAY_ADDRESS "
+                             "to use a cluster)")
+        yield ray
+    finally:
+        if started:
+            ray.shutdown()
+
+
+# -- checkpoints -------------------------------------------------------------------------------
+
+_CKPT = re.compile(r"^ckpt_(\d+)$")
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str) -> Iterator[str]:
+    """Yield a temporary folder beside ``path``; on success it replaces ``path``.
+
+    An interrupted write leaves ``path`` as it was (a checkpoint that exists is
+    complete); the temporary folder is removed. An existing ``path`` is moved
+    aside, the new folder renamed into place, then the old one deleted.
+    """
+    path = os.path.abspath(path)
+    parent = os.path.dirname(path)
+    os.makedirs(parent, exist_ok=True)
+    tmp = tempfile.mkdtemp(dir=parent, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o777 & ~mask)
+    try:
+        yield tmp
+        old = None
+        if os.path.exists(path):
+            old = tempfile.mkdtemp(dir=parent, prefix=f".{os.path.basename(path)}.", suffix=".old")
+            os.rename(path, os.path.join(old, "x"))
+        os.rename(tmp, path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    finally:
+        if os.path.exists(tmp):
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def list_checkpoints(folder: str) -> list[tuple[int, str]]:
+    """``(timesteps, path)`` of the complete Algorithm checkpoints in ``folder``, oldest first."""
+    if not os.path.isdir(folder):
+        return []
+    out = []
+    for name in os.listdir(folder):
+        match = _CKPT.match(name)
+        path = os.path.join(folder, name)
+        if match and is_algorithm_checkpoint(path):
+            out.append((int(match.group(1)), path))
+    return sorted(out)
+
+
+def save_checkpoint(algo: Any, folder: str, timesteps: int, keep: int) -> str:
+    """``algo.save_to_path`` into ``folder/ckpt_<timesteps>/`` atomically; keep the last ``keep``."""
+    path = os.path.join(folder, f"ckpt_{int(timesteps):012d}")
+    if not is_algorithm_checkpoint(path):
+        with atomic_dir(path) as tmp:
+            algo.save_to_path(tmp)
+    for _, old in list_checkpoints(folder)[:-keep]:
+        shutil.rmtree(old, ignore_errors=True)
+    return path
+
+
+def save_model(checkpoint: str, path: str) -> None:
+    """Copy the modules of an Algorithm checkpoint into ``path`` (the run's ``model/``),
+    atomically."""
+    with atomic_dir(path) as tmp:
+        os.rmdir(tmp)
+        shutil.copytree(os.path.join(checkpoint, ALGORITHM_MODULE_PATH), tmp)
+
+
+# -- metrics -----------------------------------------------------------------------------------
+
+
+def _sum(value: Any) -> float:
+    if isinstance(value, Mapping):
+        return float(sum(float(v) for v in value.values()))
+    return float(value or 0.0)
+
+
+def iteration_stats(result: Mapping[str, Any], m: int, reward_scale: float) -> dict[str, Any]:
+    """What the run logs from one ``algo.train()`` result.
+
+    ``timesteps`` are robot-steps (agent steps summed over robots);
+    ``return_per_robot`` is the mean over robots of RLlib's per-agent episode
+    return (averaged over its window of recent episodes, see
+    ``metrics_num_episodes_for_smoothing``), divided by ``reward_scale``.
+    """
+    er = result.get("env_runners", {})
+    agent_steps = er.get("num_agent_steps_sampled_lifetime")
+    env_steps = float(er.get("num_env_steps_sampled_lifetime", 0.0))
+    timesteps = round(_sum(agent_steps)) if agent_steps else round(env_steps * m)
+    per_agent = er.get("agent_episode_returns_mean")
+    ret = None
+    if isinstance(per_agent, Mapping) and per_agent:
+        ret = float(sum(per_agent.values()) / len(per_agent)) / reward_scale
+    sampled = float(er.get("num_env_steps_sampled", 0.0))
+    sample_time = float(result.get("timers", {}).get("env_runner_sampling_timer", 0.0))
+    learners = {pid: v for pid, v in result.get("learners", {}).items()
+                if isinstance(v, Mapping) and not pid.startswith("__")}
+    return {
+        "iteration": int(result.get("training_iteration", 0)),
+        "timesteps": timesteps,
+        "env_steps": round(env_steps),
+        "episodes": int(er.get("num_episodes_lifetime", 0) or 0),
+        "return_per_robot": ret,
+        "episode_length": er.get("episode_len_mean"),
+        "sample_env_steps_per_s": sampled / sample_time if sample_time > 0 else None,
+        "iteration_s": float(result.get("time_this_iter_s", 0.0)),
+        "learners": learners,
+    }
+
+
+#: TensorBoard tags of the learner statistics (RLlib name -> SB3-like name).
+_LEARNER_TAGS = {"policy_loss": "policy_loss", "vf_loss": "value_loss", "entropy": "entropy",
+                 "mean_kl_loss": "approx_kl", "vf_explained_var": "explained_variance",
+                 "total_loss": "loss"}
+
+
+def _scalars(stats: Mapping[str, Any]) -> dict[str, float]:
+    out = {"time/iterations": stats["iteration"], "time/env_steps": stats["env_steps"]}
+    if stats["return_per_robot"] is not None:
+        out["rollout/ep_rew_mean"] = stats["return_per_robot"]
+    if stats["episode_length"] is not None:
+        out["rollout/ep_len_mean"] = stats["episode_length"]
+    if stats["sample_env_steps_per_s"] is not None:
+        out["time/sample_env_steps_per_s"] = stats["sample_env_steps_per_s"]
+    several = len(stats["learners"]) > 1
+    for pid, values in stats["learners"].items():
+        for key, tag in _LEARNER_TAGS.items():
+            if key in values:
+                out[f"train/{pid}/{tag}" if several else f"train/{tag}"] = values[key]
+    return {k: float(v) for k, v in out.items() if v is not None and math.isfinite(float(v))}
+
+
+class _Curve:
+    """``learning_curve.csv`` rows (the SB3 path's columns) every ``every`` timesteps.
+
+    ``ep_return_mean`` is RLlib's windowed per-robot return (see
+    :func:`iteration_stats`); RLlib reports no spread, so ``ep_return_std`` is ``nan``.
+    """
+
+    def __init__(self, path: str, every: int, timesteps: int, wall_offset: float) -> None:
+        self.path, self.every = path, every
+        self.next = (timesteps // every + 1) * every
+        self.wall_offset = wall_offset
+        if not os.path.isfile(path):
+            with open(path, "w", newline="", encoding="utf-8") as fh:
+                csv.writer(fh).writerow(CURVE_COLUMNS)
+
+    def add(self, stats: Mapping[str, Any], wall: float) -> None:
+        if stats["timesteps"] < self.next or stats["return_per_robot"] is None:
+            return
+        row = (stats["timesteps"], stats["episodes"], stats["return_per_robot"], "nan",
+               stats["episode_length"], round(self.wall_offset + wall, 3))
+        with open(self.path, "a", newline="", encoding="utf-8") as fh:
+            csv.writer(fh).writerow(row)
+        self.next = (stats["timesteps"] // self.every + 1) * self.every
+
+
+# -- training ----------------------------------------------------------------------------------
+
+
+def default_run_dir(cfg: Mapping[str, Any]) -> str:
+    """``runs/rllib_<algo>[_per_robot]_<scenario>_s<seed>``."""
+    tag = f"rllib_{cfg['algo']}" + ("_per_robot" if cfg["policies"] == "per_robot" else "")
+    return os.path.join("runs", f"{tag}_{resolve_scenario(cfg['scenario'])}_s{cfg['seed']}")
+
+
+def _new_info(run: Any, cfg: Mapping[str, Any], num_env_runners: int) -> dict[str, Any]:
+    import ray
+
+    from .train import CONFIG_COPY, RUN_FILE, _now
+
+    if os.path.isfile(run.file(RUN_FILE)):
+        raise ValueError(f"run-dir: {run.path} already holds a run; pass --resume to "
+                         "continue it or choose another --run-dir")
+    config = make_config(cfg["scenario"], cfg["env"])
+    os.makedirs(run.path, exist_ok=True)
+    write_text_atomic(run.file(CONFIG_COPY), dump(cfg))
+    return {
+        "schema_version": RUN_SCHEMA_VERSION, "framework": FRAMEWORK, "algo": cfg["algo"],
+        "model_algo": cfg["algo"], "scenario": config.name, "overrides": json_safe(cfg["env"]),
+        "seed": cfg["seed"], "policies": cfg["policies"],
+        "policy_mapping": policy_mapping(cfg, config.m), "num_env_runners": num_env_runners,
+        "num_envs_per_env_runner": cfg["num_envs_per_env_runner"],
+        "ray_version": ray.__version__, "timesteps": cfg["timesteps"], "num_timesteps": 0,
+        "num_env_steps": 0, "training_iteration": 0, "init_from_expert": False,
+        "config": CONFIG_COPY, "model": RLLIB_MODEL_DIR, "status": "running",
+        "created": _now(), "wall_time_s": 0.0,
+    }
+
+
+def train(
+    cfg: Mapping[str, Any],
+    run_dir: str,
+    resume: bool = False,
+    num_env_runners: int | None = None,
+    progress: bool = True,
+    verbose: int = 0,
+    log: Log = print,
+    max_seconds: float | None = None,
+) -> dict[str, Any]:
+    """Train (or resume) an RLlib run; returns its final ``run.json`` content.
+
+    Args:
+        cfg: A validated RLlib config (:func:`validate`).
+        run_dir: The run directory.
+        resume: Continue from the latest checkpoint of ``run_dir`` (iterations,
+            step counts, optimiser state and the learning curve continue).
+        num_env_runners: Env runner processes (``None``: the config's).
+        progress: Print one line per training iteration.
+        verbose: Ray / RLlib verbosity (0: errors only).
+        log: Where progress messages go.
+        max_seconds: Stop after the first iteration that ends past this wall
+            time (then save and compare as usual; ``--resume`` can continue).
+
+    Raises:
+        ImportError: ray is missing (with the install hint).
+        ValueError: bad config, runner count or checkpoint.
+    """
+    import torch
+
+    from .train import Run, compare_with_expert
+
+    runners = cfg["num_env_runners"] if num_env_runners is None else num_env_runners
+    _int("num_env_runners", runners, 0)
+    run = Run(run_dir)
+    m = make_config(cfg["scenario"], cfg["env"]).m
+    ckpt = None
+    if resume:
+        info = run.info()
+        found = list_checkpoints(run.checkpoints)
+        if not found:
+            raise ValueError(f"run-dir: {run.checkpoints} holds no RLlib checkpoint to resume "
+                             "from")
+        ckpt = found[-1]
+    torch.set_num_threads(cfg["torch_threads"])
+    with ray_session(runners, verbose):
+        if not resume:
+            info = _new_info(run, cfg, runners)
+        # new episodes on resume, not a replay of the first ones: seed by the checkpoint's step
+        seed = cfg["seed"] + (ckpt[0] if ckpt else 0)
+        if not verbose:
+            logging.getLogger("ray.rllib").setLevel(logging.ERROR)
+        algo = ppo_config(cfg, runners, seed, verbose).build_algo()
+        try:
+            if ckpt is not None:
+                try:
+                    algo.restore_from_path(ckpt[1])
+                except Exception as exc:  # corrupt or foreign files
+                    raise ValueError(f"checkpoint: cannot load {ckpt[1]} ({type(exc).__name__}: "
+                                     f"{' '.join(str(exc).split())[:300]})") from exc
+                truncate_curve(run.file("learning_curve.csv"), ckpt[0])
+                log(f"resuming {run.path} from {ckpt[0]} timesteps "
+                    f"(iteration {algo.training_iteration})")
+            info.update(timesteps=int(cfg["timesteps"]), status="running",
+                        num_env_runners=runners)
+            run.write_info(info)
+            info = _train_loop(algo, run, cfg, info, m, progress, log, max_seconds)
+        finally:
+            algo.stop()
+    log(f"saved {run.file(RLLIB_MODEL_DIR)} after {info['num_timesteps']} timesteps "
+        f"({info['wall_time_s']:.1f} s)")
+    if compare_with_expert(run, cfg, log) is not None:
+        info["comparison"] = "comparison.json"
+        run.write_info(info)
+        log(f"wrote {run.file('comparison.md')}")
+    return info
+
+
+def _train_loop(algo: Any, run: Any, cfg: Mapping[str, Any], info: dict[str, Any], m: int,
+                progress: bool, log: Log, max_seconds: float | None) -> dict[str, Any]:
+    """Iterate ``algo.train()`` until the timestep target or the time limit; checkpoint,
+    log and save the model. Returns the updated run info."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    target, ck = int(cfg["timesteps"]), cfg["checkpoint"]
+    wall_before = float(info.get("wall_time_s", 0.0))
+    timesteps = int(info.get("num_timesteps", 0))
+    curve = _Curve(run.file("learning_curve.csv"), cfg["log"]["every"], timesteps, wall_before)
+    next_ckpt = (timesteps // ck["every"] + 1) * ck["every"]
+    writer = SummaryWriter(run.file("tb", f"RLLIB_{cfg['algo'].upper()}_1"))
+    started = time.time()
+    stats: dict[str, Any] = {}
+
+    def record(status: str) -> str:
+        path = save_checkpoint(algo, run.checkpoints, timesteps, ck["keep"])
+        info.update(status=status, num_timesteps=timesteps,
+                    num_env_steps=int(stats.get("env_steps", info.get("num_env_steps", 0))),
+                    training_iteration=int(algo.training_iteration),
+                    wall_time_s=round(wall_before + time.time() - started, 3))
+        run.write_info(info)
+        return path
+
+    try:
+        while timesteps < target:
+            if max_seconds is not None and time.time() - started >= max_seconds:
+                break
+            stats = iteration_stats(algo.train(), m, cfg["reward_scale"])
+            timesteps = stats["timesteps"]
+            for tag, value in _scalars(stats).items():
+                writer.add_scalar(tag, value, timesteps)
+            curve.add(stats, time.time() - started)
+            if timesteps >= next_ckpt:
+                record("running")
+                next_ckpt = (timesteps // ck["every"] + 1) * ck["every"]
+            if progress:
+                ret = stats["return_per_robot"]
+                rate = stats["sample_env_steps_per_s"]
+                log(f"iteration {stats['iteration']}: {timesteps}/{target} robot-steps, "
+                    f"return/robot {'n/a' if ret is None else f'{ret:.4g}'}, "
+                    f"sampling {'n/a' if rate is None else f'{rate:.0f}'} env-steps/s, "
+                    f"{time.time() - started:.0f} s")
+    except KeyboardInterrupt:
+        record("interrupted")
+        log(f"interrupted at {timesteps} timesteps; checkpoint saved, continue with "
+            f"--run-dir {run.path} --resume")
+        raise
+    finally:
+        writer.close()
+    status = "time_limit" if timesteps < target else "finished"
+    path = record(status)
+    save_model(path, run.file(RLLIB_MODEL_DIR))
+    return info
+
+
+# -- the command line (called by baselines.train) ----------------------------------------------
+
+#: SB3-only options refused with --framework rllib.
+_SB3_ONLY = ("n_envs", "init_from_expert", "dagger")
+#: Options that change what a run is; refused with --resume.
+_FRESH_ONLY = ("algo", "config", "scenario", "env", "hp", "override", "seed")
+
+
+def resolve_config(args: argparse.Namespace) -> dict[str, Any]:
+    """The validated RLlib config of a fresh run from ``baselines.train``'s arguments."""
+    source = args.config or config_path(args.algo or "ppo")
+    raw = dict(read_yaml(source))
+    if args.algo:
+        raw["algo"] = args.algo
+    apply_dotted(raw, args.override, "", "-o")
+    apply_dotted(raw, args.hp, "hyperparams", "--hp")
+    raw["env"] = merge_overrides(raw.get("env") or {}, parse_overrides(args.env))
+    for key, value in (("scenario", args.scenario), ("timesteps", args.timesteps),
+                       ("seed", args.seed), ("num_env_runners", args.num_env_runners)):
+        if value is not None:
+            raw[key] = value
+    if args.eval_episodes is not None:
+        raw.setdefault("eval", {})["episodes"] = args.eval_episodes
+    cfg = validate(raw, source)
+    cfg["scenario"] = resolve_scenario(cfg["scenario"])
+    make_config(cfg["scenario"], cfg["env"])  # fail early on bad overrides
+    return cfg
+
+
+def main(args: argparse.Namespace) -> int:
+    """``baselines.train``'s entry for ``--framework rllib`` (and resumed RLlib runs)."""
+    from .train import CONFIG_COPY, Run
+
+    given = [k for k in _SB3_ONLY if getattr(args, k, None) not in (None, False, [])]
+    if given:
+        raise ValueError(f"--{given[0].replace('_', '-')}: not available with --framework rllib "
+                         "(SB3 only)")
+    import_ray()  # fail before anything is written
+    if args.resume:
+        if not args.run_dir:
+            raise ValueError("--resume: pass the --run-dir to continue")
+        given = [k for k in _FRESH_ONLY if getattr(args, k) not in (None, False, [])]
+        if given:
+            raise ValueError(f"--resume: --{given[0].replace('_', '-')} cannot be changed when "
+                             "resuming (the run's config.yaml is used)")
+        cfg = load_config(os.path.join(args.run_dir, CONFIG_COPY))
+        info = Run(args.run_dir).info()
+        cfg["timesteps"] = int(info.get("timesteps", cfg["timesteps"]))
+        if args.timesteps is not None:
+            cfg["timesteps"] = args.timesteps
+        if args.eval_episodes is not None:
+            cfg["eval"]["episodes"] = args.eval_episodes
+        runners = (args.num_env_runners if args.num_env_runners is not None
+                   else int(info.get("num_env_runners", cfg["num_env_runners"])))
+    else:
+        cfg = resolve_config(args)
+        runners = cfg["num_env_runners"]
+    run_dir = args.run_dir or default_run_dir(cfg)
+    max_seconds = None if args.max_minutes is None else 60.0 * args.max_minutes
+    train(cfg, run_dir, resume=args.resume, num_env_runners=runners,
+          progress=not args.no_progress, verbose=args.verbose, max_seconds=max_seconds)
+    return 0
