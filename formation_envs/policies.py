@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -53,6 +54,8 @@ class ExpertPolicy:
     float32, or float64 for float64 observations):
 
     * one robot's observation ``(D,)`` -> ``(2,)``; a batch ``(N, D)`` -> ``(N, 2)``;
+    * the ParallelEnv's observation dict ``{agent: (D,)}`` -> ``{agent: (2,)}``
+      (the same agents, in the same order; ready for ``env.step``);
     * for the centralised Gymnasium views a joint observation ``(m D,)`` ->
       ``(2 m,)`` and a batch ``(B, m D)`` -> ``(B, 2 m)``.
 
@@ -74,12 +77,30 @@ class ExpertPolicy:
 
     def predict(
         self,
-        observation: np.ndarray,
+        observation: np.ndarray | Mapping[str, np.ndarray],
         state: Any = None,
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        """SB3-style ``predict``: ``(actions, state)``; the expert is deterministic and stateless."""
+    ) -> tuple[np.ndarray | dict[str, np.ndarray], Any]:
+        """SB3-style ``predict``: ``(actions, state)``; the expert is deterministic and stateless.
+
+        ``observation`` may be the ParallelEnv's dict ``{agent: obs}``; the actions are then
+        a dict ``{agent: action}``.
+        """
+        if isinstance(observation, Mapping):
+            if self.joint:
+                raise ValueError("observation: a dict of per-agent observations, but this "
+                                 "policy was built for a centralised (joint) view")
+            agents = list(observation)
+            if not agents:
+                return {}, state
+            try:
+                batch = np.stack([np.asarray(observation[a]) for a in agents])
+            except ValueError as exc:
+                raise ValueError(f"observation: the agents' observations differ in shape "
+                                 f"({exc})") from exc
+            actions = self.predict(batch, state, episode_start, deterministic)[0]
+            return dict(zip(agents, actions, strict=True)), state
         observation = np.asarray(observation)
         out_dtype = np.float64 if observation.dtype == np.float64 else np.float32
         obs = observation.astype(np.float64)
@@ -96,7 +117,7 @@ class ExpertPolicy:
             action = action.reshape(*lead, 2 * self.m)
         return action.astype(out_dtype), state
 
-    def __call__(self, observation: np.ndarray) -> np.ndarray:
+    def __call__(self, observation: np.ndarray | Mapping[str, np.ndarray]):
         return self.predict(observation)[0]
 
 

@@ -117,3 +117,20 @@ def test_expert_rejects_foreign_envs_and_bad_shapes():
     with pytest.raises(ValueError, match="observation"):
         policy.predict(np.zeros(7))
     assert policy.predict(np.zeros((4, policy.layout.size)))[0].shape == (4, 2)
+
+
+def test_parallel_env_observation_dict_gives_an_action_dict():
+    """predict({agent: obs}) -> {agent: action}, stepping the env like simulate() does."""
+    traj = simulate("triangle_obstacle", seed=3)
+    env = fe.parallel_env("triangle_obstacle", **F64)
+    policy = ExpertPolicy(env)
+    obs, _ = env.reset(seed=3)
+    for k in range(40):
+        actions, state = policy.predict(obs)
+        assert state is None and list(actions) == env.agents
+        assert all(a.shape == (2,) and a.dtype == np.float64 for a in actions.values())
+        obs, *_ = env.step(actions)
+        np.testing.assert_allclose(env.sim.pose[0], traj.poses[k + 1], rtol=0, atol=1e-9)
+    assert policy({}) == {}
+    with pytest.raises(ValueError, match="joint"):
+        ExpertPolicy(gym.make("FormationEnvs/Triangle-v1")).predict(obs)
