@@ -46,24 +46,36 @@ MAX_REFINEMENTS = 6
 
 
 class RobotMotion:
-    """The robots' zero-order-hold motion over one step (shared by every RK4 stage).
+    r"""The robots' zero-order-hold motion over one step (shared by every RK4 stage).
+
+    With a constant drift :math:`d` the robots move as
+    :math:`\dot x_i = v_i(\cos\varphi_i, \sin\varphi_i) + d`, i.e. along their exact arcs
+    shifted by :math:`d\,t`.
 
     Args:
         xy: ``(B, m, 2)`` positions at the step's start [m].
         heading: ``(B, m)`` complex unit headings at the step's start.
         controls: ``(B, m, 2)`` held controls (v [m/s], omega [rad/s]).
         dt: Step length [s].
+        drift: ``(2,)`` constant world velocity added to every robot [m/s], or ``None``.
     """
 
-    def __init__(self, xy: np.ndarray, heading: np.ndarray, controls: np.ndarray, dt: float):
+    def __init__(self, xy: np.ndarray, heading: np.ndarray, controls: np.ndarray, dt: float,
+                 drift: np.ndarray | None = None):
         self.xy, self.heading, self.controls, self.dt = xy, heading, controls, dt
+        self.drift = drift
 
     def arcs(self, substeps: int, idx: np.ndarray | None = None) -> ZohArcs:
         """Positions at the ``2 * substeps`` half-substep times (of the envs ``idx``)."""
         xy, heading, u = self.xy, self.heading, self.controls
         if idx is not None:
             xy, heading, u = xy[idx], heading[idx], u[idx]
-        return ZohArcs(xy, heading, u[..., 0], u[..., 1], self.dt, samples=2 * substeps)
+        arcs = ZohArcs(xy, heading, u[..., 0], u[..., 1], self.dt, samples=2 * substeps)
+        if self.drift is not None:
+            tau = self.dt / (2 * substeps)
+            arcs.positions = [p + self.drift * (j * tau) if j else p
+                              for j, p in enumerate(arcs.positions)]
+        return arcs
 
 
 @dataclass

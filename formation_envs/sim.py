@@ -79,7 +79,12 @@ class FormationSim:
         xt: ``(B, m, 2)`` virtual references in the leader frame [m].
         s0: ``(B,)`` leader path parameter.
         arc: ``(B,)`` distance the leader has travelled along its path [m].
-        controls: ``(B, m, 2)`` controls applied over the last step (v [m/s], omega [rad/s]).
+        controls: ``(B, m, 2)`` controls commanded over the last step, after saturation
+            (v [m/s], omega [rad/s]): what the robots observe as their last action.
+        applied: ``(B, m, 2)`` controls the robots actually executed over the last step:
+            ``controls`` plus actuation noise (equal without ``noise.speed/turn_rate``).
+        measurement_noise: ``(B, m, 3)`` the current measurement errors of every robot's
+            position [m] and heading [rad] (zeros without ``noise.position/heading``).
         steps: ``(B,)`` steps since the last reset.
         invalid_actions: ``(B,)`` non-finite action entries replaced this episode
             (``invalid_actions="zero"`` only).
@@ -106,6 +111,19 @@ class FormationSim:
         self.s0 = np.zeros(b, dtype=dt)
         self.arc = np.zeros(b, dtype=dt)
         self.controls = np.zeros((b, m, 2), dtype=dt)
+        self.applied = np.zeros((b, m, 2), dtype=dt)
+        self.previous_controls = np.zeros((b, m, 2), dtype=dt)
+        self.measurement_noise = np.zeros((b, m, 3), dtype=dt)
+        nc = config.noise
+        #: Per-robot noise standard deviations: measured x, y, heading; applied v, omega.
+        self._noise_sigma = np.array([nc.position, nc.position, nc.heading, nc.speed,
+                                      nc.turn_rate])
+        self._noisy = bool(np.any(self._noise_sigma > 0))
+        drift = np.asarray(config.disturbance, dtype=dt)
+        self._drift = drift if np.any(drift != 0) else None
+        #: F of the shape grown by ``rewards.formation_scale``: formation error 1 (reward).
+        self.formation_unit = max(config.formation.scaled_value(config.rewards.formation_scale),
+                                  1e-12)
         self.steps = np.zeros(b, dtype=np.int64)
         self.invalid_actions = np.zeros(b, dtype=np.int64)
         #: Episode length before truncation [steps] (starts at ``config.max_cycles``).
@@ -161,11 +179,16 @@ class FormationSim:
         self.s0[idx] = 0.0
         self.arc[idx] = 0.0
         self.controls[idx] = 0.0
+        self.applied[idx] = 0.0
+        self.previous_controls[idx] = 0.0
+        self.measurement_noise[idx] = 0.0
+        if self._noisy and self.config.noise.measurement:
+            self._draw_noise(idx, columns=3)
         self.steps[idx] = 0
         self.invalid_actions[idx] = 0
         rates = self.coordination.rates(s0, self.xt[idx], pose[..., :2], order=2)
         derived = self._derive(rates, pose, self.xt[idx], unit(pose[..., 2]),
-                               self.controls[idx])
+                               self.applied[idx])
         if idx.size == self.num_envs:
             self.derived = derived
         else:
@@ -209,6 +232,8 @@ class FormationSim:
         pose[..., 2] = wrap_angle(pose[..., 2])
         self.pose, self.xt, self.s0 = pose, checked["xt"].copy(), s0.copy()
         self.controls = checked["controls"].copy()
+        self.applied = self.controls.copy()
+        self.previous_controls = np.zeros_like(self.controls)
         self.arc = np.zeros(b, dtype=self.dtype)
         self.steps = np.zeros(b, dtype=np.int64)
         rates = self.coordination.rates(self.s0, self.xt, pose[..., :2], order=2)
@@ -219,6 +244,8 @@ class FormationSim:
         controls: np.ndarray,
     ) -> Derived:
         robot_vel = as_real(heading * controls[..., 0])
+        if self._drift is not None:
+            robot_vel = robot_vel + self._drift
         ref_vel, ref_acc = self.coordination.reference_kinematics(rates, xt, robot_vel)
         geometry = self._geometry(pose[..., :2])
         rel = as_real(as_complex(pose[..., :2]) - as_complex(rates.p0)[:, None])
@@ -253,52 +280,77 @@ class FormationSim:
             u = np.where(finite, u, 0.0)
         return u
 
-    def step(self, controls: np.ndarray) -> StepResult:
+    def _draw_noise(self, idx: np.ndarray, columns: int = 5) -> np.ndarray:
+        """Draw standard-normal noise ``(len(idx), m, 5)`` times the σ's from each env's own
+        generator (``columns = 3``: measurement noise only, at reset) and store the
+        measurement part. Returns the scaled draws."""
+        out = np.zeros((idx.size, self.m, 5))
+        sigma = self._noise_sigma[:columns]
+        for row, i in enumerate(idx):
+            out[row, :, :columns] = self._rngs[int(i)].standard_normal((self.m, columns)) * sigma
+        self.measurement_noise[idx] = out[..., :3]
+        return out
+
+    def step(self, controls: np.ndarray, skip_noise: np.ndarray | None = None) -> StepResult:
         """Advance every env by one step of ``dt`` with zero-order-hold controls.
 
         Args:
             controls: ``(B, m, 2)`` physical controls (v [m/s], omega [rad/s]);
                 they are saturated to the control limits.
+            skip_noise: ``(B,)`` bool, envs that are reset right after this step (a
+                vector env's autoreset): they draw no noise, so their generators stay
+                in step with a single env's.
         """
         cfg = self.config
         u = saturate(self.check_controls(controls), cfg.v_max, cfg.omega_max)
+        applied = u
+        if self._noisy:
+            idx = (np.arange(self.num_envs) if skip_noise is None
+                   else np.flatnonzero(~np.asarray(skip_noise, dtype=bool)))
+            draws = self._draw_noise(idx)
+            if cfg.noise.actuation:
+                applied = u.copy()
+                applied[idx] += draws[..., 3:].astype(self.dtype)
         with np.errstate(over="ignore", invalid="ignore"):  # checked once, below
-            result = self._advance(u)
+            result = self._advance(u, applied)
         self._check_finite(result.reward)
         return result
 
-    def _advance(self, u: np.ndarray) -> StepResult:
+    def _advance(self, u: np.ndarray, applied: np.ndarray) -> StepResult:
         cfg = self.config
         d = self.derived
-        motion = RobotMotion(self.pose[..., :2], d.heading, u, cfg.dt)
+        motion = RobotMotion(self.pose[..., :2], d.heading, applied, cfg.dt, self._drift)
         arc_before = self.arc
         s0, arc, xt, rates, arcs, refinements = self.coordination.integrate(
             self.s0, self.arc, self.xt, d.rates, motion, cfg.substeps
         )
         pose = np.empty_like(self.pose)
         pose[..., :2] = arcs.positions[-1]
-        pose[..., 2] = wrap_angle(self.pose[..., 2] + u[..., 1] * cfg.dt)
+        pose[..., 2] = wrap_angle(self.pose[..., 2] + applied[..., 1] * cfg.dt)
+        self.previous_controls = self.controls
         self.pose, self.xt, self.s0, self.arc, self.controls = pose, xt, s0, arc, u
+        self.applied = applied
         self.steps = self.steps + 1
-        self.derived = d = self._derive(rates, pose, xt, arcs.end_heading, u)
+        self.derived = d = self._derive(rates, pose, xt, arcs.end_heading, applied)
 
-        no_hit = np.zeros((self.num_envs, self.m), dtype=bool)
-        obstacle_hit = d.geometry.min_clearance < 0.0 if self.obstacles.shape[0] else no_hit
-        robot_hit = d.geometry.min_separation < 2.0 * cfg.robot_radius if self.m > 1 else no_hit
-        un = u / self.effort_scale
+        obstacle_gap = d.geometry.min_clearance if self.obstacles.shape[0] else None
+        robot_gap = d.geometry.min_separation - 2.0 * cfg.robot_radius if self.m > 1 else None
         terms = reward_terms(
             cfg.rewards,
             rho=rates.rho,
-            formation_error=d.F_robots,
+            formation_error=np.sqrt(np.maximum(d.F_robots, 0.0) * (1.0 / self.formation_unit)),
             progress=(arc - arc_before) / (cfg.gains.c0 * cfg.dt),
-            effort=0.5 * (un[..., 0] ** 2 + un[..., 1] ** 2),
-            obstacle_hit=obstacle_hit,
-            robot_hit=robot_hit,
+            controls=u / self.effort_scale,
+            previous_controls=self.previous_controls / self.effort_scale,
+            obstacle_gap=obstacle_gap,
+            robot_gap=robot_gap,
         )
         reward = sum(terms.values())
         terminated = s0 >= self.coordination.length
         if cfg.terminate_on_collision:
-            terminated = terminated | obstacle_hit.any(axis=1) | robot_hit.any(axis=1)
+            for gap in (obstacle_gap, robot_gap):
+                if gap is not None:
+                    terminated = terminated | (gap < 0.0).any(axis=1)
         truncated = (self.steps >= self.max_cycles) & ~terminated
         return StepResult(reward, terms, terminated, truncated, refinements)
 
@@ -329,17 +381,25 @@ class FormationSim:
                 config's ``observation.dtype``).
         """
         d = self.derived
+        xy, heading, ref_delta, geometry = self.pose[..., :2], d.heading, d.rates.delta, d.geometry
+        if self._noisy and self.config.noise.measurement:
+            # every relative vector from measured positions, rotated by the measured heading
+            n = self.measurement_noise.astype(self.dtype)
+            xy = xy + n[..., :2]
+            heading = unit(self.pose[..., 2] + n[..., 2])
+            ref_delta = ref_delta - n[..., :2]
+            geometry = self._geometry(xy)
         return observe(
             self.config,
             self.layout,
-            heading=d.heading,
+            heading=heading,
             last_controls=self.controls,
             s0=self.s0,
-            leader_rel=as_real(as_complex(d.rates.p0)[:, None] - as_complex(self.pose[..., :2])),
-            ref_delta=d.rates.delta,
+            leader_rel=as_real(as_complex(d.rates.p0)[:, None] - as_complex(xy)),
+            ref_delta=ref_delta,
             ref_vel=d.ref_vel,
             ref_acc=d.ref_acc,
-            geometry=d.geometry,
+            geometry=geometry,
             obstacles=self.obstacles,
             dtype=dtype,
         )

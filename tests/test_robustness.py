@@ -94,9 +94,13 @@ def test_unstable_unsaturated_gain_is_refused():
 
 def test_overflowing_state_raises_instead_of_spreading_nan():
     sim = FormationSim(scenarios.get("triangle", v_max=np.inf, omega_max=np.inf), seed=0)
+    # the rewards are bounded, so it is the poses that overflow: straight ahead at 1e308 m/s
+    # reaches inf after about 36 steps of 0.05 s
+    u = np.zeros((1, 3, 2))
+    u[..., 0] = 1e308
     with pytest.raises(FloatingPointError, match="env 0: the state overflowed"):
-        for _ in range(3):
-            sim.step(np.full((1, 3, 2), 1e308))
+        for _ in range(100):
+            sim.step(u)
 
 
 # -- actions -----------------------------------------------------------------------------------

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from formation_envs import scenarios, simulate
+from formation_envs.rewards import REWARD_TERMS
 from formation_envs.sim import FormationSim
 
 
@@ -75,8 +76,7 @@ def test_references_start_on_the_robots_and_step_counts():
     result = sim.step(sim.expert())
     assert np.all(sim.steps == 1)
     assert result.reward.shape == (2, 4)
-    assert set(result.terms) == {"tracking", "formation", "progress", "control",
-                                 "obstacle_collision", "robot_collision"}
+    assert tuple(result.terms) == REWARD_TERMS
     np.testing.assert_allclose(result.reward, sum(result.terms.values()))
     assert np.all(result.terms["progress"] > 0.5)
 
