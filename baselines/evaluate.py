@@ -72,6 +72,7 @@ def evaluate(
     algo: str | None = None,
     deterministic: bool = True,
     batch_size: int = 256,
+    split: str = "train",
 ) -> tuple[Rollout, dict[str, Any], PolicyInfo]:
     """Evaluate one policy: ``(rollout, result document, policy info)``.
 
@@ -84,11 +85,12 @@ def evaluate(
         algo: Algorithm of a model without ``run.json``.
         deterministic: Mean actions for stochastic models.
         batch_size: Episodes simulated together.
+        split: ``"train"`` or ``"test"`` (the scenario's held-out conditions).
 
     Raises:
         ValueError: bad scenario, override, policy or count.
     """
-    config = make_config(scenario, overrides)
+    config = make_config(scenario, {**dict(overrides or {}), "split": split})
     actor, info = load_actor(policy, config, algo=algo, deterministic=deterministic)
     rollout = run_episodes(config, actor, episodes, seed=seed, batch_size=batch_size)
     return rollout, make_result(rollout, info, overrides, deterministic), info
@@ -104,12 +106,15 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--policy", default="expert",
                         help="expert | random | zero | PATH of a model .zip or run directory")
     parser.add_argument("--algo", help="algorithm of a model without run.json (ppo, sac, ...)")
-    parser.add_argument("--episodes", type=positive_int, default=10)
+    parser.add_argument("--episodes", type=positive_int, default=10,
+                        help="number of episodes")
     parser.add_argument("--seed", type=nonnegative_int, default=0,
                         help="seed of episode 0; episode k is seeded seed + k")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",
                         help="config override, e.g. gains.gamma=5 (repeatable)")
+    parser.add_argument("--split", choices=["train", "test"], default="train",
+                        help="scenario split: nominal (train) or held-out test conditions")
     parser.add_argument("--out", help="write the results JSON here")
     parser.add_argument("--save-trajectories", metavar="NPZ",
                         help="write every episode's arrays (simulate()'s names) here")
@@ -134,11 +139,12 @@ def _main(args: argparse.Namespace) -> int:
     rollout, result, info = evaluate(
         scenario, args.policy, episodes=args.episodes, seed=args.seed, overrides=overrides,
         algo=args.algo, deterministic=not args.stochastic, batch_size=args.batch_size,
+        split=args.split,
     )
     if not args.quiet:
         last = args.seed + args.episodes - 1
-        print(f"{scenario} | policy {info.label} | {args.episodes} episodes | "
-              f"seeds {args.seed}..{last}")
+        print(f"{scenario} ({args.split} split) | policy {info.label} | {args.episodes} "
+              f"episodes | seeds {args.seed}..{last}")
         print(format_table(result))
     written = []
     if args.out:

@@ -91,6 +91,7 @@ def make_result(
         "kind": KIND,
         "created": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "scenario": cfg.name,
+        "split": cfg.split,
         "overrides": json_safe(dict(overrides or {})),
         "policy": policy.to_json(),
         "episodes": len(rollout),
