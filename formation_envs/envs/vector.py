@@ -167,7 +167,7 @@ class FormationVectorEnv(SimView, VectorEnv):
         a = a.reshape(self.num_envs, self.config.m, 2)
         if pending.any():
             a = np.where(pending[:, None, None], 0.0, a)  # ignored: these copies reset now
-        result = self.sim.step(decode_actions(self.sim, a))
+        result = self.sim.step(decode_actions(self.sim, a), skip_noise=pending)
         reward = result.reward.mean(axis=1)
         terminated, truncated = result.terminated.copy(), result.truncated.copy()
         if self.max_episode_steps is not None:  # as TimeLimit: also on a terminating step
