@@ -17,8 +17,13 @@ CURVE_COLUMNS = ("timesteps", "episodes", "ep_return_mean", "ep_return_std", "ep
                  "wall_time_s")
 
 
-class CheckpointCallback(BaseCallback):
+class AtomicCheckpointCallback(BaseCallback):
     """Save an atomic checkpoint every ``every`` timesteps (see :mod:`baselines.checkpoints`).
+
+    Named apart from SB3's ``CheckpointCallback``: this one writes the atomic
+    checkpoints :func:`baselines.checkpoints.save_checkpoint` writes (model,
+    ``VecNormalize`` statistics, optionally the replay buffer), which ``train
+    --resume`` reads, and keeps the last ``keep``.
 
     Args:
         folder: Checkpoint folder.

@@ -261,7 +261,7 @@ def train(
     """
     import torch
 
-    from .callbacks import CheckpointCallback, LearningCurveCallback, TimeLimitCallback
+    from .callbacks import AtomicCheckpointCallback, LearningCurveCallback, TimeLimitCallback
     from .checkpoints import save_checkpoint, save_model, save_vecnormalize
 
     torch.set_num_threads(cfg["torch_threads"])
@@ -274,8 +274,8 @@ def train(
     wall_before = float(info.get("wall_time_s", 0.0))
     ck = cfg["checkpoint"]
     if cfg["algo"] != "bc" and model.num_timesteps < cfg["timesteps"]:
-        checkpoints = CheckpointCallback(run.checkpoints, ck["every"], ck["keep"], vn,
-                                         ck["replay_buffer"])
+        checkpoints = AtomicCheckpointCallback(run.checkpoints, ck["every"], ck["keep"], vn,
+                                               ck["replay_buffer"])
         curve = LearningCurveCallback(run.file(CURVE_FILE), cfg["log"]["every"])
         callbacks: list[Any] = [checkpoints, curve]
         if max_seconds is not None:
@@ -343,7 +343,8 @@ def build_parser() -> ArgumentParser:
                         help="any config entry, e.g. eval.episodes=5, bc.dataset.episodes=16")
     parser.add_argument("--timesteps", type=nonnegative_int,
                         help="total timesteps (robot-steps)")
-    parser.add_argument("--seed", type=nonnegative_int)
+    parser.add_argument("--seed", type=nonnegative_int,
+                        help="seed of the run (model, envs, evaluation; default: the config's)")
     parser.add_argument("--n-envs", type=positive_int, help="scenario copies (VecEnv rows / m)")
     parser.add_argument("--eval-episodes", type=nonnegative_int,
                         help="episodes of the final comparison with the expert (0: none)")

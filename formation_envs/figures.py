@@ -5,6 +5,9 @@ Usage::
     python -m formation_envs.figures --out docs/figures            # Fig. 1 and Fig. 2
     python -m formation_envs.figures --out docs/figures --all      # every scenario
 
+``--out`` is relative to the working directory (default ``docs/figures``); the
+absolute path of every PNG written is printed.
+
 Each PNG shows the trajectories of the robots (solid), their virtual
 references (dotted) and the leader (dashed), the formation at a few instants,
 the obstacles, and beside it :math:`F(\\tilde x_d)`, :math:`F(x - x_0)` and
@@ -20,6 +23,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from . import scenarios
+from .cli import HelpFormatter, nonnegative_int
 from .rollout import Trajectory, simulate
 
 #: Figure name per scenario for the paper's figures.
@@ -108,15 +112,28 @@ def write_figures(out: str, names: Sequence[str], seed: int = 0) -> list[str]:
     return written
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``python -m formation_envs.figures``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m formation_envs.figures",
+        description=__doc__.split("\n")[0],
+        formatter_class=HelpFormatter,
+    )
+    parser.add_argument("--out", default=os.path.join("docs", "figures"),
+                        help="output folder, relative to the working directory; the absolute "
+                             "paths written are printed")
+    parser.add_argument("--all", action="store_true",
+                        help="one figure per scenario (default: the paper's two figures)")
+    parser.add_argument("--seed", type=nonnegative_int, default=0,
+                        help="seed of each episode's start noise")
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--out", default="docs/figures", help="output folder")
-    parser.add_argument("--all", action="store_true", help="one figure per scenario")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
+    args = build_parser().parse_args(argv)
     names = scenarios.names() if args.all else list(PAPER_FIGURES)
     for path in write_figures(args.out, names, seed=args.seed):
-        print(path)
+        print(os.path.abspath(path))
 
 
 if __name__ == "__main__":
