@@ -229,7 +229,7 @@ def load_rllib_predictor(module_dir: str, config: ScenarioConfig,
     rllib_log.setLevel(logging.ERROR)  # RLlib warns about its own deprecated constructor
     try:
         multi = RLModule.from_checkpoint(module_dir)
-        modules = {pid: multi[pid] for pid in multi}
+        modules = {pid: multi[pid] for pid in multi.keys()}  # noqa: SIM118 (no __iter__)
     except Exception as exc:  # pickle, torch, missing files: all mean "unusable checkpoint"
         raise ValueError(f"model: cannot load the RLlib modules in {module_dir} "
                          f"({type(exc).__name__}: {' '.join(str(exc).split())[:300]})") from exc

@@ -408,6 +408,27 @@ def save_checkpoint(algo: Any, folder: str, timesteps: int, keep: int) -> str:
     return path
 
 
+def verify_checkpoint(path: str) -> None:
+    """Unpickle every ``.pkl`` file of a checkpoint, so a corrupt one is refused before the
+    (slow) algorithm build; ``restore_from_path`` still reports what this misses.
+
+    Raises:
+        ValueError: a file that cannot be read or unpickled.
+    """
+    import pickle
+
+    for root, _, files in os.walk(path):
+        for name in sorted(files):
+            if name.endswith(".pkl"):
+                file = os.path.join(root, name)
+                try:
+                    with open(file, "rb") as fh:
+                        pickle.load(fh)
+                except Exception as exc:  # any unpickling error means "unusable file"
+                    raise ValueError(f"checkpoint: cannot load {path} ({os.path.relpath(file, path)}"
+                                     f": {type(exc).__name__}: {exc})") from exc
+
+
 def save_model(checkpoint: str, path: str) -> None:
     """Copy the modules of an Algorithm checkpoint into ``path`` (the run's ``model/``),
     atomically."""
@@ -582,6 +603,8 @@ def train(
             raise ValueError(f"run-dir: {run.checkpoints} holds no RLlib checkpoint to resume "
                              "from")
         ckpt = found[-1]
+        import_ray()
+        verify_checkpoint(ckpt[1])
     torch.set_num_threads(cfg["torch_threads"])
     with ray_session(runners, verbose):
         if not resume:
