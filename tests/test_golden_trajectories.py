@@ -9,6 +9,13 @@ dynamics, the expert's controls and the episode end are unchanged, to 1e-9 m
 and 1e-9 rad over ~300 steps (far above float64 rounding, ~1e-15, and far below
 any modelling change: one step of a different integrator moves the references
 by ~1e-6 m or more).
+
+One fragile point is known: at reset the references start on the robots, and
+where ``p0 + xt - x`` does not cancel exactly (octagon_circle: rho ~ 4e-17 m)
+the expert's first bearing error is the direction of a rounding residue (up to
++-pi; the law is discontinuous at rho = 0). A rewrite that rounds that sum
+differently changes the first expert controls there; the failure message then
+points at step 0.
 """
 
 from __future__ import annotations
@@ -57,22 +64,39 @@ def _check(label: str, step: int, got: np.ndarray, want: np.ndarray, angle_cols=
     tol = ATOL * (1.0 + np.abs(want)) if scaled else ATOL
     bad = np.abs(diff) > tol
     if bad.any():
+        hint = ("\nOnly the first expert controls differ: check how the expert treats "
+                "rho ~ 0 at reset (see the module docstring)." if step == 0 and
+                "expert controls" in label else "")
         raise AssertionError(
             f"{label} differs from the golden at step {step}: max |diff| = "
-            f"{np.abs(diff).max():.3e} (tolerance {ATOL:g}).\n{REGENERATE}"
+            f"{np.abs(diff).max():.3e} (tolerance {ATOL:g}).\n{REGENERATE}{hint}"
         )
 
 
-def test_every_scenario_and_policy_has_a_golden():
-    expected = {f"golden_{n}_{p}.npz" for n in scenarios.names() for p in POLICIES}
-    present = {p.name for p in GOLDEN_DIR.glob("golden_*.npz")}
-    assert expected <= present, f"missing goldens: {sorted(expected - present)}"
+def _recorded() -> list[tuple[str, str]]:
+    """``(scenario, policy)`` of every golden file (the scenarios of the recorded revision)."""
+    out = []
+    for path in sorted(GOLDEN_DIR.glob("golden_*.npz")):
+        stem = path.stem.removeprefix("golden_")
+        name, _, policy = stem.rpartition("_")
+        out.append((name, policy))
+    return out
+
+
+RECORDED = _recorded()
+
+
+def test_goldens_cover_the_recorded_scenarios_with_both_policies():
+    # the eight scenarios of 2672753; scenarios added later have no pre-rewrite golden
+    names = {n for n, _ in RECORDED}
+    assert {"triangle", "triangle_obstacle"} <= names and len(names) >= 8
+    assert set(RECORDED) == {(n, p) for n in names for p in POLICIES}
+    assert names <= set(scenarios.names()), "a recorded scenario was removed or renamed"
     total = sum(p.stat().st_size for p in GOLDEN_DIR.glob("golden_*.npz"))
     assert total < 2 * 1024**2  # the goldens stay a small part of the repository
 
 
-@pytest.mark.parametrize("policy", POLICIES)
-@pytest.mark.parametrize("name", scenarios.names())
+@pytest.mark.parametrize("name,policy", RECORDED)
 def test_golden_trajectory_replays(name, policy):
     meta, g = _load(name, policy)
     cfg = scenarios.get(name, **meta["overrides"])
