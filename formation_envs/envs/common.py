@@ -223,12 +223,14 @@ def joint_info(arrays: Mapping[str, Any], b: int) -> dict[str, Any]:
 
     Same keys as :func:`agent_info`; per-robot values are ``(m,)`` arrays and
     ``reward_<term>`` is the term's mean over robots (the joint reward is their sum).
+    Every value is a numpy value with a ``dtype`` (``float64``/``int64`` scalars,
+    ``float64`` arrays), as TorchRL's ``default_info_dict_reader`` requires.
     """
     info: dict[str, Any] = {k: np.array(arrays[k][b]) for k in AGENT_INFO_KEYS if k in arrays}
     for k in ENV_INFO_KEYS:
-        info[k] = float(arrays[k][b])
+        info[k] = np.float64(arrays[k][b])
     for k in COUNTER_KEYS:
-        info[k] = int(arrays[k][b])
+        info[k] = np.int64(arrays[k][b])
     for t, v in arrays["rewards"].items():
-        info[reward_info_key(t)] = float(v[b].mean())
+        info[reward_info_key(t)] = np.float64(v[b].mean())
     return info
