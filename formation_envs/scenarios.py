@@ -20,7 +20,8 @@ same for every scenario except for the path (defined beside each scenario, see
 * the path's parameters perturbed (amplitude, wavelength, radius, heading, waypoints);
 * modest noise: positions σ = 0.01 m, headings 0.02 rad, speed 0.02 m/s, turn rate
   0.05 rad/s;
-* a small constant drift ``disturbance = (0.03, -0.02)`` m/s.
+* a small constant cross-drift ``disturbance = (0, 0.02)`` m/s (7 % of the leader's
+  top speed on most scenarios).
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ TEST_CONDITIONS: Mapping[str, Any] = MappingProxyType({
     "init_position_noise": 0.25,
     "init_heading_noise": math.pi,
     "noise": {"position": 0.01, "heading": 0.02, "speed": 0.02, "turn_rate": 0.05},
-    "disturbance": (0.03, -0.02),
+    "disturbance": (0.0, 0.02),
 })
 
 
@@ -172,7 +173,7 @@ def line_sine() -> ScenarioConfig:
     )
 
 
-@_scenario(test={"path": {"waypoints": ((0, 0), (2.5, 1.1), (5, -0.2), (7.5, -1.2), (10, 0))}})
+@_scenario(test={"path": {"waypoints": ((0, 0), (2.5, 0.6), (5, 0.2), (7.5, -0.8), (10, 0))}})
 def wedge_waypoints() -> ScenarioConfig:
     return _shape_scenario(
         "wedge_waypoints",
@@ -290,3 +291,4 @@ def get(name: str, /, *, split: str = "train", **overrides: Any) -> ScenarioConf
 def describe(name: str) -> str:
     """The scenario's one-paragraph description."""
     return get(name).description
+
