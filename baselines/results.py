@@ -45,8 +45,8 @@ SCHEMA_VERSION = 1
 KIND = "evaluation"
 #: Top-level keys every result file has.
 RESULT_KEYS: tuple[str, ...] = (
-    "schema_version", "kind", "created", "scenario", "overrides", "policy", "episodes", "seed",
-    "seeds", "deterministic", "scenario_info", "versions", "metrics_doc", "per_episode",
+    "schema_version", "kind", "created", "scenario", "split", "overrides", "policy", "episodes",
+    "seed", "seeds", "deterministic", "scenario_info", "versions", "metrics_doc", "per_episode",
     "aggregate",
 )
 #: Keys of each aggregated metric.
@@ -119,6 +119,7 @@ def validate_result(data: Any, source: str = "result") -> dict[str, Any]:
     if version != SCHEMA_VERSION:
         raise ValueError(f"{source}: schema_version {version!r} is not supported "
                          f"(expected {SCHEMA_VERSION})")
+    data.setdefault("split", "train")  # files written before splits existed: nominal conditions
     missing = [k for k in RESULT_KEYS if k not in data]
     if missing:
         raise ValueError(f"{source}: missing keys {', '.join(missing)}")

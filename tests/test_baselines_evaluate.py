@@ -20,7 +20,7 @@ from formation_envs.__main__ import paper_metrics
 from formation_envs.rollout import TRAJECTORY_ARRAYS
 
 #: The schema of result files, spelled out: changing it must be deliberate (schema_version).
-TOP_KEYS = {"schema_version", "kind", "created", "scenario", "overrides", "policy", "episodes",
+TOP_KEYS = {"schema_version", "kind", "created", "scenario", "split", "overrides", "policy", "episodes",
             "seed", "seeds", "deterministic", "scenario_info", "versions", "metrics_doc",
             "per_episode", "aggregate"}
 EPISODE_KEYS = {"seed", "return", "mean_tracking_error", "tail_tracking_error",
@@ -70,6 +70,7 @@ def test_result_schema_is_stable(tmp_path):
     assert set(res) == TOP_KEYS
     assert res["schema_version"] == 1 and res["kind"] == "evaluation"
     assert res["scenario"] == "triangle_obstacle" and res["seeds"] == [4, 5]
+    assert res["split"] == "train"
     assert res["overrides"] == {"max_cycles": 30, "gains": {"gamma": 4}}
     assert set(res["policy"]) == POLICY_KEYS and res["policy"]["kind"] == "random"
     assert set(res["metrics_doc"]) == set(METRICS) == EPISODE_KEYS - {"seed"}
