@@ -14,7 +14,7 @@ slice                 shape         meaning                                     
 ``obstacles``         (n_ob, 2)     obstacle centres relative to the robot (see below)      m
 ``obstacle_radius``   (n_ob,)       their radii (0 in empty slots)                          m
 ``obstacle_present``  (n_ob,)       1 for a real obstacle, 0 for an empty slot              1
-``last_action``       (2,)          the controls applied over the last step, (v, ω)         m/s, rad/s
+``last_action``       (2,)          the controls commanded for the last step, (v, ω)        m/s, rad/s
 ``progress``          (1,)          leader's path parameter over the path's end, s0 / L     1
 ====================  ============  ======================================================  ==========
 

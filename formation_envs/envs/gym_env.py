@@ -119,8 +119,11 @@ class FormationGymEnv(SimView, gym.Env):
 
     ## Rewards
 
-    The mean over robots of the per-robot reward (tracking, formation,
-    progress, control effort, collisions; weights in ``config.rewards``).
+    The mean over robots of the per-robot reward: nine named, bounded terms
+    (tracking, formation, progress, control, smoothness, obstacle and robot margins
+    and collisions; the table with formulas, ranges and weights is in the
+    ParallelEnv's docstring), so every step's reward lies in
+    ``config.rewards.bounds()`` ([-8.6, 1] by default).
     ``info["reward_<term>"]`` (e.g. ``reward_tracking``) holds each term's mean over
     robots; ``info`` also has
     ``rho (m,)``, ``F_refs``, ``F_robots``, ``leader_s``, ``path_progress``,
@@ -158,7 +161,8 @@ class FormationGymEnv(SimView, gym.Env):
 
     ## Version History
 
-    * v1: redesigned reward; ``max_episode_steps`` registered; ``reset`` options.
+    * v1: bounded, scale-free reward; noise, drift and the test split;
+      ``max_episode_steps`` registered; ``reset`` options; flat info entries.
     * v0: initial release.
     """
 

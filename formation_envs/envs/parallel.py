@@ -76,14 +76,40 @@ class FormationParallelEnv(SimView, ParallelEnv):
 
     ## Rewards
 
-    Per robot, the sum of named terms (weights in ``config.rewards``), each
-    reported in ``infos[agent]["rewards"]``: ``tracking`` = -w ρ_i,
-    ``formation`` = -w F(x - x0) (shared), ``progress`` = +w × leader distance
-    this step / (c0 dt) (shared, 1 at full speed), ``control`` = -w (â0² + â1²)/2
-    of the applied normalised action, ``obstacle_collision`` / ``robot_collision``
-    = -w while overlapping. ``infos[agent]`` also carries ``rho``, ``F_refs``,
-    ``F_robots``, ``leader_s``, ``path_progress``, ``clearance`` (if obstacles),
-    ``separation`` (if m > 1) and ``invalid_actions``.
+    Per robot and step, the sum of nine named, bounded terms (weights and scales in
+    ``config.rewards``; the total lies in ``config.rewards.bounds()``, [-8.6, 1] with
+    the defaults, for every state and action). Each term is reported as
+    ``infos[agent]["reward_<term>"]``. ρ̂ = ρ_i / 0.1 m, e = sqrt(F(x - x0) / F_s)
+    with F_s the value of F for the shape grown by 10 %, â the commanded action
+    (normalised controls), c the clearance to the nearest obstacle surface, g the gap
+    to the nearest other robot's body, d_s = 0.1 m:
+
+    ======================  ==============================  ========  ======
+    term                    value                           range     weight
+    ======================  ==============================  ========  ======
+    ``tracking``            -w ρ̂ / (1 + ρ̂)                  [-w, 0]   1
+    ``formation``           -w e / (1 + e)  (shared)        [-w, 0]   1
+    ``progress``            +w Δℓ0 / (c0 dt)  (shared)      [0, w]    1
+    ``control``             -w (â0² + â1²) / 2              [-w, 0]   0.1
+    ``smoothness``          -w |â_t - â_{t-1}|² / 8         [-w, 0]   0.5
+    ``obstacle_margin``     -w clip(1 - c / d_s, 0, 1)      [-w, 0]   1
+    ``robot_margin``        -w clip(1 - g / d_s, 0, 1)      [-w, 0]   1
+    ``obstacle_collision``  -w while c < 0                  {-w, 0}   2
+    ``robot_collision``     -w while g < 0                  {-w, 0}   2
+    ======================  ==============================  ========  ======
+
+    ``infos[agent]`` also carries ``rho``, ``F_refs``, ``F_robots``, ``leader_s``,
+    ``path_progress``, ``clearance`` (if obstacles), ``separation`` (if m > 1),
+    ``invalid_actions`` and ``refinements``, all flat numbers.
+
+    ## Noise, disturbance and splits
+
+    ``noise={"position": σ, "heading": σ, "speed": σ, "turn_rate": σ}`` perturbs what
+    every robot measures (positions, heading) and what it executes (v, ω);
+    ``disturbance=(vx, vy)`` adds a constant drift to every robot's velocity. Both are
+    drawn from the env's own generator (same seed, same noise, in every view) and are
+    zero by default. ``split="test"`` gives the scenario's held-out conditions (see
+    :mod:`formation_envs.scenarios`).
 
     ## Starting State
 
@@ -108,6 +134,8 @@ class FormationParallelEnv(SimView, ParallelEnv):
 
     ## Version History
 
+    * v1: bounded, scale-free reward (nine named terms, see Rewards); measurement and
+      actuation noise, drift and the test split; flat info entries.
     * v0: initial release.
     """
 
