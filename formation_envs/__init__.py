@@ -28,7 +28,7 @@ from .registration import env_id, env_ids, register_envs
 from .rollout import Trajectory, simulate
 from .sim import FormationSim
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 register_envs()
 
