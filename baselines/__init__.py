@@ -18,7 +18,8 @@ modules import torch and stable-baselines3 only when a model is used.
 
 from __future__ import annotations
 
-from .metrics import METRICS, METRICS_DOC
+from formation_envs.metrics import METRICS, METRICS_DOC
+
 from .policies import ExpertActor, ModelActor, RandomActor, load_actor
 from .rollout import Rollout, load_rollout, run_episodes
 

@@ -243,7 +243,7 @@ def build_parser() -> ArgumentParser:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from .metrics import METRICS
+    from formation_envs.metrics import METRICS
 
     metrics = None
     if args.metrics:

@@ -11,7 +11,7 @@ Examples::
 Every policy (the expert, a random policy, a saved SB3 model) goes through the
 same batched rollout loop (:mod:`baselines.rollout`) on the same seeds:
 episode ``k`` is seeded ``--seed + k``. The metrics are defined in
-:data:`baselines.metrics.METRICS_DOC` and ``docs/baselines.md``.
+:data:`formation_envs.metrics.METRICS_DOC` and ``docs/baselines.md``.
 """
 
 from __future__ import annotations
@@ -22,8 +22,9 @@ import sys
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from formation_envs.metrics import METRICS
+
 from .cli import ArgumentParser, nonnegative_int, positive_int, run
-from .metrics import METRICS
 from .overrides import make_config, parse_overrides, resolve_scenario
 from .policies import PolicyInfo, find_model, load_actor, read_run_file
 from .results import make_result, write_result

@@ -34,9 +34,9 @@ from typing import Any
 import numpy as np
 
 import formation_envs
+from formation_envs.metrics import METRICS, METRICS_DOC
 
 from .atomic import write_json_atomic
-from .metrics import METRICS, METRICS_DOC
 from .overrides import json_safe
 from .policies import PolicyInfo
 from .rollout import Rollout

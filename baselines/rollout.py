@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from formation_envs.config import ScenarioConfig
+from formation_envs.metrics import episode_metrics
 from formation_envs.rollout import (
     TRAJECTORY_ARRAYS,
     TRAJECTORY_FORMAT_VERSION,
@@ -32,9 +33,9 @@ from formation_envs.rollout import (
     save_npz_atomic,
 )
 
-from .metrics import aggregate, episode_metrics
 from .overrides import from_json_safe, json_safe, make_config
 from .policies import Actor
+from .stats import aggregate
 
 
 @dataclass
@@ -63,7 +64,7 @@ class Rollout(Recording):
         return {name: a[k, :t] for name, a in self.arrays.items()}
 
     def metrics(self) -> list[dict[str, float | int | None]]:
-        """Per-episode metrics (see :data:`baselines.metrics.METRICS_DOC`), with the seed."""
+        """Per-episode metrics (see :data:`formation_envs.metrics.METRICS_DOC`), with the seed."""
         out = []
         for k in range(len(self)):
             term = int(self.terminated_at[k])
@@ -72,7 +73,7 @@ class Rollout(Recording):
         return out
 
     def aggregate(self) -> dict[str, dict]:
-        """Aggregated metrics (:func:`baselines.metrics.aggregate`)."""
+        """Aggregated metrics (:func:`baselines.stats.aggregate`)."""
         return aggregate(self.metrics())
 
     def save(self, path: str | os.PathLike[str], overrides: Mapping[str, Any] | None = None,

@@ -8,8 +8,10 @@ Student-t distribution function for integer degrees of freedom
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
+
+from formation_envs.metrics import METRICS
 
 #: Degrees of freedom above which a Cornish-Fisher expansion of the normal quantile is
 #: used instead of the exact series (error < 1e-9 there).
@@ -107,4 +109,16 @@ def summarize(values: Sequence[float | None]) -> dict:
         std = math.sqrt(math.fsum((x - mean) ** 2 for x in xs) / (n - 1))
         half = t_quantile(0.95, n - 1) * std / math.sqrt(n)
         out.update(std=std, ci95_low=mean - half, ci95_high=mean + half, ci95_halfwidth=half)
+    return out
+
+
+def aggregate(per_episode: Sequence[Mapping[str, float | int | None]]) -> dict[str, dict]:
+    """Mean, std and 95% t-interval of every metric of
+    :data:`formation_envs.metrics.METRICS` over episodes (nulls left out).
+
+    Besides the metrics, ``finish_rate`` summarises the fraction of episodes
+    that finished (``time_to_finish`` not null).
+    """
+    out = {name: summarize([ep[name] for ep in per_episode]) for name in METRICS}
+    out["finish_rate"] = summarize([float(ep["time_to_finish"] is not None) for ep in per_episode])
     return out

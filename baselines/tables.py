@@ -7,7 +7,7 @@ import io
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .metrics import METRICS, METRICS_DOC
+from formation_envs.metrics import METRICS, METRICS_DOC
 
 #: Rows of the tables: every metric and the finish rate.
 TABLE_METRICS: tuple[str, ...] = (*METRICS, "finish_rate")

@@ -17,28 +17,8 @@ from collections.abc import Sequence
 from . import scenarios
 from .cli import HelpFormatter, nonnegative_int
 from .figures import PAPER_FIGURES, write_figures
-from .rollout import Trajectory, simulate
-
-
-def paper_metrics(traj: Trajectory) -> dict[str, float | int | None]:
-    """The numbers the paper's figures show, for one trajectory."""
-    g = traj.config.gains
-    half = len(traj) // 2
-    out: dict[str, float | int | None] = {
-        "steps": len(traj) - 1,
-        "time_to_finish_s": None if traj.terminated_at is None else traj.terminated_at * traj.dt,
-        "initial_F_refs": float(traj.F_refs[0]),
-        "final_F_refs": float(traj.F_refs[-1]),
-        "final_F_robots": float(traj.F_robots[-1]),
-        "tail_max_rho_m": float(traj.rho[half:].max()),
-        "rho_bound_c0_over_gamma_m": g.c0 / g.gamma,
-        "safeguard_refinements": traj.refinements,
-    }
-    if traj.clearance is not None:
-        out["min_obstacle_clearance_m"] = float(traj.clearance.min())
-    if traj.separation is not None:
-        out["min_robot_separation_m"] = float(traj.separation.min())
-    return out
+from .metrics import paper_metrics
+from .rollout import simulate
 
 
 def build_parser() -> argparse.ArgumentParser:

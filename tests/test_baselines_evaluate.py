@@ -13,10 +13,9 @@ import numpy as np
 import pytest
 
 from baselines import evaluate
-from baselines.metrics import METRICS
 from baselines.results import load_result
 from formation_envs import simulate
-from formation_envs.__main__ import paper_metrics
+from formation_envs.metrics import METRICS, paper_metrics
 from formation_envs.rollout import TRAJECTORY_ARRAYS
 
 #: The schema of result files, spelled out: changing it must be deliberate (schema_version).

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baselines.metrics import METRICS, aggregate, episode_metrics
 from baselines.policies import ExpertActor, RandomActor, ZeroActor
 from baselines.rollout import load_rollout, run_episodes
+from baselines.stats import aggregate
 from formation_envs import scenarios, simulate
-from formation_envs.__main__ import paper_metrics
+from formation_envs.metrics import METRICS, episode_metrics, paper_metrics
 from formation_envs.rollout import TRAJECTORY_ARRAYS
 
 # batching changes the formation function's rounding at the 1e-16 level only

@@ -1,21 +1,26 @@
-"""Per-episode evaluation metrics, their definitions, and their aggregation.
+"""Per-episode metrics: the one place where what is measured of an episode is defined.
 
 Every metric is computed from one recorded episode (the arrays of
 :data:`formation_envs.rollout.TRAJECTORY_ARRAYS`, ``T = steps + 1`` samples);
 :data:`METRICS_DOC` holds the definitions that result files and
-``docs/baselines.md`` show.
+``docs/baselines.md`` show. :func:`paper_metrics` is the subset ``python -m
+formation_envs`` prints beside the paper's figures, plus the paper's constants to read
+them against. Aggregation over episodes (confidence intervals) lives with the
+statistics in :mod:`baselines.stats`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from formation_envs.config import ScenarioConfig
-from formation_envs.rewards import effort_scale
+from .config import ScenarioConfig
+from .rewards import effort_scale
 
-from .stats import summarize
+if TYPE_CHECKING:
+    from .rollout import Trajectory
 
 #: ``metric -> definition [unit]``, in report order.
 METRICS_DOC: dict[str, str] = {
@@ -82,12 +87,24 @@ def episode_metrics(
     }
 
 
-def aggregate(per_episode: Sequence[Mapping[str, float | int | None]]) -> dict[str, dict]:
-    """Mean, std and 95% t-interval of every metric over episodes (nulls left out).
-
-    Besides the metrics, ``finish_rate`` summarises the fraction of episodes
-    that finished (``time_to_finish`` not null).
-    """
-    out = {name: summarize([ep[name] for ep in per_episode]) for name in METRICS}
-    out["finish_rate"] = summarize([float(ep["time_to_finish"] is not None) for ep in per_episode])
+def paper_metrics(traj: Trajectory) -> dict[str, float | int | None]:
+    """What the paper's figures show, for one expert trajectory: F of the references at
+    the start and the end (Theorem II.1), the tail tracking error beside c0 / gamma
+    (Theorem III.1), clearances, and how often the descent safeguard refined a step."""
+    met = episode_metrics(traj.arrays(), traj.config, traj.terminated_at)
+    g = traj.config.gains
+    out: dict[str, float | int | None] = {
+        "steps": met["steps"],
+        "time_to_finish_s": met["time_to_finish"],
+        "initial_F_refs": float(traj.F_refs[0]),
+        "final_F_refs": met["final_reference_formation_error"],
+        "final_F_robots": float(traj.F_robots[-1]),
+        "tail_max_rho_m": met["tail_tracking_error"],
+        "rho_bound_c0_over_gamma_m": g.c0 / g.gamma,
+        "safeguard_refinements": traj.refinements,
+    }
+    if met["min_obstacle_clearance"] is not None:
+        out["min_obstacle_clearance_m"] = met["min_obstacle_clearance"]
+    if met["min_robot_separation"] is not None:
+        out["min_robot_separation_m"] = met["min_robot_separation"]
     return out
