@@ -136,7 +136,6 @@ def reference_kinematics(cfg, s0, xt, pose, controls):
     symmetric derivative, i.e. to the value with ``d rho_i / dt = 0`` (the package's
     documented convention there).
     """
-    zero = np.zeros_like(s0)
     p0 = cfg.path.evaluate(s0, order=0)[0]
     ref = p0[:, None] + xt
     vel = coordination_rates(cfg, s0, xt, pose[..., :2])[2]
@@ -156,12 +155,15 @@ def reference_kinematics(cfg, s0, xt, pose, controls):
     d1, d2, d4 = central(h), central(h / 2), central(h / 4)
     r1, r2 = 2 * d2 - d1, 2 * d4 - d2  # h terms gone
     acc = (4 * r2 - r1) / 3  # h^2 terms gone
-    assert np.all(np.isfinite(acc)) and zero.shape == s0.shape
+    assert np.all(np.isfinite(acc))
     return ref, vel, acc
 
 
 @dataclass(frozen=True)
-class Gains:
+class LawParams:
+    """Gains and limits of Algorithm III.1 (gamma, k [1/s], eps [m], obstacle activation
+    distance [m] and gain kappa [m^2/s], v_max [m/s], omega_max [rad/s])."""
+
     gamma: float
     k: float
     eps: float
@@ -171,7 +173,7 @@ class Gains:
     omega_max: float
 
     @classmethod
-    def of(cls, cfg: ScenarioConfig) -> Gains:
+    def of(cls, cfg: ScenarioConfig) -> LawParams:
         g = cfg.gains
         return cls(g.gamma, g.k, g.eps, cfg.obstacle_activation, cfg.obstacle_gain,
                    cfg.v_max, cfg.omega_max)
@@ -181,7 +183,7 @@ def clip(x: float, limit: float) -> float:
     return max(-limit, min(limit, x))
 
 
-def algorithm_iii1(pose, ref, ref_vel, ref_acc, obstacles, p: Gains) -> tuple[float, float]:
+def algorithm_iii1(pose, ref, ref_vel, ref_acc, obstacles, p: LawParams) -> tuple[float, float]:
     """Algorithm III.1 with reactive obstacle avoidance for one unicycle, world frame.
 
     Args:
@@ -228,7 +230,7 @@ def algorithm_iii1(pose, ref, ref_vel, ref_acc, obstacles, p: Gains) -> tuple[fl
 def oracle_controls(cfg, pose, xt, s0, controls):
     """Controls ``(B, m, 2)`` and the world reference kinematics, from the oracle alone."""
     ref, vel, acc = reference_kinematics(cfg, s0, xt, pose, controls)
-    p = Gains.of(cfg)
+    p = LawParams.of(cfg)
     out = np.empty((*pose.shape[:2], 2))
     for b in range(pose.shape[0]):
         for i in range(pose.shape[1]):
