@@ -94,6 +94,9 @@ class FormationVectorEnv(SimView, VectorEnv):
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
     _spec: EnvSpec | None = None
+    #: Set by ``_init_view``; here too because gymnasium 1.2's ``VectorEnv.__del__``
+    #: calls ``close()`` on an env whose ``__init__`` raised before that.
+    _renderer = None
 
     def __init__(
         self,
