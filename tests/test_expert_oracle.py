@@ -183,7 +183,8 @@ def clip(x: float, limit: float) -> float:
     return max(-limit, min(limit, x))
 
 
-def algorithm_iii1(pose, ref, ref_vel, ref_acc, obstacles, p: LawParams) -> tuple[float, float]:
+def algorithm_iii1(pose, ref, ref_vel, ref_acc, obstacles, p: LawParams,
+                   bearing_speed: str = "applied") -> tuple[float, float]:
     """Algorithm III.1 with reactive obstacle avoidance for one unicycle, world frame.
 
     Args:
@@ -192,6 +193,8 @@ def algorithm_iii1(pose, ref, ref_vel, ref_acc, obstacles, p: LawParams) -> tupl
             and acceleration [m/s^2].
         obstacles: ``(x, y, radius)`` triples [m].
         p: Gains and limits.
+        bearing_speed: Robot speed in the bearing rate: ``"applied"`` (the paper's, the
+            saturated v) or ``"commanded"`` (gamma rho cos(dphi) before saturation).
 
     Returns:
         The applied (saturated) controls (v [m/s], omega [rad/s]).
@@ -200,10 +203,12 @@ def algorithm_iii1(pose, ref, ref_vel, ref_acc, obstacles, p: LawParams) -> tupl
     dx, dy = float(ref[0]) - x, float(ref[1]) - y
     rho = math.hypot(dx, dy)
     dphi = 0.0 if rho == 0.0 else wrap(math.atan2(dy, dx) - phi)
-    v = clip(p.gamma * rho * math.cos(dphi), p.v_max)  # the applied speed
+    commanded = p.gamma * rho * math.cos(dphi)
+    v = clip(commanded, p.v_max)  # the applied speed
     # bearing rate of the reference seen from the robot moving at its applied speed
-    ddx = float(ref_vel[0]) - v * math.cos(phi)
-    ddy = float(ref_vel[1]) - v * math.sin(phi)
+    own = v if bearing_speed == "applied" else commanded
+    ddx = float(ref_vel[0]) - own * math.cos(phi)
+    ddy = float(ref_vel[1]) - own * math.sin(phi)
     ux, uy, ax, ay = (float(a) for a in (*ref_vel, *ref_acc))
     phi_dot_r = (ux * ay - uy * ax) / max(ux * ux + uy * uy, REF_SPEED_EPS**2)
     eps = p.eps
@@ -227,7 +232,7 @@ def algorithm_iii1(pose, ref, ref_vel, ref_acc, obstacles, p: LawParams) -> tupl
     return v, clip(omega, p.omega_max)
 
 
-def oracle_controls(cfg, pose, xt, s0, controls):
+def oracle_controls(cfg, pose, xt, s0, controls, bearing_speed="applied"):
     """Controls ``(B, m, 2)`` and the world reference kinematics, from the oracle alone."""
     ref, vel, acc = reference_kinematics(cfg, s0, xt, pose, controls)
     p = LawParams.of(cfg)
@@ -235,7 +240,7 @@ def oracle_controls(cfg, pose, xt, s0, controls):
     for b in range(pose.shape[0]):
         for i in range(pose.shape[1]):
             out[b, i] = algorithm_iii1(pose[b, i], ref[b, i], vel[b, i], acc[b, i],
-                                       cfg.obstacles, p)
+                                       cfg.obstacles, p, bearing_speed)
     return out, vel, acc
 
 
@@ -511,14 +516,17 @@ def test_expert_with_saturated_speed_matches_the_paper():
     _compare(cfg, states)
 
 
-def test_oracle_sees_the_saturation_difference_it_claims():
-    """Why the test above fails today: only omega differs, and only where v is clipped."""
+def test_saturated_case_fails_only_for_the_stated_reason():
+    """Today's package is the oracle with the *commanded* speed in the bearing rate, to the
+    tight tolerances: the strict xfail above fails for that reason and no other. When the
+    package is fixed this test fails too: delete it together with the xfail mark."""
     cfg = scenarios.get("triangle", **F64, omega_max=math.inf)
     states = random_states(cfg, 16, seed=5, rho_max=3.0)
-    mine = oracle_controls(cfg, *states)[0]
+    applied = oracle_controls(cfg, *states)[0]
+    commanded = oracle_controls(cfg, *states, bearing_speed="commanded")[0]
     theirs = package_controls(cfg, *states)[0]
-    np.testing.assert_allclose(theirs[..., 0], mine[..., 0], rtol=0, atol=V_TOL)
-    saturated = np.abs(mine[..., 0]) == cfg.v_max
-    dw = np.abs(theirs[..., 1] - mine[..., 1])
-    assert dw[~saturated].max() <= OMEGA_RTOL * (1 + np.abs(mine[..., 1][~saturated])).max()
-    assert dw[saturated].max() > 1e-2
+    saturated = np.abs(applied[..., 0]) == cfg.v_max
+    assert np.abs(commanded[..., 1] - applied[..., 1])[saturated].max() > 1e-2  # a real gap
+    np.testing.assert_allclose(theirs[..., 0], commanded[..., 0], rtol=0, atol=V_TOL)
+    dw = np.abs(theirs[..., 1] - commanded[..., 1]) / (1.0 + np.abs(commanded[..., 1]))
+    assert dw.max() <= OMEGA_RTOL, "fixed? then delete this test and the xfail mark above"
