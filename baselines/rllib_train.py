@@ -607,13 +607,19 @@ def train(
         verify_checkpoint(ckpt[1])
     torch.set_num_threads(cfg["torch_threads"])
     with ray_session(runners, verbose):
-        if not resume:
-            info = _new_info(run, cfg, runners)
         # new episodes on resume, not a replay of the first ones: seed by the checkpoint's step
         seed = cfg["seed"] + (ckpt[0] if ckpt else 0)
         if not verbose:
             logging.getLogger("ray.rllib").setLevel(logging.ERROR)
-        algo = ppo_config(cfg, runners, seed, verbose).build_algo()
+        config = ppo_config(cfg, runners, seed, verbose)
+        try:
+            config.validate()
+        except ValueError as exc:  # RLlib's own checks of the settings, e.g. batch sizes
+            reason = " ".join(str(exc).split("\nTo suppress")[0].split())
+            raise ValueError(f"hyperparams: RLlib refuses the config ({reason})") from exc
+        if not resume:
+            info = _new_info(run, cfg, runners)
+        algo = config.build_algo()
         try:
             if ckpt is not None:
                 try:
