@@ -388,12 +388,6 @@ class ScenarioConfig:
     @property
     def n_neighbors(self) -> int:
         """Observed neighbours per robot."""
-        if math.isinf(self.v_max) and self.gains.gamma * self.dt >= 2.0:
-            raise ValueError(
-                f"gains.gamma: with unlimited v_max the zero-order-hold loop v = gamma * rho "
-                f"diverges unless gamma * dt < 2 (got gamma = {self.gains.gamma:g}, dt = "
-                f"{self.dt:g}); lower gamma or dt, or set a finite v_max"
-            )
         nn = self.observation.n_neighbors
         return min(self.m - 1, 8) if nn is None else nn
 
