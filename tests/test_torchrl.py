@@ -18,7 +18,7 @@ from formation_envs.rewards import REWARD_TERMS
 
 torchrl = pytest.importorskip("torchrl")
 torch = pytest.importorskip("torch")
-from torchrl.envs import GymEnv, PettingZooWrapper, default_info_dict_reader  # noqa: E402
+from torchrl.envs import GymEnv, GymWrapper, PettingZooWrapper, default_info_dict_reader  # noqa: E402
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 
 REWARD_KEYS = [f"reward_{t}" for t in REWARD_TERMS]
@@ -55,13 +55,7 @@ def test_pettingzoo_wrapper_specs_rollout_and_flat_reward_terms(name):
                                        rtol=1e-6, atol=1e-7, err_msg=key)
 
 
-# TorchRL's GymEnv passes frameskip=1 and drops it only when the TypeError's text contains
-# Python's own words "unexpected keyword argument 'frameskip'" (ACCEPTED_TYPE_ERRORS in
-# torchrl/envs/libs/gym.py); UnknownConfigKeyError's message does not say that yet.
-@pytest.mark.xfail(strict=True, raises=TypeError,
-                   reason="config.UnknownConfigKeyError must say \"unexpected keyword argument 'KEY'\"")
-def test_gym_env_specs_rollout_and_info_reader():
-    env = GymEnv("FormationEnvs/Triangle-v1")
+def _check_gym_rollout(env):
     env.set_info_dict_reader(default_info_dict_reader())  # every info key, specs from the first info
     check_env_specs(env)
     torch.manual_seed(0)
@@ -74,10 +68,23 @@ def test_gym_env_specs_rollout_and_info_reader():
     obs, _ = plain.reset(seed=9)
     np.testing.assert_allclose(td["observation"][0].numpy(), obs)
     for k in range(STEPS):
-        obs, r, *_ , info = plain.step(td["action"][k].numpy())
+        obs, r, *_, info = plain.step(td["action"][k].numpy())
         np.testing.assert_allclose(td["next", "observation"][k].numpy(), obs)
         assert float(td["next", "reward"][k]) == pytest.approx(r, rel=1e-6, abs=1e-7)
         assert float(td["next", "reward_tracking"][k]) == pytest.approx(info["reward_tracking"], rel=1e-6)
+
+
+def test_gym_wrapper_of_gym_make_specs_rollout_and_info_reader():
+    _check_gym_rollout(GymWrapper(gym.make("FormationEnvs/Triangle-v1")))
+
+
+# TorchRL's GymEnv passes frameskip=1 and drops it only when the TypeError's text contains
+# Python's own words "unexpected keyword argument 'frameskip'" (ACCEPTED_TYPE_ERRORS in
+# torchrl/envs/libs/gym.py); UnknownConfigKeyError's message does not say that yet.
+@pytest.mark.xfail(strict=True, raises=TypeError,
+                   reason="config.UnknownConfigKeyError must say \"unexpected keyword argument 'KEY'\"")
+def test_gym_env_specs_rollout_and_info_reader():
+    _check_gym_rollout(GymEnv("FormationEnvs/Triangle-v1"))
 
 
 @pytest.mark.parametrize(("make", "key"), [
