@@ -438,7 +438,10 @@ def _replace(obj: Any, overrides: Mapping[str, Any], prefix: str) -> Any:
         dotted = f"{prefix}.{key}" if prefix else key
         if key not in fields:
             allowed = ", ".join(sorted(fields))
-            raise UnknownConfigKeyError(f"{dotted}: unknown configuration key (allowed: {allowed})")
+            raise UnknownConfigKeyError(
+                f"{dotted}: unknown configuration key (unexpected keyword argument {key!r}; "
+                f"allowed: {allowed})"
+            )
         current = getattr(obj, key)
         if isinstance(value, Mapping) and dataclasses.is_dataclass(current):
             changes[key] = _replace(current, value, dotted)

@@ -80,9 +80,7 @@ def test_gym_wrapper_of_gym_make_specs_rollout_and_info_reader():
 
 # TorchRL's GymEnv passes frameskip=1 and drops it only when the TypeError's text contains
 # Python's own words "unexpected keyword argument 'frameskip'" (ACCEPTED_TYPE_ERRORS in
-# torchrl/envs/libs/gym.py); UnknownConfigKeyError's message does not say that yet.
-@pytest.mark.xfail(strict=True, raises=TypeError,
-                   reason="config.UnknownConfigKeyError must say \"unexpected keyword argument 'KEY'\"")
+# torchrl/envs/libs/gym.py): UnknownConfigKeyError's message says so.
 def test_gym_env_specs_rollout_and_info_reader():
     _check_gym_rollout(GymEnv("FormationEnvs/Triangle-v1"))
 
