@@ -14,6 +14,7 @@ Public entry points:
 from __future__ import annotations
 
 from . import formations, paths, scenarios
+from .actors import Actor, ExpertPolicy, RandomPolicy, ZeroPolicy
 from .config import Gains, ObservationConfig, RewardWeights, ScenarioConfig, with_overrides
 from .envs import (
     FormationGymEnv,
@@ -23,7 +24,6 @@ from .envs import (
     parallel_env,
     raw_env,
 )
-from .policies import ExpertPolicy, RandomPolicy
 from .registration import env_id, env_ids, register_envs
 from .rollout import Trajectory, simulate
 from .sim import FormationSim
@@ -33,6 +33,7 @@ __version__ = "0.2.0"
 register_envs()
 
 __all__ = [
+    "Actor",
     "ExpertPolicy",
     "FormationGymEnv",
     "FormationParallelEnv",
@@ -44,6 +45,7 @@ __all__ = [
     "RewardWeights",
     "ScenarioConfig",
     "Trajectory",
+    "ZeroPolicy",
     "__version__",
     "env",
     "env_id",
