@@ -19,24 +19,34 @@ Over one environment step the robots follow exact arcs (zero-order-hold
 controls, :mod:`formation_envs.dynamics`), so the robot positions inside the
 step are known in closed form; the leader and references are integrated with
 classical RK4 over ``substeps`` substeps, evaluating the robot positions exactly
-at every stage time. A *descent safeguard* keeps Theorem II.1 true under any
-time step: where a step would increase :math:`F(\tilde x_d)` (beyond rounding,
-:data:`DESCENT_RTOL`), that env's step is redone with twice as many substeps,
-up to :data:`MAX_REFINEMENTS` times; if it still fails the leader and the
-references are held for that step (counted as a rejection). With the shipped scenarios no step is
-ever refined (a tested property), so the safeguard only guards odd user settings.
+at every stage time (:func:`rk4`). A *descent safeguard* keeps Theorem II.1 true
+under any time step (:func:`advance`): where a step would increase
+:math:`F(\tilde x_d)` (beyond rounding, :data:`DESCENT_RTOL`), that env's step is
+redone with twice as many substeps, up to :data:`MAX_REFINEMENTS` times; if it
+still fails, the references are held for that step while the leader moves on
+(``F`` of the references does not depend on :math:`s_0`), counted as a rejection.
+With the shipped scenarios no step is ever refined (a tested property), so the
+safeguard only guards odd user settings.
+
+Everything here is a compiled per-env kernel. ``p`` is the scenario's packed
+parameter record (:data:`formation_envs.sim.MODEL`), ``path`` and ``form`` the
+``(kind, floats, ints)`` descriptions of the path and the formation
+(:attr:`~formation_envs.paths.Path.kernel_args`,
+:attr:`~formation_envs.formations.Formation.kernel_args`); planar arrays are
+``(m, 2)`` float64.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 
 import numpy as np
 
 from .config import Gains
-from .dynamics import ZohArcs, as_complex, as_real
-from .formations import Formation
-from .paths import MIN_PATH_SPEED, Path
+from .dynamics import arc_position
+from .formations import Formation, hvp, value_gradient
+from .jit import kernel
+from .paths import MIN_PATH_SPEED, Path, path_at
 
 #: A step is accepted when ``F_new <= F_old + rtol * (1 + F_old)``, ``rtol`` by precision.
 DESCENT_RTOL = 1e-12
@@ -45,86 +55,18 @@ DESCENT_RTOL_FLOAT32 = 1e-5
 MAX_REFINEMENTS = 6
 
 
-class RobotMotion:
-    r"""The robots' zero-order-hold motion over one step (shared by every RK4 stage).
-
-    With a constant drift :math:`d` the robots move as
-    :math:`\dot x_i = v_i(\cos\varphi_i, \sin\varphi_i) + d`, i.e. along their exact arcs
-    shifted by :math:`d\,t`.
-
-    Args:
-        xy: ``(B, m, 2)`` positions at the step's start [m].
-        heading: ``(B, m)`` complex unit headings at the step's start.
-        controls: ``(B, m, 2)`` held controls (v [m/s], omega [rad/s]).
-        dt: Step length [s].
-        drift: ``(2,)`` constant world velocity added to every robot [m/s], or ``None``.
-    """
-
-    def __init__(self, xy: np.ndarray, heading: np.ndarray, controls: np.ndarray, dt: float,
-                 drift: np.ndarray | None = None):
-        self.xy, self.heading, self.controls, self.dt = xy, heading, controls, dt
-        self.drift = drift
-
-    def arcs(self, substeps: int, idx: np.ndarray | None = None) -> ZohArcs:
-        """Positions at the ``2 * substeps`` half-substep times (of the envs ``idx``)."""
-        xy, heading, u = self.xy, self.heading, self.controls
-        if idx is not None:
-            xy, heading, u = xy[idx], heading[idx], u[idx]
-        arcs = ZohArcs(xy, heading, u[..., 0], u[..., 1], self.dt, samples=2 * substeps)
-        if self.drift is not None:
-            tau = self.dt / (2 * substeps)
-            arcs.positions = [p + self.drift * (j * tau) if j else p
-                              for j, p in enumerate(arcs.positions)]
-        return arcs
-
-
-@dataclass
-class Rates:
-    """The coordination variables and their time derivatives at one state (all batched).
-
-    Attributes:
-        s0_dot: ``(B,)`` :math:`\\dot s_0`.
-        arc_dot: ``(B,)`` leader speed along the path [m/s].
-        xt_dot: ``(B, m, 2)`` :math:`d\\tilde x_{id}/dt` [m/s].
-        p0, dp0: ``(B, 2)`` leader position [m] and :math:`dp_0/ds`.
-        ddp0: ``(B, 2)`` :math:`d^2p_0/ds^2` (only when evaluated with ``order=2``).
-        delta: ``(B, m, 2)`` reference minus robot position [m].
-        rho: ``(B, m)`` tracking errors :math:`\\rho_i` [m].
-        wait: ``(B, m)`` :math:`c\\,e^{-\\alpha\\rho_i}`.
-        F: ``(B,)`` :math:`F(\\tilde x_d)`.
-        grad: ``(B, m, 2)`` :math:`\\nabla F(\\tilde x_d)`.
-    """
-
-    s0_dot: np.ndarray
-    arc_dot: np.ndarray
-    xt_dot: np.ndarray
-    p0: np.ndarray
-    dp0: np.ndarray
-    ddp0: np.ndarray | None
-    delta: np.ndarray
-    rho: np.ndarray
-    wait: np.ndarray
-    F: np.ndarray
-    grad: np.ndarray
-
-    def take(self, idx: np.ndarray) -> Rates:
-        """The rates of the envs ``idx`` only."""
-        return Rates(**{k: (None if v is None else v[idx]) for k, v in vars(self).items()})
-
-    def put(self, idx: np.ndarray, other: Rates) -> None:
-        """Overwrite the envs ``idx`` with ``other`` (in place)."""
-        for k, v in vars(self).items():
-            if v is not None:
-                v[idx] = getattr(other, k)
-
-
 class Coordination:
-    """The leader and reference dynamics of one scenario.
+    """The leader and reference dynamics of one scenario (what the kernels are given).
 
     Args:
         path: Leader path.
         formation: Formation function.
         gains: The paper's gains (uses ``c, alpha, c0, alpha0``).
+        dtype: Precision of the simulation (selects :attr:`descent_rtol`).
+
+    Attributes:
+        length: The path's end ``L`` (the leader stops there).
+        descent_rtol: Relative tolerance of the descent safeguard.
     """
 
     def __init__(
@@ -136,202 +78,222 @@ class Coordination:
         self.length = float(path.length)
         self.dtype = np.dtype(dtype)
         self.descent_rtol = DESCENT_RTOL if self.dtype == np.float64 else DESCENT_RTOL_FLOAT32
-        m, dt = formation.m, self.dtype
-        self._ones = np.ones(m, dtype=dt)
-        # constant 0/1 matrices acting on flattened (B, 2m) vectors of all robots
-        self._tile = np.tile(np.eye(2), m).astype(dt)  # (2, 2m): one 2-vector to every robot
-        self._sum = np.kron(np.eye(m), np.ones((2, 1))).astype(dt)  # (2m, m): x + y per robot
-        self._rep = np.ascontiguousarray(self._sum.T)  # (m, 2m): a scalar to both components
 
-    def rates(
-        self, s0: np.ndarray, xt: np.ndarray, robot_xy: np.ndarray, order: int = 1,
-        value: bool = True,
-    ) -> Rates:
-        """Evaluate the coordination right-hand side.
 
-        Args:
-            s0: ``(B,)`` leader path parameters.
-            xt: ``(B, m, 2)`` references in the leader frame [m].
-            robot_xy: ``(B, m, 2)`` robot positions [m].
-            order: 2 also evaluates :math:`p_0''` (for accelerations).
-            value: Also evaluate :math:`F` (not needed inside an RK4 step; ``F`` is
-                then ``None``).
-        """
-        # Planar vectors are handled as complex numbers x + iy (views, no copies): one
-        # numpy call per vector operation, which suits a single env and large batches.
-        g = self.gains
-        derivs = self.path.evaluate(s0, order=order)
-        p0, dp0 = derivs[0], derivs[1]
-        delta = as_complex(xt) - as_complex(robot_xy)
-        delta += as_complex(p0)[:, None]
-        rho = np.abs(delta)
-        arc_dot = np.exp((-g.alpha0) * (rho @ self._ones))
-        moving = s0 < self.length
-        arc_dot *= g.c0 if moving.all() else g.c0 * moving
-        speed = np.abs(as_complex(dp0))
-        np.maximum(speed, MIN_PATH_SPEED, out=speed)
-        if value:
-            F, grad = self.formation.value_and_gradient(xt)
+@kernel
+def robot_positions(pose: np.ndarray, u: np.ndarray, drift_x: float, drift_y: float, t: float,
+                    xy: np.ndarray) -> None:
+    """Robot positions ``xy (m, 2)`` at time ``t`` into the step: exact arcs of the applied
+    controls ``u (m, 2)`` from ``pose (m, 3)``, shifted by the drift ``d t``."""
+    for i in range(pose.shape[0]):
+        x, y = arc_position(pose[i, 0], pose[i, 1], pose[i, 2], u[i, 0], u[i, 1], t)
+        xy[i, 0] = x + drift_x * t
+        xy[i, 1] = y + drift_y * t
+
+
+@kernel
+def rates(p, path: tuple, form: tuple, s0: float, xt: np.ndarray, xy: np.ndarray,
+          rho: np.ndarray, wait: np.ndarray, grad: np.ndarray, xt_dot: np.ndarray,
+          hold_refs: bool) -> tuple:
+    r"""The right-hand side of Section II at one state.
+
+    .. math::
+
+        \rho_i = \lVert p_0(s_0) + \tilde x_{id} - x_i\rVert,\quad
+        \dot s_0 = \frac{c_0 e^{-\alpha_0\sum_i\rho_i}}{\lVert p_0'\rVert}\ (0\text{ for } s_0\ge L),
+        \quad \dot{\tilde x}_{id} = -c\,e^{-\alpha\rho_i}\,\nabla_i F(\tilde x_d)
+
+    Args:
+        p: Scenario parameters (``c, alpha, c0, alpha0, length``).
+        path, form: Kernel descriptions of the path and the formation.
+        s0: Leader path parameter.
+        xt: References in the leader frame ``(m, 2)`` [m].
+        xy: Robot positions ``(m, 2)`` [m].
+        rho, wait: Out ``(m,)``: :math:`\rho_i` [m] and :math:`c\,e^{-\alpha\rho_i}`.
+        grad, xt_dot: Out ``(m, 2)``: :math:`\nabla F` and :math:`\dot{\tilde x}_{id}` [m/s].
+        hold_refs: References held (:math:`\dot{\tilde x}_{id} = 0`, ``F`` not evaluated).
+
+    Returns:
+        ``(s0_dot, arc_dot, F, p0x, p0y, dp0x, dp0y, ddp0x, ddp0y)``.
+    """
+    px, py, dpx, dpy, ddpx, ddpy = path_at(path[0], path[1], path[2], s0)
+    rho0 = 0.0
+    for i in range(xt.shape[0]):
+        rho[i] = math.hypot((xt[i, 0] - xy[i, 0]) + px, (xt[i, 1] - xy[i, 1]) + py)
+        rho0 += rho[i]
+    arc_dot = p.c0 * math.exp(-p.alpha0 * rho0) if s0 < p.length else 0.0
+    s0_dot = arc_dot / max(math.hypot(dpx, dpy), MIN_PATH_SPEED)
+    value = 0.0
+    if hold_refs:
+        xt_dot[:, :] = 0.0
+    else:
+        value = value_gradient(form[0], form[1], form[2], xt, grad)
+    for i in range(xt.shape[0]):
+        wait[i] = p.c * math.exp(-p.alpha * rho[i])
+        if not hold_refs:
+            xt_dot[i, 0] = grad[i, 0] * -wait[i]
+            xt_dot[i, 1] = grad[i, 1] * -wait[i]
+    return s0_dot, arc_dot, value, px, py, dpx, dpy, ddpx, ddpy
+
+
+@kernel
+def _axpy(out: np.ndarray, x: np.ndarray, a: float, y: np.ndarray) -> None:
+    """``out = x + a y`` for ``(m, 2)`` arrays."""
+    for i in range(x.shape[0]):
+        out[i, 0] = x[i, 0] + a * y[i, 0]
+        out[i, 1] = x[i, 1] + a * y[i, 1]
+
+
+@kernel
+def rk4(p, path: tuple, form: tuple, pose: np.ndarray, u: np.ndarray, s0: float, arc: float,
+        xt: np.ndarray, k1: tuple, k1_xt_dot: np.ndarray, substeps: int, hold_refs: bool,
+        out_xt: np.ndarray, work: np.ndarray, vec: np.ndarray) -> tuple:
+    r"""Classical RK4 of the leader and the references over one step of ``p.dt``.
+
+    With :math:`h = dt/n`, per substep :math:`j` (robot positions exact at
+    :math:`t_j`, :math:`t_j + h/2`, :math:`t_j + h`):
+
+    .. math::
+
+        k_1 = f(t_j, y),\; k_2 = f(t_j + \tfrac h2, y + \tfrac h2 k_1),\;
+        k_3 = f(t_j + \tfrac h2, y + \tfrac h2 k_2),\; k_4 = f(t_j + h, y + h k_3),\quad
+        y \leftarrow y + \tfrac h6 (k_1 + 2(k_2 + k_3) + k_4)
+
+    for :math:`y = (s_0, \ell_0, \tilde x_d)`; :math:`s_0` is capped at :math:`L` after the step.
+
+    Args:
+        pose, u: Robot poses at the step's start ``(m, 3)``, applied controls ``(m, 2)``.
+        s0, arc, xt: Leader parameter, its travelled distance [m], references ``(m, 2)``.
+        k1, k1_xt_dot: ``(s0_dot, arc_dot)`` and :math:`\dot{\tilde x}_d` at the start.
+        substeps: Number of substeps :math:`n`.
+        hold_refs: Keep the references where they are (the leader still moves).
+        out_xt: Out ``(m, 2)``: references after the step.
+        work, vec: Scratch ``(>= 7, m, 2)`` and ``(>= 2, m)``.
+
+    Returns:
+        ``(s0, arc)`` after the step.
+    """
+    h = p.dt / substeps
+    tau = p.dt / (2 * substeps)
+    xy, stage, k, acc1, acc23, grad = work[0], work[1], work[2], work[3], work[4], work[5]
+    rho, wait = vec[0], vec[1]
+    out_xt[:, :] = xt
+    s, a = s0, arc
+    sd1, ad1 = k1[0], k1[1]
+    for j in range(substeps):
+        if j == 0 and hold_refs:
+            acc1[:, :] = 0.0
+        elif j == 0:
+            acc1[:, :] = k1_xt_dot
         else:
-            F, grad = None, self.formation.gradient(xt)
-        wait = np.exp((-g.alpha) * rho)
-        wait *= g.c
-        return Rates(
-            s0_dot=arc_dot / speed,
-            arc_dot=arc_dot,
-            xt_dot=as_real(as_complex(grad) * -wait),
-            p0=p0,
-            dp0=dp0,
-            ddp0=derivs[2] if order >= 2 else None,
-            delta=as_real(delta),
-            rho=rho,
-            wait=wait,
-            F=F,
-            grad=grad,
-        )
+            robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j) * tau, xy)
+            sd1, ad1 = rates(p, path, form, s, out_xt, xy, rho, wait, grad, acc1, hold_refs)[:2]
+        robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j + 1) * tau, xy)
+        _axpy(stage, out_xt, 0.5 * h, acc1)
+        sd2, ad2 = rates(p, path, form, s + 0.5 * h * sd1, stage, xy, rho, wait, grad, acc23,
+                         hold_refs)[:2]
+        _axpy(stage, out_xt, 0.5 * h, acc23)
+        sd3, ad3 = rates(p, path, form, s + 0.5 * h * sd2, stage, xy, rho, wait, grad, k,
+                         hold_refs)[:2]
+        _axpy(acc23, acc23, 1.0, k)  # k2 + k3
+        robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j + 2) * tau, xy)
+        _axpy(stage, out_xt, h, k)
+        sd4, ad4 = rates(p, path, form, s + h * sd3, stage, xy, rho, wait, grad, k, hold_refs)[:2]
+        w = h / 6.0
+        s = s + w * (sd1 + 2.0 * (sd2 + sd3) + sd4)
+        a = a + w * (ad1 + 2.0 * (ad2 + ad3) + ad4)
+        for i in range(xt.shape[0]):
+            for c in range(2):
+                out_xt[i, c] = out_xt[i, c] + w * (acc1[i, c] + 2.0 * acc23[i, c] + k[i, c])
+    return min(s, p.length), a
 
-    def _rk4(
-        self,
-        s0: np.ndarray,
-        arc: np.ndarray,
-        xt: np.ndarray,
-        k1: Rates,
-        arcs: ZohArcs,
-        dt: float,
-        substeps: int,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        h = dt / substeps
-        pos = arcs.positions  # index j: time j * h / 2
-        for j in range(substeps):
-            r1 = k1 if j == 0 else self.rates(s0, xt, pos[2 * j], value=False)
-            mid = pos[2 * j + 1]
-            r2 = self.rates(s0 + 0.5 * h * r1.s0_dot, xt + (0.5 * h) * r1.xt_dot, mid, value=False)
-            r3 = self.rates(s0 + 0.5 * h * r2.s0_dot, xt + (0.5 * h) * r2.xt_dot, mid, value=False)
-            r4 = self.rates(s0 + h * r3.s0_dot, xt + h * r3.xt_dot, pos[2 * j + 2], value=False)
-            w = h / 6.0
-            s0 = s0 + w * (r1.s0_dot + 2.0 * (r2.s0_dot + r3.s0_dot) + r4.s0_dot)
-            arc = arc + w * (r1.arc_dot + 2.0 * (r2.arc_dot + r3.arc_dot) + r4.arc_dot)
-            xt = xt + w * (r1.xt_dot + 2.0 * (r2.xt_dot + r3.xt_dot) + r4.xt_dot)
-        return np.minimum(s0, self.length), arc, xt
 
-    def integrate(
-        self,
-        s0: np.ndarray,
-        arc: np.ndarray,
-        xt: np.ndarray,
-        k1: Rates,
-        motion: RobotMotion,
-        substeps: int,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Rates, ZohArcs, np.ndarray]:
-        """Advance leader and references over one step with the descent safeguard.
+@kernel
+def formation_value(form: tuple, x: np.ndarray, grad: np.ndarray) -> float:
+    """:math:`F(x)` (``grad``: scratch ``(m, 2)``)."""
+    return value_gradient(form[0], form[1], form[2], x, grad)
 
-        Args:
-            s0, arc, xt: State at the step's start (``(B,)``, ``(B,)``, ``(B, m, 2)``).
-            k1: :meth:`rates` at that state (reused as the first RK4 stage).
-            motion: The robots' motion over the step.
-            substeps: RK4 substeps.
 
-        Returns:
-            ``(s0, arc, xt, rates, arcs, refinements)``: the new state, the rates
-            at it (``order=2``), the robots' arcs over the step, and per env the
-            number of substep doublings used (``-1`` where the leader and the
-            references had to be held).
-        """
-        dt = motion.dt
-        arcs = motion.arcs(substeps)
-        with np.errstate(over="ignore", invalid="ignore"):  # a diverging trial is rejected below
-            s0_new, arc_new, xt_new = self._rk4(s0, arc, xt, k1, arcs, dt, substeps)
-            end = arcs.positions[-1]
-            rates = self.rates(s0_new, xt_new, end, order=2)
-        refinements = np.zeros(s0.shape[0], dtype=np.int64)
-        tol = k1.F + self.descent_rtol * (1.0 + k1.F)
-        bad = np.flatnonzero(~(tol >= rates.F))  # NaN counts as an increase
-        if bad.size:
-            self._refine(bad, s0, arc, xt, k1, motion, substeps, tol, end,
-                         (s0_new, arc_new, xt_new), rates, refinements)
-        return s0_new, arc_new, xt_new, rates, arcs, refinements
+@kernel
+def advance(p, path: tuple, form: tuple, pose: np.ndarray, u: np.ndarray, s0: float,
+            arc: float, xt: np.ndarray, k1: tuple, k1_xt_dot: np.ndarray, f_old: float,
+            out_xt: np.ndarray, work: np.ndarray, vec: np.ndarray) -> tuple:
+    r"""One step of the leader and the references with the descent safeguard.
 
-    def _refine(
-        self,
-        bad: np.ndarray,
-        s0: np.ndarray,
-        arc: np.ndarray,
-        xt: np.ndarray,
-        k1: Rates,
-        motion: RobotMotion,
-        substeps: int,
-        tol: np.ndarray,
-        end: np.ndarray,
-        new: tuple[np.ndarray, np.ndarray, np.ndarray],
-        rates: Rates,
-        refinements: np.ndarray,
-    ) -> None:
-        """Redo the rejected envs ``bad`` with 2, 4, ... times the substeps (in place)."""
-        s0_new, arc_new, xt_new = new
-        dt = motion.dt
-        level = 0
-        while bad.size and level < MAX_REFINEMENTS:
-            level += 1
-            n = substeps << level
-            with np.errstate(over="ignore", invalid="ignore"):
-                s_b, a_b, x_b = self._rk4(
-                    s0[bad], arc[bad], xt[bad], k1.take(bad), motion.arcs(n, bad), dt, n
-                )
-                r_b = self.rates(s_b, x_b, end[bad], order=2)
-            ok = tol[bad] >= r_b.F
-            if level == MAX_REFINEMENTS:  # give up: hold the leader and the references
-                s_b = np.where(ok, s_b, s0[bad])
-                a_b = np.where(ok, a_b, arc[bad])
-                x_b = np.where(ok[:, None, None], x_b, xt[bad])
-                r_b = self.rates(s_b, x_b, end[bad], order=2)
-                refinements[bad[~ok]] = -1
-                ok[:] = True
-            good = bad[ok]
-            s0_new[good], arc_new[good], xt_new[good] = s_b[ok], a_b[ok], x_b[ok]
-            rates.put(good, r_b.take(np.flatnonzero(ok)))
-            refinements[good] = np.maximum(refinements[good], level)
-            bad = bad[~ok]
+    The step is accepted when :math:`F(\tilde x_d^{new}) \le F_{old} + r(1 + F_{old})`
+    (:math:`r` = ``p.rtol``; NaN is never accepted); otherwise it is redone with
+    ``substeps * 2**level`` substeps, ``level = 1 ...`` :data:`MAX_REFINEMENTS`; if
+    that still fails, the references are held (:math:`\tilde x_d^{new} = \tilde x_d`)
+    and only the leader is integrated, with ``p.substeps`` substeps.
 
-    def reference_kinematics(
-        self, rates: Rates, xt: np.ndarray, robot_vel: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        r"""World-frame velocity and acceleration of every reference.
+    Args:
+        f_old: :math:`F` of the references at the step's start.
+        work, vec: Scratch ``(>= 7, m, 2)`` and ``(>= 2, m)``; see :func:`rk4` for the rest.
 
-        .. math::
+    Returns:
+        ``(s0, arc, refinements)``: the leader after the step and the number of
+        doublings used (``-1``: references held).
+    """
+    tol = f_old + p.rtol * (1.0 + f_old)
+    for level in range(MAX_REFINEMENTS + 1):
+        s, a = rk4(p, path, form, pose, u, s0, arc, xt, k1, k1_xt_dot, p.substeps << level,
+                   False, out_xt, work, vec)
+        if tol >= formation_value(form, out_xt, work[5]):
+            return s, a, level
+    s, a = rk4(p, path, form, pose, u, s0, arc, xt, k1, k1_xt_dot, p.substeps, True, out_xt,
+               work, vec)
+    return s, a, -1
 
-            \dot x_{id} &= p_0'\dot s_0 + \dot{\tilde x}_{id} \\
-            \ddot x_{id} &= p_0''\dot s_0^2 + p_0'\ddot s_0 + \ddot{\tilde x}_{id},\quad
-            \ddot s_0 &= \dot s_0\Big(-\alpha_0\dot\rho_0
-                - \frac{p_0'\cdot p_0''}{\lVert p_0'\rVert^2}\dot s_0\Big),\\
-            \ddot{\tilde x}_{id} &= c\,e^{-\alpha\rho_i}\big(\alpha\dot\rho_i\nabla_iF
-                - (\nabla^2F\,\dot{\tilde x}_d)_i\big),
-            \quad \dot\rho_i = \frac{\Delta_i\cdot(\dot x_{id}-\dot x_i)}{\rho_i}
 
-        where the robots' velocities :math:`\dot x_i` are those of their last
-        applied controls (``robot_vel``), and :math:`\dot\rho_i = 0` at :math:`\rho_i = 0`.
+@kernel
+def reference_kinematics(p, form: tuple, lead: tuple, xt: np.ndarray, xy: np.ndarray,
+                         rho: np.ndarray, wait: np.ndarray, grad: np.ndarray,
+                         robot_vel: np.ndarray, vel: np.ndarray, acc: np.ndarray,
+                         work: np.ndarray, rho_dot: np.ndarray) -> None:
+    r"""World-frame velocity and acceleration of every reference.
 
-        Args:
-            rates: :meth:`rates` evaluated with ``order=2``.
-            xt: ``(B, m, 2)`` references in the leader frame.
-            robot_vel: ``(B, m, 2)`` robot velocities [m/s].
+    .. math::
 
-        Returns:
-            ``(velocity (B, m, 2) [m/s], acceleration (B, m, 2) [m/s²])``.
-        """
-        g = self.gains
-        sd = rates.s0_dot
-        dp0, ddp0 = as_complex(rates.dp0), as_complex(rates.ddp0)
-        vel = as_complex(rates.xt_dot) + (dp0 * sd)[:, None]
-        num = (np.conj(as_complex(rates.delta)) * (vel - as_complex(robot_vel))).real
-        rho_dot = np.divide(num, rates.rho, out=np.zeros_like(num), where=rates.rho > 0)
-        speed2 = np.maximum(np.abs(dp0) ** 2, MIN_PATH_SPEED**2)
-        curv = (np.conj(dp0) * ddp0).real
-        s0_ddot = sd * ((-g.alpha0) * (rho_dot @ self._ones) - curv * sd / speed2)
-        lead_acc = ddp0 * (sd * sd) + dp0 * s0_ddot
-        hv = as_complex(self.formation.hvp(xt, rates.xt_dot))
-        f = rates.wait * rho_dot
-        f *= g.alpha
-        acc = as_complex(rates.grad) * f
-        acc -= hv * rates.wait
-        acc += lead_acc[:, None]
-        return as_real(vel), as_real(acc)
+        \dot x_{id} &= p_0'\dot s_0 + \dot{\tilde x}_{id} \\
+        \ddot x_{id} &= p_0''\dot s_0^2 + p_0'\ddot s_0 + \ddot{\tilde x}_{id},\quad
+        \ddot s_0 = \dot s_0\Big(-\alpha_0\sum_i\dot\rho_i
+            - \frac{p_0'\cdot p_0''}{\lVert p_0'\rVert^2}\dot s_0\Big),\\
+        \ddot{\tilde x}_{id} &= c\,e^{-\alpha\rho_i}\big(\alpha\dot\rho_i\nabla_iF
+            - (\nabla^2F\,\dot{\tilde x}_d)_i\big),
+        \quad \dot\rho_i = \frac{\Delta_i\cdot(\dot x_{id}-\dot x_i)}{\rho_i}
+
+    where :math:`\Delta_i = p_0 + \tilde x_{id} - x_i` and the robots' velocities
+    :math:`\dot x_i` are those of their last applied controls (``robot_vel``);
+    :math:`\dot\rho_i = 0` at :math:`\rho_i = 0`.
+
+    Args:
+        lead: :func:`rates`' result at this state (``s0_dot, ..., ddp0y``).
+        xt, xy: References (leader frame) and robot positions ``(m, 2)``.
+        rho, wait, grad: :func:`rates`' outputs at this state.
+        robot_vel: ``(m, 2)`` robot velocities [m/s].
+        vel, acc: Out ``(m, 2)``: reference velocity [m/s] and acceleration [m/s²].
+        work, rho_dot: Scratch ``(>= 2, m, 2)`` and ``(m,)``.
+    """
+    sd = lead[0]
+    px, py, dpx, dpy, ddpx, ddpy = lead[3], lead[4], lead[5], lead[6], lead[7], lead[8]
+    xt_dot, hv = work[0], work[1]
+    rho_dot_sum = 0.0
+    m = xt.shape[0]
+    for i in range(m):
+        xt_dot[i, 0] = grad[i, 0] * -wait[i]
+        xt_dot[i, 1] = grad[i, 1] * -wait[i]
+        vel[i, 0] = xt_dot[i, 0] + dpx * sd
+        vel[i, 1] = xt_dot[i, 1] + dpy * sd
+        dx, dy = (xt[i, 0] - xy[i, 0]) + px, (xt[i, 1] - xy[i, 1]) + py
+        num = dx * (vel[i, 0] - robot_vel[i, 0]) + dy * (vel[i, 1] - robot_vel[i, 1])
+        rho_dot[i] = num / rho[i] if rho[i] > 0.0 else 0.0
+        rho_dot_sum += rho_dot[i]
+    speed2 = max(math.hypot(dpx, dpy) ** 2, MIN_PATH_SPEED**2)
+    curv = dpx * ddpx + dpy * ddpy
+    s0_ddot = sd * (-p.alpha0 * rho_dot_sum - curv * sd / speed2)
+    lead_ax, lead_ay = ddpx * (sd * sd) + dpx * s0_ddot, ddpy * (sd * sd) + dpy * s0_ddot
+    hvp(form[0], form[1], form[2], xt, xt_dot, hv)
+    for i in range(m):
+        f = wait[i] * rho_dot[i] * p.alpha
+        acc[i, 0] = grad[i, 0] * f - hv[i, 0] * wait[i] + lead_ax
+        acc[i, 1] = grad[i, 1] * f - hv[i, 1] * wait[i] + lead_ay

@@ -1,4 +1,4 @@
-r"""Batched unicycle kinematics with exact zero-order-hold integration.
+r"""Unicycle kinematics with exact zero-order-hold integration (compiled kernels).
 
 Each robot is a unicycle
 
@@ -18,12 +18,14 @@ length :math:`\tau` [s]. The solution is the circular arc
 with :math:`S(\theta) = \sin\theta/\theta` and :math:`C(\theta) = (1-\cos\theta)/\theta`.
 Equivalently the robot moves along the chord of length
 :math:`v\tau\,\operatorname{sinc}(h)` in the mid-arc direction
-:math:`\varphi + h`, :math:`h = \theta/2`. That form is exact to rounding for
-every :math:`\theta`, including the straight-line limit :math:`\omega \to 0`
-(no cancellation in :math:`1 - \cos\theta`; :math:`\operatorname{sinc}(0) = 1`).
+:math:`\varphi + h`, :math:`h = \theta/2` (:func:`arc_position`). That form is
+exact to rounding for every :math:`\theta`, including the straight-line limit
+:math:`\omega \to 0` (no cancellation in :math:`1 - \cos\theta`;
+:math:`\operatorname{sinc}(0) = 1`).
 
-All functions take arrays with any leading batch shape ``(..., )`` and never loop
-in Python.
+The scalar kernels (:func:`arc_position`, :func:`wrap`, :func:`clip`) are what the
+simulator's step kernel calls per robot; the array functions below apply them to
+any batch shape.
 """
 
 from __future__ import annotations
@@ -32,104 +34,81 @@ import math
 
 import numpy as np
 
+from .jit import kernel
 from .validation import as_float
 
-TWO_PI = 2.0 * np.pi
+TWO_PI = 2.0 * math.pi
+
+
+@kernel
+def wrap(angle: float) -> float:
+    """An angle [rad] wrapped to ``[-pi, pi)``."""
+    return angle - TWO_PI * math.floor((angle + math.pi) * (1.0 / TWO_PI))
+
+
+@kernel
+def clip(u: float, limit: float) -> float:
+    """``u`` clipped to ``[-limit, limit]`` (``limit = inf``: unchanged)."""
+    return max(min(u, limit), -limit)
+
+
+@kernel
+def sinc(h: float) -> float:
+    r""":math:`\sin h / h`, 1 at :math:`h = 0`."""
+    return 1.0 if h == 0.0 else math.sin(h) / h
+
+
+@kernel
+def arc_position(x: float, y: float, phi: float, v: float, omega: float, t: float) -> tuple:
+    r"""Position after ``t`` [s] of the controls ``(v, omega)`` held from the pose
+    ``(x, y, phi)``: the chord :math:`v t\,\operatorname{sinc}(h)` along
+    :math:`\varphi + h`, :math:`h = \omega t / 2`."""
+    h = 0.5 * omega * t
+    chord = v * t * sinc(h)
+    return x + chord * math.cos(phi + h), y + chord * math.sin(phi + h)
+
+
+@kernel
+def _wrap_all(angle: np.ndarray, out: np.ndarray) -> None:
+    for k in range(angle.shape[0]):
+        out[k] = wrap(angle[k])
+
+
+@kernel
+def _saturate_all(u: np.ndarray, v_max: float, omega_max: float) -> None:
+    for k in range(u.shape[0]):
+        u[k, 0] = clip(u[k, 0], v_max)
+        u[k, 1] = clip(u[k, 1], omega_max)
+
+
+@kernel
+def _step_all(pose: np.ndarray, controls: np.ndarray, dt: float, out: np.ndarray) -> None:
+    for k in range(pose.shape[0]):
+        x, y, phi = pose[k, 0], pose[k, 1], pose[k, 2]
+        v, omega = controls[k, 0], controls[k, 1]
+        out[k, 0], out[k, 1] = arc_position(x, y, phi, v, omega, dt)
+        out[k, 2] = wrap(phi + omega * dt)
 
 
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
-    """Wrap angles [rad] to ``[-pi, pi)``."""
+    """Wrap angles [rad] to ``[-pi, pi)`` (:func:`wrap`; any shape, float dtype kept)."""
     angle = as_float(angle)
-    return angle - TWO_PI * np.floor((angle + np.pi) * (1.0 / TWO_PI))
+    flat = np.ascontiguousarray(angle, dtype=np.float64).reshape(-1)
+    out = np.empty_like(flat)
+    _wrap_all(flat, out)
+    return out.reshape(angle.shape).astype(angle.dtype, copy=False)
 
 
 def saturate(controls: np.ndarray, v_max: float, omega_max: float) -> np.ndarray:
     """Clip controls ``(..., 2)`` = (v [m/s], omega [rad/s]) to ``|v| <= v_max``, ``|omega| <= omega_max``.
 
     Infinite limits leave the corresponding control untouched (the paper's
-    unsaturated law). Always returns a new array.
+    unsaturated law). Always returns a new array (float dtype kept).
     """
-    out = np.array(as_float(controls), copy=True)
-    for k, limit in ((0, v_max), (1, omega_max)):
-        if math.isfinite(limit):  # np.minimum/maximum: np.clip's wrapper is slow on tiny arrays
-            np.minimum(out[..., k], limit, out=out[..., k])
-            np.maximum(out[..., k], -limit, out=out[..., k])
-    return out
-
-
-_COMPLEX = {np.dtype(np.float64): np.complex128, np.dtype(np.float32): np.complex64}
-
-
-def as_complex(a: np.ndarray) -> np.ndarray:
-    """View real 2-vectors ``(..., 2)`` as complex numbers ``x + i y`` of shape ``(...)``.
-
-    No copy is made (the last axis must be contiguous). Internally the hot kernels
-    treat planar vectors as complex numbers: a rotation, a norm or a scaling of
-    both components is then one numpy call instead of three to six.
-    """
-    return a.view(_COMPLEX[a.dtype])[..., 0]
-
-
-def as_real(z: np.ndarray) -> np.ndarray:
-    """View complex numbers ``(...)`` as real 2-vectors ``(..., 2)`` (no copy)."""
-    return z[..., None].view(z.real.dtype)
-
-
-def unit(angle: np.ndarray) -> np.ndarray:
-    """:math:`e^{i\theta}` of real angles (built from cos and sin: numpy's complex64 exp is
-    not vectorised and is ~20x slower)."""
-    angle = as_float(angle)
-    out = np.empty(angle.shape, dtype=_COMPLEX[angle.dtype])
-    out.real = np.cos(angle)
-    out.imag = np.sin(angle)
-    return out
-
-
-class ZohArcs:
-    r"""Exact unicycle positions at ``samples`` equally spaced times of one step.
-
-    With positions and headings as complex numbers, the arc above is
-    :math:`z(\tau) = z + v\tau\,\operatorname{sinc}(h)\,e^{i(\varphi + h)}`,
-    :math:`h = \omega\tau/2`. The sample times ``j dt / K`` share one complex
-    exponential :math:`e^{i h_1}` (powers by multiplication), so a step costs one
-    ``sin``/``cos`` evaluation whatever ``K``.
-
-    Args:
-        xy: ``(..., 2)`` positions at the step's start [m].
-        heading: ``(...)`` complex unit headings :math:`e^{i\varphi}` at the step's start.
-        v, omega: ``(...)`` held controls [m/s], [rad/s].
-        dt: Step length [s].
-        samples: Number ``K`` of sample times ``j * dt / K``, ``j = 1..K``.
-
-    Attributes:
-        positions: ``K + 1`` arrays ``(..., 2)``; index ``j`` is time ``j * dt / K``.
-        end_heading: ``(...)`` complex unit heading at the step's end.
-    """
-
-    def __init__(
-        self,
-        xy: np.ndarray,
-        heading: np.ndarray,
-        v: np.ndarray,
-        omega: np.ndarray,
-        dt: float,
-        samples: int = 1,
-    ) -> None:
-        tau1 = dt / samples
-        h1 = (0.5 * tau1) * omega
-        step = unit(h1)  # e^{i h_1}
-        nonzero = h1 != 0.0
-        z0 = as_complex(xy)
-        self.positions: list[np.ndarray] = [xy]
-        rot, direction = step, heading * step
-        for j in range(1, samples + 1):
-            if j > 1:
-                rot = rot * step
-                direction = direction * step  # e^{i(phi + h_j)}, the mid-arc direction
-            sinc = np.divide(rot.imag, j * h1, out=np.ones_like(h1), where=nonzero)
-            sinc *= v * (j * tau1)  # chord length v tau sinc(h_j)
-            self.positions.append(as_real(z0 + sinc * direction))
-        self.end_heading = direction * rot  # e^{i(phi + 2 h_K)}
+    controls = as_float(controls)
+    out = np.array(controls, dtype=np.float64, order="C", copy=True)
+    _saturate_all(out.reshape(-1, 2), float(v_max), float(omega_max))
+    return out.astype(controls.dtype, copy=False)
 
 
 def unicycle_step(pose: np.ndarray, controls: np.ndarray, dt: float) -> np.ndarray:
@@ -147,16 +126,17 @@ def unicycle_step(pose: np.ndarray, controls: np.ndarray, dt: float) -> np.ndarr
         np.asarray(pose, dtype=np.float64)[..., :3],
         np.asarray(controls, dtype=np.float64)[..., [0, 1, 1]],
     )
-    phi, v, omega = pose[..., 2], controls[..., 0], controls[..., 1]
-    arcs = ZohArcs(np.ascontiguousarray(pose[..., :2]), unit(phi), v, omega, dt)
-    out = np.empty(pose.shape)
-    out[..., :2] = arcs.positions[-1]
-    out[..., 2] = wrap_angle(phi + omega * dt)
-    return out
+    shape = pose.shape
+    flat_pose = np.ascontiguousarray(pose).reshape(-1, 3)
+    flat_u = np.ascontiguousarray(controls[..., :2]).reshape(-1, 2)
+    out = np.empty_like(flat_pose)
+    _step_all(flat_pose, flat_u, float(dt), out)
+    return out.reshape(shape)
 
 
 def unicycle_rhs(pose: np.ndarray, controls: np.ndarray) -> np.ndarray:
-    """Right-hand side of the unicycle ODE, ``(..., 3)`` [m/s, m/s, rad/s]."""
+    """Right-hand side of the unicycle ODE, ``(..., 3)`` [m/s, m/s, rad/s] (for reference
+    integrators in tests; the simulator integrates exactly)."""
     pose = np.asarray(pose, dtype=np.float64)
     v, omega = controls[..., 0], controls[..., 1]
     return np.stack([v * np.cos(pose[..., 2]), v * np.sin(pose[..., 2]), omega], axis=-1)

@@ -20,6 +20,8 @@ with the bearing rate (invariant under the rotation into the body frame)
     \dot\varphi_r = \frac{u \times a}{\lVert u\rVert^2}
     \quad(\text{heading rate of the reference's motion}),
 
+where :math:`v` is the speed actually applied (after the control limits; the
+paper's :math:`\dot\varphi_d` is the bearing rate under the applied motion),
 blended inside the ball :math:`\rho \le \varepsilon` with the smoothstep
 :math:`S(x) = 3x^2 - 2x^3`, :math:`x = \rho/\varepsilon` (METHOD.md §5):
 
@@ -44,17 +46,26 @@ Singular points and what is done there:
   denominator (bounded, 0 when the reference is still).
 * Robot on an obstacle's centre: :math:`d` is floored at :data:`OBSTACLE_D_MIN`
   and the avoidance turns the robot by :math:`-\pi` (atan2(0, 0) = 0).
+* Signed zeros: a zero vector rotated into the body frame can come out as
+  ``(-0.0, +0.0)``, whose ``atan2`` is :math:`\pi`; both bearings are taken of the
+  vector plus ``0.0`` (which turns ``-0.0`` into ``+0.0``), so the conventions above
+  hold whatever the heading.
+
+The computation is the compiled per-robot kernel :func:`expert_robot`;
+:func:`expert_controls` applies it to any batch of observation features.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from .config import ScenarioConfig
-from .dynamics import wrap_angle
+from .dynamics import clip, wrap
+from .jit import kernel
 
 #: Speed [m/s] below which the reference's heading rate is regularised.
 REF_SPEED_EPS = 1e-3
@@ -87,22 +98,105 @@ class ExpertParams:
             omega_max=config.omega_max,
         )
 
+    @property
+    def packed(self) -> np.ndarray:
+        """The constants as the kernel's float64 array (field order)."""
+        return np.array([self.gamma, self.k, self.eps, self.obstacle_activation,
+                         self.obstacle_gain, self.v_max, self.omega_max])
 
-def cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """z-component of the planar cross product, ``(..., 2) x (..., 2) -> (...)``."""
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+@kernel
+def smoothstep_at(x: float) -> float:
+    """:math:`S(x) = 3x^2 - 2x^3` on [0, 1], 1 beyond."""
+    x = min(x, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+@kernel
+def bearing_rate(rx: float, ry: float, dx: float, dy: float, ux: float, uy: float, ax: float,
+                 ay: float, eps: float) -> float:
+    r""":math:`\dot\varphi_a` of METHOD.md §5: reference at :math:`r`, moving at
+    :math:`\dot r = d` relative to the robot and at :math:`u` (acceleration :math:`a`)
+    over the ground; :math:`S(x)\dot\varphi_d = (3-2x)(r\times\dot r)/\varepsilon^2`
+    inside the ball."""
+    rho = math.sqrt(rx * rx + ry * ry)
+    x = rho / eps
+    coef = (3.0 - 2.0 * x) / eps**2 if x < 1.0 else 1.0 / max(rho, eps) ** 2
+    bearing_part = (rx * dy - ry * dx) * coef  # = S(x) * phi_dot_d
+    speed2 = max(ux * ux + uy * uy, REF_SPEED_EPS**2)
+    phi_dot_r = (ux * ay - uy * ax) / speed2
+    return bearing_part + (1.0 - smoothstep_at(x)) * phi_dot_r
+
+
+@kernel
+def expert_robot(q: np.ndarray, rx: float, ry: float, ux: float, uy: float, ax: float,
+                 ay: float, centres: np.ndarray, radius: np.ndarray,
+                 present: np.ndarray) -> tuple:
+    r"""Algorithm III.1 with obstacle avoidance for one robot, in its body frame.
+
+    Args:
+        q: :attr:`ExpertParams.packed` (gamma, k, eps, activation, gain, v_max, omega_max).
+        rx, ry: Its reference relative to it [m].
+        ux, uy, ax, ay: The reference's velocity [m/s] and acceleration [m/s²].
+        centres: ``(n_ob, 2)`` obstacle centres relative to it [m].
+        radius, present: ``(n_ob,)`` their radii [m], 1 for a real obstacle.
+
+    Returns:
+        ``(v [m/s], omega [rad/s])`` within the limits.
+    """
+    gamma, k, eps, activation, gain, v_max, omega_max = q[0], q[1], q[2], q[3], q[4], q[5], q[6]
+    v = clip(gamma * rx, v_max)  # v = gamma rho cos(dphi), the speed applied
+    dphi = math.atan2(ry + 0.0, rx + 0.0)
+    omega = k * dphi + bearing_rate(rx, ry, ux - v, uy, ux, uy, ax, ay, eps)
+    avoid = 0.0
+    if gain != 0.0:
+        for j in range(centres.shape[0]):
+            ox, oy = centres[j, 0] + 0.0, centres[j, 1] + 0.0
+            d = max(math.sqrt(ox * ox + oy * oy), OBSTACLE_D_MIN)
+            if present[j] > 0.5 and d < radius[j] + activation:
+                avoid += gain / (d * d) * wrap(math.pi + math.atan2(oy, ox))
+    return v, clip(omega + avoid, omega_max)
+
+
+@kernel
+def _expert_all(q: np.ndarray, r: np.ndarray, u: np.ndarray, a: np.ndarray, centres: np.ndarray,
+                radius: np.ndarray, present: np.ndarray, out: np.ndarray) -> None:
+    for n in range(r.shape[0]):
+        out[n, 0], out[n, 1] = expert_robot(q, r[n, 0], r[n, 1], u[n, 0], u[n, 1], a[n, 0],
+                                            a[n, 1], centres[n], radius[n], present[n])
+
+
+@kernel
+def _bearing_rate_all(r: np.ndarray, d: np.ndarray, u: np.ndarray, a: np.ndarray, eps: float,
+                      out: np.ndarray) -> None:
+    for n in range(r.shape[0]):
+        out[n] = bearing_rate(r[n, 0], r[n, 1], d[n, 0], d[n, 1], u[n, 0], u[n, 1], a[n, 0],
+                              a[n, 1], eps)
+
+
+def _rows(a: np.ndarray, n: int, tail: tuple[int, ...]) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array ``(n, *tail)``."""
+    return np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(n, *tail))
 
 
 def smoothstep(x: np.ndarray) -> np.ndarray:
-    """:math:`S(x) = 3x^2 - 2x^3` on [0, 1], 1 beyond."""
-    x = np.minimum(x, 1.0)
-    return x * x * (3.0 - 2.0 * x)
+    """:math:`S(x) = 3x^2 - 2x^3` on [0, 1], 1 beyond (:func:`smoothstep_at`, elementwise)."""
+    x = np.asarray(x, dtype=np.float64)
+    return _smoothstep_all(np.ascontiguousarray(x).reshape(-1)).reshape(x.shape)
+
+
+@kernel
+def _smoothstep_all(x: np.ndarray) -> np.ndarray:
+    out = np.empty_like(x)
+    for n in range(x.shape[0]):
+        out[n] = smoothstep_at(x[n])
+    return out
 
 
 def blended_bearing_rate(
     ref_pos: np.ndarray, rel_vel: np.ndarray, ref_vel: np.ndarray, ref_acc: np.ndarray, eps: float
 ) -> np.ndarray:
-    r""":math:`\dot\varphi_a` of METHOD.md §5 (see module docstring), shape ``(...)``.
+    r""":math:`\dot\varphi_a` of METHOD.md §5 (:func:`bearing_rate`), shape ``(...)``.
 
     Args:
         ref_pos: Reference relative to the robot ``(..., 2)`` [m].
@@ -111,36 +205,12 @@ def blended_bearing_rate(
         ref_acc: The reference's acceleration :math:`a` ``(..., 2)`` [m/s²].
         eps: Blend radius :math:`\varepsilon` [m].
     """
-    rho = np.sqrt(ref_pos[..., 0] ** 2 + ref_pos[..., 1] ** 2)
-    x = rho / eps
-    inside = x < 1.0
-    far = 1.0 / np.maximum(rho, eps) ** 2
-    coef = np.where(inside, (3.0 - 2.0 * np.minimum(x, 1.0)) / eps**2, far)
-    bearing_part = cross2(ref_pos, rel_vel) * coef  # = S(x) * phi_dot_d
-    speed2 = np.maximum(ref_vel[..., 0] ** 2 + ref_vel[..., 1] ** 2, REF_SPEED_EPS**2)
-    phi_dot_r = cross2(ref_vel, ref_acc) / speed2
-    return bearing_part + (1.0 - smoothstep(x)) * phi_dot_r
-
-
-def avoidance_turn_rate(
-    centres: np.ndarray, radius: np.ndarray, present: np.ndarray, params: ExpertParams
-) -> np.ndarray:
-    r"""Summed avoidance term :math:`\sum w_{oa}(d)\,\operatorname{wrap}(\varphi_{oa}-\varphi)`.
-
-    Args:
-        centres: ``(..., n_ob, 2)`` obstacle centres in the body frame [m].
-        radius: ``(..., n_ob)`` radii [m].
-        present: ``(..., n_ob)`` 1 for real obstacles, 0 for empty slots.
-        params: Expert constants.
-    """
-    if centres.shape[-2] == 0 or params.obstacle_gain == 0.0:
-        return np.zeros(centres.shape[:-2])
-    ox, oy = centres[..., 0], centres[..., 1]
-    d = np.maximum(np.sqrt(ox * ox + oy * oy), OBSTACLE_D_MIN)
-    active = (present > 0.5) & (d < radius + params.obstacle_activation)
-    away = wrap_angle(np.pi + np.arctan2(oy, ox))
-    weight = np.where(active, params.obstacle_gain / (d * d), 0.0)
-    return np.sum(weight * away, axis=-1)
+    lead = np.shape(ref_pos)[:-1]
+    n = int(np.prod(lead))
+    out = np.empty(n)
+    _bearing_rate_all(_rows(ref_pos, n, (2,)), _rows(rel_vel, n, (2,)), _rows(ref_vel, n, (2,)),
+                      _rows(ref_acc, n, (2,)), float(eps), out)
+    return out.reshape(lead)
 
 
 def expert_controls(features: Mapping[str, np.ndarray], params: ExpertParams) -> np.ndarray:
@@ -153,28 +223,15 @@ def expert_controls(features: Mapping[str, np.ndarray], params: ExpertParams) ->
         params: Expert constants.
 
     Returns:
-        ``(..., 2)`` physical controls (v [m/s], omega [rad/s]) within the limits.
+        ``(..., 2)`` physical controls (v [m/s], omega [rad/s]) within the limits (float64).
     """
-    r = np.asarray(features["ref_pos"], dtype=np.float64)
-    u = np.asarray(features["ref_vel"], dtype=np.float64)
-    a = np.asarray(features["ref_acc"], dtype=np.float64)
-    v = params.gamma * r[..., 0]
-    rel_vel = u.copy()
-    rel_vel[..., 0] -= v
-    dphi = np.arctan2(r[..., 1], r[..., 0])
-    omega = (
-        params.k * dphi
-        + blended_bearing_rate(r, rel_vel, u, a, params.eps)
-        + avoidance_turn_rate(
-            np.asarray(features["obstacles"], dtype=np.float64),
-            np.asarray(features["obstacle_radius"], dtype=np.float64),
-            np.asarray(features["obstacle_present"], dtype=np.float64),
-            params,
-        )
-    )
-    out = np.stack([v, omega], axis=-1)
-    if np.isfinite(params.v_max):
-        np.clip(out[..., 0], -params.v_max, params.v_max, out=out[..., 0])
-    if np.isfinite(params.omega_max):
-        np.clip(out[..., 1], -params.omega_max, params.omega_max, out=out[..., 1])
-    return out
+    r = np.asarray(features["ref_pos"])
+    lead = r.shape[:-1]
+    n_ob = np.shape(features["obstacle_radius"])[-1]
+    n = int(np.prod(lead))
+    out = np.empty((n, 2))
+    _expert_all(params.packed, _rows(r, n, (2,)), _rows(features["ref_vel"], n, (2,)),
+                _rows(features["ref_acc"], n, (2,)), _rows(features["obstacles"], n, (n_ob, 2)),
+                _rows(features["obstacle_radius"], n, (n_ob,)),
+                _rows(features["obstacle_present"], n, (n_ob,)), out)
+    return out.reshape(*lead, 2)

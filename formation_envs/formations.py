@@ -23,44 +23,221 @@ Available forms:
 * :class:`OffsetFormation` — absolute offsets :math:`F=\sum_i w_i\lVert\tilde x_i-a_i\rVert^2`;
 * :class:`CallableFormation` — any user-supplied :math:`F` with its gradient;
 * :func:`preset` — either form built from a named shape (polygon, line, wedge, ...).
+
+The computation is compiled: :func:`value_gradient` and :func:`hvp` evaluate one
+configuration ``x (m, 2)`` (float64) of any formation, described to them by a
+kind number and packed parameters (:attr:`Formation.kernel_args`); the
+simulator's kernels call them directly and the batched methods above loop them
+over ``B``. A rigid formation is a list of "edges" (robot pairs, or a robot and
+the leader at the origin), each a term :math:`w_e(\lVert D_e\tilde x\rVert^2-d_e^2)^2`.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+import weakref
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
+import numba
 import numpy as np
+from numba.extending import is_jitted
 
 from . import validation as val
+from .jit import HVP_SIGNATURE, VALUE_GRADIENT_SIGNATURE, call_hvp, call_value_gradient, kernel
+
+# Kinds of :func:`value_gradient` / :func:`hvp` (``Formation.kernel_args[0]``).
+RIGID, OFFSET, NUMBA_CALLABLE, PYTHON_CALLABLE = range(4)
+#: Relative step of the central difference that stands in for a missing ``hvp_fn``.
+HVP_STEP = 1e-6
+
+#: Python formations evaluated from inside the kernels (objmode), by handle.
+_PYTHON_FORMATIONS: weakref.WeakValueDictionary[int, Formation] = weakref.WeakValueDictionary()
+_HANDLES = itertools.count()
+
+
+def _python_value_gradient(handle: int, x: np.ndarray, grad: np.ndarray) -> float:
+    """objmode callback: a Python formation's F at ``x (m, 2)``, its gradient into ``grad``."""
+    f = _PYTHON_FORMATIONS[handle]
+    value = np.asarray(f.value_fn(x[None]), dtype=np.float64).reshape(1)
+    grad[...] = np.asarray(f.gradient_fn(x[None]), dtype=np.float64).reshape(grad.shape)
+    return float(value[0])
+
+
+def _python_hvp(handle: int, x: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
+    """objmode callback: a Python formation's ``hvp_fn`` at one configuration."""
+    f = _PYTHON_FORMATIONS[handle]
+    out[...] = np.asarray(f.hvp_fn(x[None], v[None]), dtype=np.float64).reshape(out.shape)
+
+
+@kernel
+def value_gradient(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray,
+                   grad: np.ndarray) -> float:
+    r""":math:`F(\tilde x)`, and :math:`\nabla F` written into ``grad (m, 2)``.
+
+    Rigid (``fi = (E, i_0, j_0, ..., i_{E-1}, j_{E-1})`` with ``j = -1`` for the leader,
+    ``ff = (d_e^2..., w_e...)``):
+    :math:`F = \sum_e w_e\,\epsilon_e^2`, :math:`\epsilon_e = \lVert r_e\rVert^2 - d_e^2`,
+    :math:`r_e = \tilde x_i - \tilde x_j`, and :math:`\pm 4 w_e \epsilon_e r_e` into
+    :math:`\nabla_i F` / :math:`\nabla_j F`. Offsets (``ff = (a (2m), w (m))``):
+    :math:`F = \sum_i w_i\lVert\tilde x_i - a_i\rVert^2`,
+    :math:`\nabla_i F = 2 w_i(\tilde x_i - a_i)`.
+    """
+    m = x.shape[0]
+    if kind == RIGID:
+        n_e = fi[0]
+        grad[:, :] = 0.0
+        value = 0.0
+        for e in range(n_e):
+            i, j = fi[1 + 2 * e], fi[2 + 2 * e]
+            rx, ry = x[i, 0], x[i, 1]
+            if j >= 0:
+                rx, ry = rx - x[j, 0], ry - x[j, 1]
+            err = rx * rx + ry * ry - ff[e]
+            w = ff[n_e + e]
+            value += w * (err * err)
+            coef = 4.0 * w * err
+            grad[i, 0] += coef * rx
+            grad[i, 1] += coef * ry
+            if j >= 0:
+                grad[j, 0] -= coef * rx
+                grad[j, 1] -= coef * ry
+        return value
+    if kind == OFFSET:
+        value = 0.0
+        for i in range(m):
+            w = ff[2 * m + i]
+            rx, ry = x[i, 0] - ff[2 * i], x[i, 1] - ff[2 * i + 1]
+            value += w * (rx * rx + ry * ry)
+            grad[i, 0] = 2.0 * w * rx
+            grad[i, 1] = 2.0 * w * ry
+        return value
+    if kind == NUMBA_CALLABLE:  # fi = (address of value_gradient, address of hvp or 0)
+        return call_value_gradient(fi[0], m, x, grad)
+    handle = fi[0]  # PYTHON_CALLABLE, fi = (handle, has hvp_fn)
+    with numba.objmode(value="float64"):
+        value = _python_value_gradient(handle, x, grad)
+    return value
+
+
+@kernel
+def hvp(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray, v: np.ndarray,
+        out: np.ndarray) -> None:
+    r"""Hessian-vector product :math:`(\nabla^2F(\tilde x))\,v` into ``out (m, 2)``.
+
+    Rigid: the directional derivative of the gradient,
+    :math:`\pm 4 w_e(\dot\epsilon_e r_e + \epsilon_e\,\delta_e)` with
+    :math:`\delta_e = v_i - v_j`, :math:`\dot\epsilon_e = 2\,r_e\cdot\delta_e`.
+    Offsets: :math:`2 w_i v_i`. User formations without an ``hvp_fn``: the central
+    difference :math:`(\nabla F(\tilde x + h\hat v) - \nabla F(\tilde x - h\hat v))
+    \lVert v\rVert / 2h`, :math:`h = 10^{-6}(1 + \max|\tilde x|)`.
+    """
+    m = x.shape[0]
+    if kind == RIGID:
+        n_e = fi[0]
+        out[:, :] = 0.0
+        for e in range(n_e):
+            i, j = fi[1 + 2 * e], fi[2 + 2 * e]
+            rx, ry, dx, dy = x[i, 0], x[i, 1], v[i, 0], v[i, 1]
+            if j >= 0:
+                rx, ry, dx, dy = rx - x[j, 0], ry - x[j, 1], dx - v[j, 0], dy - v[j, 1]
+            err = rx * rx + ry * ry - ff[e]
+            err_dot = 2.0 * (rx * dx + ry * dy)
+            coef = 4.0 * ff[n_e + e]
+            hx = coef * (err_dot * rx + err * dx)
+            hy = coef * (err_dot * ry + err * dy)
+            out[i, 0] += hx
+            out[i, 1] += hy
+            if j >= 0:
+                out[j, 0] -= hx
+                out[j, 1] -= hy
+        return
+    if kind == OFFSET:
+        for i in range(m):
+            out[i, 0] = 2.0 * ff[2 * m + i] * v[i, 0]
+            out[i, 1] = 2.0 * ff[2 * m + i] * v[i, 1]
+        return
+    if kind == NUMBA_CALLABLE and fi[1] != 0:
+        call_hvp(fi[1], m, x, v, out)
+        return
+    if kind == PYTHON_CALLABLE and fi[1] != 0:
+        handle = fi[0]
+        with numba.objmode():
+            _python_hvp(handle, x, v, out)
+        return
+    vnorm = math.sqrt(np.sum(v * v))
+    if vnorm == 0.0:
+        out[:, :] = 0.0
+        return
+    step = HVP_STEP * (1.0 + np.abs(x).max()) / vnorm
+    shifted, g_plus = np.empty_like(x), np.empty_like(x)
+    shifted[:, :] = x + step * v
+    value_gradient(kind, ff, fi, shifted, g_plus)
+    shifted[:, :] = x - step * v
+    value_gradient(kind, ff, fi, shifted, out)
+    out[:, :] = (g_plus - out) * (1.0 / (2.0 * step))
+
+
+@kernel
+def _value_gradient_batch(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray,
+                          value: np.ndarray, grad: np.ndarray) -> None:
+    for b in range(x.shape[0]):
+        value[b] = value_gradient(kind, ff, fi, x[b], grad[b])
+
+
+@kernel
+def _hvp_batch(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray, v: np.ndarray,
+               out: np.ndarray) -> None:
+    for b in range(x.shape[0]):
+        hvp(kind, ff, fi, x[b], v[b], out[b])
+
+
+def _as_batch(x: np.ndarray, m: int, name: str = "x") -> np.ndarray:
+    x = np.asarray(x)
+    if x.ndim != 3 or x.shape[1:] != (m, 2):
+        raise ValueError(f"{name}: expected shape (B, {m}, 2), got {x.shape}")
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
+def _result_dtype(x: np.ndarray) -> np.dtype:
+    dtype = np.asarray(x).dtype
+    return dtype if dtype in (np.float32, np.float64) else np.dtype(np.float64)
 
 
 class Formation(ABC):
     """Base class: a formation constraint function of ``m`` planar points.
 
-    Every method accepts float64 or float32 positions and computes in that dtype.
+    Every method accepts float64 or float32 positions, computes in float64 (the
+    kernels) and returns the dtype of its input.
     """
 
     m: int
 
-    def _typed(self, dtype: np.dtype, names: tuple[str, ...]) -> tuple[np.ndarray, ...]:
-        """The constant arrays ``names`` cast to ``dtype`` (cached per dtype)."""
-        cache = self.__dict__.setdefault("_dtype_cache", {})
-        key = (np.dtype(dtype), names)
-        if key not in cache:
-            cache[key] = tuple(np.ascontiguousarray(getattr(self, n), dtype=key[0]) for n in names)
-        return cache[key]
-
+    @property
     @abstractmethod
+    def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """``(kind, float parameters, int parameters)`` describing ``F`` to :func:`value_gradient`."""
+
     def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(F (B,), grad F (B, m, 2))`` at leader-frame positions ``x`` ``(B, m, 2)`` [m]."""
+        dtype = _result_dtype(x)
+        x = _as_batch(x, self.m)
+        value, grad = np.empty(x.shape[0]), np.empty_like(x)
+        _value_gradient_batch(*self.kernel_args, x, value, grad)
+        return value.astype(dtype, copy=False), grad.astype(dtype, copy=False)
 
-    @abstractmethod
     def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Hessian-vector product :math:`(\\nabla^2F(x))\\,v`, shape ``(B, m, 2)``."""
+        dtype = _result_dtype(x)
+        x, v = _as_batch(x, self.m), _as_batch(v, self.m, "v")
+        if v.shape != x.shape:
+            raise ValueError(f"v: expected shape {x.shape}, got {v.shape}")
+        out = np.empty_like(x)
+        _hvp_batch(*self.kernel_args, x, v, out)
+        return out.astype(dtype, copy=False)
 
     def value(self, x: np.ndarray) -> np.ndarray:
         """``F(x)``, shape ``(B,)``."""
@@ -168,10 +345,7 @@ class RigidFormation(Formation):
     leader_distances: tuple[float, ...]
     leader_weights: tuple[float, ...]
     m: int = field(init=False)
-    _dt: np.ndarray = field(init=False, repr=False, compare=False)
-    _d: np.ndarray = field(init=False, repr=False, compare=False)
-    _sum: np.ndarray = field(init=False, repr=False, compare=False)
-    _coef: np.ndarray = field(init=False, repr=False, compare=False)
+    _edges: np.ndarray = field(init=False, repr=False, compare=False)
     _d2e: np.ndarray = field(init=False, repr=False, compare=False)
     _we: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -202,42 +376,29 @@ class RigidFormation(Formation):
             _check_realisable(m, full, known)
         else:
             _check_realisable(m, d, known[:m, :m])
-        # Every term is an "edge" e with difference D_e x (robot pair i-j, or robot i to the
-        # leader at the origin), target squared length d_e^2 and weight w_e:
-        # F = sum_e w_e (|D_e x|^2 - d_e^2)^2. Pairs: w_e = tau_ij; leader terms: tau_i / 2.
+        # Every term is an "edge" e: a robot pair i-j, or robot i and the leader at the origin
+        # (j = -1), with target squared length d_e^2 and weight w_e:
+        # F = sum_e w_e (|x_i - x_j|^2 - d_e^2)^2. Pairs: w_e = tau_ij; leader terms: tau_i / 2.
         iu, ju = np.nonzero(np.triu(w > 0, 1))
         il = np.flatnonzero(wl > 0)
-        n_e = iu.size + il.size
-        inc = np.zeros((n_e, m))
-        inc[np.arange(iu.size), iu] = 1.0
-        inc[np.arange(iu.size), ju] = -1.0
-        inc[iu.size + np.arange(il.size), il] = 1.0
-        # Everything below is a product with a small constant matrix (one BLAS call, fast
-        # for one env and for thousands) or a contiguous elementwise op:
-        #   diff = x D^T (B, 2E)      edge vectors, components interleaved
-        #   e    = (diff*diff) S - d2 (B, E)   S sums the two components of an edge
-        #   F    = (e*e) w            grad = (diff * (e C)) D,   C = 4 w_e repeated per component
-        we = np.concatenate([w[iu, ju], 0.5 * wl[il]])
-        big = np.kron(inc, np.eye(2))  # (2E, 2m)
-        pair_sum = np.kron(np.eye(n_e), np.ones((2, 1)))  # (2E, E)
+        edges = np.concatenate([np.stack([iu, ju], axis=1),
+                                np.stack([il, np.full(il.size, -1)], axis=1)]).astype(np.int64)
         for name, value in (
             ("distances", val.as_tuple(d)), ("weights", val.as_tuple(w)),
             ("leader_distances", val.as_tuple(dl)), ("leader_weights", val.as_tuple(wl)),
-            ("m", m), ("_dt", np.ascontiguousarray(big.T)), ("_d", big),
-            ("_sum", pair_sum), ("_coef", np.ascontiguousarray((pair_sum * (4.0 * we)).T)),
-            ("_d2e", np.concatenate([d[iu, ju] ** 2, dl[il] ** 2])), ("_we", we),
+            ("m", m), ("_edges", edges.reshape(-1, 2)),
+            ("_d2e", np.concatenate([d[iu, ju] ** 2, dl[il] ** 2])),
+            ("_we", np.concatenate([w[iu, ju], 0.5 * wl[il]])),
         ):
             object.__setattr__(self, name, value)
 
-    _CONSTANTS = ("_dt", "_d", "_sum", "_coef", "_d2e", "_we")
-
-    def _edges(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
-        """Edge vectors ``(B, 2E)`` (components interleaved), errors ``e (B, E)``, constants."""
-        c = self._typed(x.dtype, self._CONSTANTS)
-        diff = x.reshape(x.shape[0], -1) @ c[0]
-        e = (diff * diff) @ c[2]
-        e -= c[4]
-        return diff, e, c
+    @property
+    def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
+        cache = self.__dict__.setdefault("_kernel_cache", {})
+        if "args" not in cache:
+            fi = np.concatenate([[self._edges.shape[0]], self._edges.reshape(-1)]).astype(np.int64)
+            cache["args"] = (RIGID, np.concatenate([self._d2e, self._we]), fi)
+        return cache["args"]
 
     @classmethod
     def from_points(
@@ -270,32 +431,6 @@ class RigidFormation(Formation):
         r"""Every edge error becomes :math:`e_e = ((1+s)^2 - 1)\,d_e^2`, so
         :math:`F = ((1+s)^2-1)^2\sum_e w_e d_e^4`."""
         return float(((1.0 + s) ** 2 - 1.0) ** 2 * np.sum(self._we * self._d2e**2))
-
-    def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        diff, e, c = self._edges(x)
-        diff *= e @ c[3]
-        return (e * e) @ c[5], (diff @ c[1]).reshape(x.shape)
-
-    def value(self, x: np.ndarray) -> np.ndarray:
-        _, e, c = self._edges(x)
-        return (e * e) @ c[5]
-
-    def gradient(self, x: np.ndarray) -> np.ndarray:
-        diff, e, c = self._edges(x)
-        diff *= e @ c[3]
-        return (diff @ c[1]).reshape(x.shape)
-
-    def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        r"""Directional derivative of the gradient along ``v``:
-        :math:`D^\top\big[4w_e(\dot e_e\,D_ex + e_e\,D_ev)\big]`, :math:`\dot e_e = 2 D_ex\cdot D_ev`."""
-        diff, e, c = self._edges(x)
-        dv = v.reshape(v.shape[0], -1) @ c[0]
-        de = (diff * dv) @ c[2]
-        de *= 2.0
-        diff *= de @ c[3]
-        dv *= e @ c[3]
-        diff += dv
-        return (diff @ c[1]).reshape(x.shape)
 
 
 def example_iv1() -> RigidFormation:
@@ -354,7 +489,15 @@ class OffsetFormation(Formation):
         object.__setattr__(self, "weights", val.as_tuple(w))
         object.__setattr__(self, "m", m)
         object.__setattr__(self, "_a", a)
-        object.__setattr__(self, "_w", np.repeat(w, 2))  # per flattened coordinate
+        object.__setattr__(self, "_w", w)
+
+    @property
+    def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
+        cache = self.__dict__.setdefault("_kernel_cache", {})
+        if "args" not in cache:
+            cache["args"] = (OFFSET, np.concatenate([self._a.reshape(-1), self._w]),
+                             np.zeros(1, dtype=np.int64))
+        return cache["args"]
 
     @property
     def scale(self) -> float:
@@ -363,31 +506,9 @@ class OffsetFormation(Formation):
     def scaled_value(self, s: float) -> float:
         r""":math:`\tilde x_i = (1+s)a_i` gives :math:`F = s^2\sum_i w_i\lVert a_i\rVert^2`
         (floored at the value of a shift by ``s * scale`` for offsets all at the leader)."""
-        a2 = float(np.sum(self._w * self._a.reshape(-1) ** 2))
-        floor = float(np.sum(self._w)) * 0.5 * (s * self.scale) ** 2
+        a2 = float(np.sum(self._w * np.sum(self._a**2, axis=1)))
+        floor = float(np.sum(self._w)) * (s * self.scale) ** 2
         return max(s * s * a2, floor)
-
-    def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        a, w = self._typed(x.dtype, ("_a", "_w"))
-        r = (x - a).reshape(x.shape[0], -1)
-        value = (r * r) @ w
-        r *= 2.0 * w
-        return value, r.reshape(x.shape)
-
-    def value(self, x: np.ndarray) -> np.ndarray:
-        a, w = self._typed(x.dtype, ("_a", "_w"))
-        r = (x - a).reshape(x.shape[0], -1)
-        return (r * r) @ w
-
-    def gradient(self, x: np.ndarray) -> np.ndarray:
-        a, w = self._typed(x.dtype, ("_a", "_w"))
-        r = (x - a).reshape(x.shape[0], -1)
-        r *= 2.0 * w
-        return r.reshape(x.shape)
-
-    def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        w = self._typed(v.dtype, ("_w",))[0]
-        return (v.reshape(v.shape[0], -1) * (2.0 * w)).reshape(v.shape)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -397,18 +518,52 @@ class OffsetFormation(Formation):
 FormationFunction = Callable[[np.ndarray], np.ndarray]
 
 
+def _compile_formation(value_fn: Callable, gradient_fn: Callable,
+                       hvp_fn: Callable | None) -> tuple[Any, Any]:
+    """C callbacks (:data:`~formation_envs.jit.VALUE_GRADIENT_SIGNATURE`,
+    :data:`~formation_envs.jit.HVP_SIGNATURE`) of numba-compiled per-configuration functions."""
+
+    @numba.cfunc(VALUE_GRADIENT_SIGNATURE)
+    def value_gradient_callback(m, x_ptr, grad_ptr):  # pragma: no cover - compiled
+        x = numba.carray(x_ptr, (m, 2))
+        grad = numba.carray(grad_ptr, (m, 2))
+        grad[:, :] = gradient_fn(x)
+        return value_fn(x)
+
+    if hvp_fn is None:
+        return value_gradient_callback, None
+
+    @numba.cfunc(HVP_SIGNATURE)
+    def hvp_callback(m, x_ptr, v_ptr, out_ptr):  # pragma: no cover - compiled
+        out = numba.carray(out_ptr, (m, 2))
+        out[:, :] = hvp_fn(numba.carray(x_ptr, (m, 2)), numba.carray(v_ptr, (m, 2)))
+
+    return value_gradient_callback, hvp_callback
+
+
 @dataclass(frozen=True)
 class CallableFormation(Formation):
     r"""A user-supplied formation function with its gradient.
 
+    Two kinds of functions are accepted (all of one kind):
+
+    * **numba-compiled** (``@numba.njit``) functions of *one configuration*:
+      ``value_fn(x (m, 2)) -> float``, ``gradient_fn(x) -> (m, 2)`` and optionally
+      ``hvp_fn(x, v) -> (m, 2)``. The simulator's kernels call them through C
+      callbacks at full speed (compiled once per process, about 0.5 s);
+    * **plain Python** *vectorised* functions: ``value_fn(x (B, m, 2)) -> (B,)``,
+      ``gradient_fn(x) -> (B, m, 2)``, ``hvp_fn(x, v) -> (B, m, 2)``. The kernels call
+      them through ``numba.objmode`` with ``B = 1`` (about 5 µs per call, several per
+      step: fine for experiments, slow for large batches).
+
     Args:
         m: Number of robots.
-        value_fn: ``x (B, m, 2) -> F (B,)``, :math:`F \ge 0`.
-        gradient_fn: ``x (B, m, 2) -> grad F (B, m, 2)``.
-        hvp_fn: Optional ``(x, v) -> (\nabla^2 F) v``. Without it the
+        value_fn: :math:`F \ge 0`.
+        gradient_fn: :math:`\nabla F`.
+        hvp_fn: Optional :math:`(x, v) \mapsto (\nabla^2 F) v`. Without it the
             Hessian-vector product (needed only for the reference's
-            acceleration inside the expert's ε-ball) is a central difference of
-            ``gradient_fn`` along ``v``.
+            acceleration) is a central difference of ``gradient_fn`` along ``v``
+            (:func:`hvp`).
         check_gradient: Compare ``gradient_fn`` with central finite differences
             of ``value_fn`` at construction and refuse a mismatch.
         scale: Characteristic size [m] (used for the probe points).
@@ -437,19 +592,31 @@ class CallableFormation(Formation):
                 raise ValueError(f"formation.{name}: expected a callable")
         if self.hvp_fn is not None and not callable(self.hvp_fn):
             raise ValueError("formation.hvp_fn: expected a callable or None")
+        funcs = [f for f in (self.value_fn, self.gradient_fn, self.hvp_fn) if f is not None]
+        if len({is_jitted(f) for f in funcs}) > 1:
+            raise ValueError("formation.value_fn / gradient_fn / hvp_fn: either all "
+                             "numba-compiled or all plain Python callables")
         rng = np.random.default_rng(12345)
         x = rng.normal(scale=self.scale, size=(4, self.m, 2))
+        v = rng.normal(size=x.shape)
+        if self.compiled:
+            self._check_compiled(x[0], v[0])
         try:
             f, g = self.value_and_gradient(x)
-            hv = self.hvp(x, rng.normal(size=x.shape))
         except Exception as exc:
             raise ValueError(f"formation: evaluating the user-supplied functions failed: {exc}") from exc
-        if f.shape != (4,) or g.shape != x.shape or hv.shape != x.shape:
+        if f.shape != (4,) or g.shape != x.shape:
             raise ValueError(
                 "formation: user functions must return F of shape (B,) and gradients of shape "
-                "(B, m, 2); got "
-                f"{f.shape}, {g.shape}, {hv.shape} for B = 4, m = {self.m}"
+                f"(B, m, 2); got {f.shape}, {g.shape} for B = 4, m = {self.m}"
             )
+        try:
+            hv = self.hvp(x, v)
+        except Exception as exc:
+            raise ValueError(f"formation: evaluating the user-supplied functions failed: {exc}") from exc
+        if hv.shape != x.shape:
+            raise ValueError(f"formation: hvp_fn must return shape (B, m, 2); got {hv.shape} "
+                             f"for B = 4, m = {self.m}")
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(g)) and np.all(f >= 0)):
             raise ValueError("formation: F must be finite and >= 0, its gradient finite")
         object.__setattr__(self, "_probe_value", float(np.mean(f)))
@@ -462,26 +629,64 @@ class CallableFormation(Formation):
                     f"(relative error {err:.2e} > 1e-4)"
                 )
 
+    def _check_compiled(self, x: np.ndarray, v: np.ndarray) -> None:
+        """Call the numba functions from Python once: shapes, before compiling callbacks."""
+        m = self.m
+        try:
+            value = np.asarray(self.value_fn(x))
+            grad = np.asarray(self.gradient_fn(x))
+            hv = None if self.hvp_fn is None else np.asarray(self.hvp_fn(x, v))
+        except Exception as exc:
+            raise ValueError(f"formation: evaluating the user-supplied functions failed: {exc}") from exc
+        if value.shape != () or grad.shape != (m, 2) or (hv is not None and hv.shape != (m, 2)):
+            raise ValueError(
+                "formation: numba-compiled functions take one configuration x (m, 2) and "
+                f"return F (a number), the gradient and hvp (m, 2); got shapes {value.shape}, "
+                f"{grad.shape}{'' if hv is None else ', ' + str(hv.shape)} for m = {m}"
+            )
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the functions are numba-compiled (the kernels' fast path)."""
+        return is_jitted(self.value_fn)
+
+    @property
+    def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
+        cache = self.__dict__.setdefault("_kernel_cache", {})
+        if "args" not in cache:
+            if self.compiled:
+                callbacks = _compile_formation(self.value_fn, self.gradient_fn, self.hvp_fn)
+                cache["callbacks"] = callbacks  # keeps the C functions alive
+                addresses = [0 if c is None else c.address for c in callbacks]
+                cache["args"] = (NUMBA_CALLABLE, np.zeros(1), np.array(addresses, dtype=np.int64))
+            else:
+                handle = next(_HANDLES)
+                _PYTHON_FORMATIONS[handle] = self
+                cache["args"] = (PYTHON_CALLABLE, np.zeros(1),
+                                 np.array([handle, self.hvp_fn is not None], dtype=np.int64))
+        return cache["args"]
+
     def scaled_value(self, s: float) -> float:
         if self.error_unit is not None:
             return float(self.error_unit)
         return max(s * s * self._probe_value, 1e-300)
 
     def value_and_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        f = np.asarray(self.value_fn(x), dtype=x.dtype)
-        g = np.asarray(self.gradient_fn(x), dtype=x.dtype)
+        if self.compiled:
+            return super().value_and_gradient(x)
+        dtype = _result_dtype(x)
+        f = np.asarray(self.value_fn(x), dtype=dtype)
+        g = np.asarray(self.gradient_fn(x), dtype=dtype)
         return f, g
 
     def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        if self.hvp_fn is not None:
-            return np.asarray(self.hvp_fn(x, v), dtype=x.dtype)
-        vnorm = np.sqrt(np.einsum("bik,bik->b", v, v))[:, None, None]
-        h = 1e-6 * (1.0 + np.abs(x).max(axis=(1, 2), keepdims=True))
-        step = np.divide(h, vnorm, out=np.zeros_like(vnorm), where=vnorm > 0)
-        gp = np.asarray(self.gradient_fn(x + step * v), dtype=x.dtype)
-        gm = np.asarray(self.gradient_fn(x - step * v), dtype=x.dtype)
-        inv = np.divide(1.0, 2.0 * step, out=np.zeros_like(step), where=step > 0)
-        return (gp - gm) * inv
+        if self.hvp_fn is not None and not self.compiled:
+            return np.asarray(self.hvp_fn(x, v), dtype=_result_dtype(x))
+        return super().hvp(x, v)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the compiled callbacks and the objmode handle belong to this process
+        return {k: v for k, v in self.__dict__.items() if k != "_kernel_cache"}
 
 
 def hessian(formation: Formation, x: np.ndarray) -> np.ndarray:

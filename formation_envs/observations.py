@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .config import ScenarioConfig
-from .dynamics import as_complex, as_real
+from .jit import kernel
 
 #: Slices holding body-frame 2-vectors, in layout order (one contiguous block).
 VECTOR_SLICES: tuple[str, ...] = (
@@ -137,26 +137,6 @@ class ObservationLayout:
         }
 
 
-def _min_last(a: np.ndarray) -> np.ndarray:
-    """Minimum over a short last axis.
-
-    numpy reduces a short contiguous last axis one row at a time (~30 ns a row);
-    an unrolled elementwise minimum is vectorised over all rows instead.
-    """
-    n = a.shape[-1]
-    if n > 16:
-        return a.min(axis=-1)
-    out = a[..., 0].copy()
-    for j in range(1, n):
-        np.minimum(out, a[..., j], out=out)
-    return out
-
-
-def ring_index(m: int) -> np.ndarray:
-    """``(m, m - 1)``: row i lists robots ``i+1, ..., i+m-1 (mod m)``."""
-    return (np.arange(m)[:, None] + np.arange(1, m)[None, :]) % m
-
-
 @dataclass
 class Geometry:
     """Robot-robot and robot-obstacle geometry of one state (batched).
@@ -173,155 +153,165 @@ class Geometry:
     obstacle_diff: np.ndarray
     obstacle_clearance: np.ndarray
 
-    def put(self, idx: np.ndarray, other: Geometry) -> None:
-        for k in vars(self):
-            getattr(self, k)[idx] = getattr(other, k)
-
     @property
     def min_clearance(self) -> np.ndarray:
         """``(B, m)`` clearance to the nearest obstacle [m] (needs at least one obstacle)."""
-        return _min_last(self.obstacle_clearance)
+        return self.obstacle_clearance.min(axis=-1)
 
     @property
     def min_separation(self) -> np.ndarray:
         """``(B, m)`` centre distance to the nearest other robot [m] (needs m >= 2)."""
-        return _min_last(self.neighbor_dist)
+        return self.neighbor_dist.min(axis=-1)
 
 
-class GeometryKernel:
-    """Computes :class:`Geometry` with two small matrix products per state.
+# ----------------------------------------------------------------------------------------------
+# Kernels
+# ----------------------------------------------------------------------------------------------
 
-    The flattened positions ``(B, 2m)`` times a constant 0/±1 matrix give every
-    neighbour difference (ring order) and every robot-to-obstacle difference in
-    one BLAS call each; a second product sums the squared components.
+
+@kernel
+def neighbor(xy: np.ndarray, i: int, k: int) -> tuple:
+    """Robot ``i``'s ``k``-th neighbour in ring order (robot ``(i + 1 + k) mod m``):
+    ``(dx, dy, distance)`` of its position relative to robot ``i`` [m]."""
+    j = (i + 1 + k) % xy.shape[0]
+    dx, dy = xy[j, 0] - xy[i, 0], xy[j, 1] - xy[i, 1]
+    return dx, dy, math.sqrt(dx * dx + dy * dy)
+
+
+@kernel
+def obstacle_offset(xy: np.ndarray, i: int, obstacles: np.ndarray, k: int,
+                    robot_radius: float) -> tuple:
+    """Obstacle ``k``'s centre relative to robot ``i`` and the clearance between the
+    robot's body and the obstacle's surface: ``(dx, dy, clearance)`` [m]."""
+    dx, dy = obstacles[k, 0] - xy[i, 0], obstacles[k, 1] - xy[i, 1]
+    return dx, dy, math.sqrt(dx * dx + dy * dy) - (obstacles[k, 2] + robot_radius)
+
+
+@kernel
+def nearest_gaps(xy: np.ndarray, obstacles: np.ndarray, robot_radius: float,
+                 clearance: np.ndarray, separation: np.ndarray) -> None:
+    """Per robot: clearance to the nearest obstacle surface and centre distance to the
+    nearest other robot [m] (``inf`` without obstacles / other robots)."""
+    m = xy.shape[0]
+    for i in range(m):
+        clearance[i] = np.inf
+        for k in range(obstacles.shape[0]):
+            clearance[i] = min(clearance[i], obstacle_offset(xy, i, obstacles, k, robot_radius)[2])
+        separation[i] = np.inf
+        for k in range(m - 1):
+            separation[i] = min(separation[i], neighbor(xy, i, k)[2])
+
+
+@kernel
+def _geometry_all(xy: np.ndarray, obstacles: np.ndarray, robot_radius: float,
+                  nb_diff: np.ndarray, nb_dist: np.ndarray, ob_diff: np.ndarray,
+                  ob_clear: np.ndarray) -> None:
+    for b in range(xy.shape[0]):
+        for i in range(xy.shape[1]):
+            for k in range(xy.shape[1] - 1):
+                nb_diff[b, i, k, 0], nb_diff[b, i, k, 1], nb_dist[b, i, k] = neighbor(xy[b], i, k)
+            for k in range(obstacles.shape[0]):
+                ob_diff[b, i, k, 0], ob_diff[b, i, k, 1], ob_clear[b, i, k] = obstacle_offset(
+                    xy[b], i, obstacles, k, robot_radius)
+
+
+def pairwise_geometry(xy: np.ndarray, obstacles: np.ndarray, robot_radius: float) -> Geometry:
+    """:class:`Geometry` of positions ``xy (B, m, 2)`` [m] (obstacles ``(K, 3)``)."""
+    dtype = xy.dtype
+    xy = np.ascontiguousarray(xy, dtype=np.float64)
+    obstacles = np.ascontiguousarray(obstacles, dtype=np.float64).reshape(-1, 3)
+    b, m, k = xy.shape[0], xy.shape[1], obstacles.shape[0]
+    nb_diff, nb_dist = np.empty((b, m, max(m - 1, 0), 2)), np.empty((b, m, max(m - 1, 0)))
+    ob_diff, ob_clear = np.empty((b, m, k, 2)), np.empty((b, m, k))
+    _geometry_all(xy, obstacles, float(robot_radius), nb_diff, nb_dist, ob_diff, ob_clear)
+    return Geometry(*(a.astype(dtype, copy=False) for a in (nb_diff, nb_dist, ob_diff, ob_clear)))
+
+
+@kernel
+def _put_vector(out: np.ndarray, at: int, x: float, y: float, c: float, s: float,
+                bound: float) -> None:
+    """Write the world vector ``(x, y)`` rotated into the body frame of heading
+    ``(cos, sin) = (c, s)``, each component clipped to ``±bound``, at ``out[at:at + 2]``."""
+    out[at] = max(min(x * c + y * s, bound), -bound)
+    out[at + 1] = max(min(y * c - x * s, bound), -bound)
+
+
+@kernel
+def observe_robot(p, obstacles: np.ndarray, i: int, xy: np.ndarray, phi: float, s0: float,
+                  p0x: float, p0y: float, ref_x: float, ref_y: float, vel: np.ndarray,
+                  acc: np.ndarray, controls: np.ndarray, out: np.ndarray,
+                  keys: np.ndarray, order: np.ndarray) -> None:
+    """Robot ``i``'s observation (the module's table) into ``out (D,)``.
 
     Args:
-        m: Number of robots.
+        p: Scenario parameters (layout offsets ``o_*``, slot counts, clips, bounds).
         obstacles: ``(K, 3)`` obstacles (x, y, radius) [m].
-        robot_radius: Body radius [m].
+        i: The robot.
+        xy: ``(m, 2)`` robot positions as measured [m].
+        phi: Robot ``i``'s heading as measured [rad].
+        s0: Leader path parameter.
+        p0x, p0y: Leader position [m].
+        ref_x, ref_y: Its reference relative to it (world frame) [m].
+        vel, acc: ``(2,)`` the reference's velocity [m/s] and acceleration [m/s²] (world frame).
+        controls: ``(2,)`` its last commanded controls (v, omega).
+        out: Out ``(D,)``.
+        keys, order: Scratch ``(max(m, K),)`` float and int.
     """
-
-    def __init__(self, m: int, obstacles: np.ndarray, robot_radius: float) -> None:
-        self.m, self.k = m, obstacles.shape[0]
-        dt = obstacles.dtype if obstacles.dtype == np.float32 else np.dtype(np.float64)
-        ring = ring_index(m)
-        nb = np.zeros((m, max(m - 1, 0), 2, m, 2))  # [i, slot, comp] <- [robot, comp]
-        rep = np.zeros((m, self.k, 2, m, 2))
-        for i in range(m):
-            for c in range(2):
-                nb[i, :, c, i, c] = -1.0
-                nb[i, np.arange(m - 1), c, ring[i], c] += 1.0
-                rep[i, :, c, i, c] = -1.0
-        self._nb = np.ascontiguousarray(nb.reshape(-1, 2 * m).T, dtype=dt)
-        self._ob = np.ascontiguousarray(rep.reshape(-1, 2 * m).T, dtype=dt)
-        self._ob_xy = np.tile(obstacles[:, :2].reshape(-1), m).astype(dt)
-        self._ob_reach = np.tile(obstacles[:, 2] + robot_radius, m).astype(dt)
-        self._sum_nb = np.kron(np.eye(m * max(m - 1, 0)), np.ones((2, 1))).astype(dt)
-        self._sum_ob = np.kron(np.eye(m * self.k), np.ones((2, 1))).astype(dt)
-
-    def __call__(self, xy: np.ndarray) -> Geometry:
-        b, m, k = xy.shape[0], self.m, self.k
-        flat = xy.reshape(b, 2 * m)
-        nb = flat @ self._nb
-        dist = np.sqrt((nb * nb) @ self._sum_nb)
-        od = flat @ self._ob
-        od += self._ob_xy
-        clearance = np.sqrt((od * od) @ self._sum_ob)
-        clearance -= self._ob_reach
-        return Geometry(
-            nb.reshape(b, m, m - 1, 2),
-            dist.reshape(b, m, m - 1),
-            od.reshape(b, m, k, 2),
-            clearance.reshape(b, m, k),
-        )
-
-
-def _nearest(diff: np.ndarray, key: np.ndarray, k: int) -> np.ndarray:
-    """The ``k`` entries of ``diff (B, m, n, 2)`` with the smallest ``key (B, m, n)``."""
-    order = np.argsort(key, axis=2, kind="stable")[:, :, :k]
-    return np.take_along_axis(diff, order[..., None], axis=2)
-
-
-def _clip(a: np.ndarray, bound: float) -> None:
-    """Clip ``a`` to ``[-bound, bound]`` in place (np.clip's wrapper is slow on tiny arrays)."""
-    np.minimum(a, bound, out=a)
-    np.maximum(a, -bound, out=a)
-
-
-def observe(
-    config: ScenarioConfig,
-    layout: ObservationLayout,
-    *,
-    heading: np.ndarray,
-    last_controls: np.ndarray,
-    s0: np.ndarray,
-    leader_rel: np.ndarray,
-    ref_delta: np.ndarray,
-    ref_vel: np.ndarray,
-    ref_acc: np.ndarray,
-    geometry: Geometry,
-    obstacles: np.ndarray,
-    dtype: np.dtype | str = np.float64,
-) -> np.ndarray:
-    """Observations ``(B, m, layout.size)`` of every robot (see module docstring).
-
-    Args:
-        heading: ``(B, m)`` complex unit headings :math:`e^{i\varphi}`.
-        last_controls: ``(B, m, 2)`` controls of the last step.
-        s0: ``(B,)`` leader path parameters.
-        leader_rel: ``(B, m, 2)`` leader minus robot positions (world frame) [m].
-        ref_delta, ref_vel, ref_acc: ``(B, m, 2)`` reference position relative to
-            the robot, its velocity and acceleration, world frame.
-        geometry: Pairwise geometry of the state.
-        obstacles: ``(K, 3)`` obstacles.
-        dtype: dtype of the returned array (computed in the inputs' precision, cast once).
-    """
-    b, m = heading.shape
-    n_nb, n_ob = config.n_neighbors, config.n_observed_obstacles
-    k = obstacles.shape[0]
-    sl = layout.slices
-    nv = layout.n_vectors
-    oc = config.observation
-    # Every world vector as a complex number, vector-major (nv, B, m): the rotation into
-    # the body frames is then one multiplication by conj(e^{i phi}) broadcast over the
-    # leading axis (fast in numpy), and the block is written into the output once.
-    world = np.empty((nv, b, m), dtype=heading.dtype)
-    world[0] = as_complex(ref_delta)
-    world[1] = as_complex(ref_vel)
-    world[2] = as_complex(ref_acc)
-    world[3] = as_complex(leader_rel)
-    if n_nb:
-        nb, key = geometry.neighbor_diff, geometry.neighbor_dist
-        if n_nb < m - 1:
-            nb = _nearest(nb, key, n_nb)
-        world[4:4 + n_nb] = as_complex(nb).transpose(2, 0, 1)
-    out = np.empty((b, m, layout.size), dtype=dtype)
-    if n_ob:
-        take = min(k, n_ob)
-        od, radius = geometry.obstacle_diff, obstacles[:, 2]
-        r0, p0 = sl["obstacle_radius"].start, sl["obstacle_present"].start
-        if k > n_ob:
-            order = np.argsort(geometry.obstacle_clearance, axis=2, kind="stable")[:, :, :n_ob]
-            od = np.take_along_axis(od, order[..., None], axis=2)
-            out[..., r0:r0 + n_ob] = radius[order]
+    c, s = math.cos(phi), math.sin(phi)
+    pc = p.position_clip
+    _put_vector(out, p.o_ref, ref_x, ref_y, c, s, pc)
+    _put_vector(out, p.o_vel, vel[0], vel[1], c, s, p.velocity_clip)
+    _put_vector(out, p.o_acc, acc[0], acc[1], c, s, p.acceleration_clip)
+    _put_vector(out, p.o_lead, p0x - xy[i, 0], p0y - xy[i, 1], c, s, pc)
+    m, n_nb = xy.shape[0], p.n_nb
+    if n_nb == m - 1:  # every other robot, ring order
+        for k in range(n_nb):
+            dx, dy, _ = neighbor(xy, i, k)
+            _put_vector(out, p.o_nb + 2 * k, dx, dy, c, s, pc)
+    elif n_nb > 0:  # the n_nb nearest, nearest first (ties: ring order)
+        for k in range(m - 1):
+            keys[k] = neighbor(xy, i, k)[2]
+        _select_smallest(keys[: m - 1], n_nb, order)
+        for k in range(n_nb):
+            dx, dy, _ = neighbor(xy, i, order[k])
+            _put_vector(out, p.o_nb + 2 * k, dx, dy, c, s, pc)
+    n_ob, n_k = p.n_ob, obstacles.shape[0]
+    if n_ob > 0:
+        take = min(n_k, n_ob)
+        if n_k > n_ob:  # the n_ob nearest by clearance, nearest first (ties: scenario order)
+            for k in range(n_k):
+                keys[k] = obstacle_offset(xy, i, obstacles, k, p.robot_radius)[2]
+            _select_smallest(keys[:n_k], n_ob, order)
         else:
-            out[..., r0:r0 + take] = radius
-            out[..., r0 + take:r0 + n_ob] = 0.0
-        start = 4 + n_nb
-        world[start:start + take] = as_complex(od).transpose(2, 0, 1)
-        world[start + take:] = 0.0
-        out[..., p0:p0 + take] = 1.0
-        out[..., p0 + take:p0 + n_ob] = 0.0
-    world *= np.conj(heading)
-    parts = as_real(world)  # (nv, B, m, 2)
-    _clip(parts[0], oc.position_clip)
-    _clip(parts[1], oc.velocity_clip)
-    _clip(parts[2], oc.acceleration_clip)
-    _clip(parts[3:], oc.position_clip)
-    as_complex(out[..., : 2 * nv].reshape(b, m, nv, 2))[...] = world.transpose(1, 2, 0)
-    a0 = sl["last_action"].start
-    for j in (0, 1):  # per component: scalar bounds keep the operands contiguous
-        np.minimum(last_controls[..., j], layout.high[a0 + j], out=out[..., a0 + j])
-        np.maximum(out[..., a0 + j], layout.low[a0 + j], out=out[..., a0 + j])
-    out[..., sl["progress"].start] = np.minimum(s0 * (1.0 / config.path.length), 1.0)[:, None]
-    return out
+            for k in range(take):
+                order[k] = k
+        for k in range(n_ob):
+            if k < take:
+                dx, dy, _ = obstacle_offset(xy, i, obstacles, order[k], p.robot_radius)
+                _put_vector(out, p.o_ob + 2 * k, dx, dy, c, s, pc)
+                out[p.o_rad + k] = obstacles[order[k], 2]
+                out[p.o_pres + k] = 1.0
+            else:
+                out[p.o_ob + 2 * k] = 0.0
+                out[p.o_ob + 2 * k + 1] = 0.0
+                out[p.o_rad + k] = 0.0
+                out[p.o_pres + k] = 0.0
+    out[p.o_act] = max(min(controls[0], p.v_bound), -p.v_bound)
+    out[p.o_act + 1] = max(min(controls[1], p.omega_bound), -p.omega_bound)
+    out[p.o_prog] = min(s0 * (1.0 / p.length), 1.0)
+
+
+@kernel
+def _select_smallest(keys: np.ndarray, n: int, order: np.ndarray) -> None:
+    """``order[:n]``: indices of the ``n`` smallest ``keys``, ascending, ties by index
+    (what a stable argsort gives)."""
+    for k in range(n):
+        best = -1
+        for j in range(keys.shape[0]):
+            taken = False
+            for q in range(k):
+                if order[q] == j:
+                    taken = True
+            if not taken and (best < 0 or keys[j] < keys[best]):
+                best = j
+        order[k] = best

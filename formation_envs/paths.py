@@ -11,39 +11,122 @@ so its speed along the path is :math:`c_0 e^{-\alpha_0\rho_0}` [m/s] whatever th
 parametrisation; a path only has to be smooth with :math:`p_0'(s) \ne 0`.
 
 Every path is a frozen dataclass (hashable, picklable, overridable field by
-field) with one vectorised method, :meth:`Path.evaluate`, over a batch of
-parameters ``s`` of shape ``(B,)``.
+field) with one method, :meth:`Path.evaluate`, over a batch of parameters ``s``
+of shape ``(B,)``. The evaluation itself is one compiled kernel,
+:func:`path_at` (a scalar ``s`` in, the point and its two derivatives out),
+which the simulator's kernels call directly: each built-in path describes itself
+to it by a kind number and a packed parameter array (:attr:`Path.kernel_args`).
+
+User paths (:class:`CallablePath`) come in two speeds: numba-compiled scalar
+functions are called from the kernels through a C function pointer (full
+speed), plain Python vectorised functions through ``numba.objmode`` (about 5 µs
+per evaluation, several per step).
 """
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
+import weakref
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
+import numba
 import numpy as np
+from numba.extending import is_jitted
 
 from . import validation as val
+from .jit import PATH_SIGNATURE, call_path, kernel
 
 #: Smallest admissible path speed ``||p0'(s)||``; below it the leader's speed law is singular.
 MIN_PATH_SPEED = 1e-9
 
+# Kinds of :func:`path_at` (``Path.kernel_args[0]``).
+STRAIGHT, SINE, CIRCLE, LEMNISCATE, WAYPOINTS, NUMBA_CALLABLE, PYTHON_CALLABLE = range(7)
 
-def _rotation(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s], [s, c]])
+#: Python paths evaluated from inside the kernels (objmode), by handle.
+_PYTHON_PATHS: weakref.WeakValueDictionary[int, Path] = weakref.WeakValueDictionary()
 
 
-def _columns(x: np.ndarray | float, y: np.ndarray | float, n: int, dtype: np.dtype) -> np.ndarray:
-    """An ``(n, 2)`` array with columns ``x`` and ``y`` (arrays or constants).
+def _python_path_at(handle: int, s: float, out: np.ndarray) -> None:
+    """objmode callback: a Python path's point and derivatives at ``s`` into ``out (6,)``."""
+    p, dp, ddp = _PYTHON_PATHS[handle].evaluate(np.array([s]))
+    out[0:2], out[2:4], out[4:6] = p[0], dp[0], ddp[0]
 
-    Cheaper than ``np.stack`` for the tiny batches of a single env.
+
+@kernel
+def _placed(c: float, sn: float, x0: float, y0: float, px: float, py: float, dpx: float,
+            dpy: float, ddpx: float, ddpy: float) -> tuple:
+    """A path given in its own frame rotated by ``(cos, sin) = (c, sn)`` and moved to ``(x0, y0)``."""
+    return (x0 + c * px - sn * py, y0 + sn * px + c * py,
+            c * dpx - sn * dpy, sn * dpx + c * dpy,
+            c * ddpx - sn * ddpy, sn * ddpx + c * ddpy)
+
+
+@kernel
+def path_at(kind: int, pf: np.ndarray, pi: np.ndarray, s: float) -> tuple:
+    r""":math:`p_0(s)`, :math:`p_0'(s)`, :math:`p_0''(s)` as ``(x, y, x', y', x'', y'')``.
+
+    Args:
+        kind: The path's kind (module constants ``STRAIGHT`` ...).
+        pf: Its float parameters (:attr:`Path.kernel_args`).
+        pi: Its integer parameters.
+        s: Path parameter.
     """
-    out = np.empty((n, 2), dtype=dtype)
-    out[:, 0] = x
-    out[:, 1] = y
-    return out
+    if kind == STRAIGHT:  # pf = (x0, y0, cos, sin)
+        c, sn = pf[2], pf[3]
+        return pf[0] + c * s, pf[1] + sn * s, c, sn, 0.0, 0.0
+    if kind == SINE:  # (x0, y0, cos, sin, A, k): (s, A sin ks) placed
+        a, k = pf[4], pf[5]
+        sin, cos = math.sin(k * s), math.cos(k * s)
+        return _placed(pf[2], pf[3], pf[0], pf[1],
+                       s, a * sin, 1.0, a * k * cos, 0.0, -a * k * k * sin)
+    if kind == CIRCLE:  # (cx, cy, R, w = ±1/R, theta0): c + R (cos, sin)(theta0 + w s)
+        r, w = pf[2], pf[3]
+        theta = pf[4] + w * s
+        c, sn = math.cos(theta), math.sin(theta)
+        return (pf[0] + r * c, pf[1] + r * sn, -r * w * sn, r * w * c,
+                -r * w * w * c, -r * w * w * sn)
+    if kind == LEMNISCATE:  # (x0, y0, cos, sin, a): a (sin s, sin s cos s) placed
+        a = pf[4]
+        sin, cos = math.sin(s), math.cos(s)
+        return _placed(pf[2], pf[3], pf[0], pf[1], a * sin, a * (sin * cos), a * cos,
+                       a * (cos * cos - sin * sin), -a * sin, -4.0 * a * (sin * cos))
+    if kind == WAYPOINTS:  # pi = (n,), pf = knots (n), coefficients (n - 1, 4, 2)
+        n = pi[0]
+        seg = np.searchsorted(pf[:n], s, side="right") - 1
+        seg = min(max(seg, 0), n - 2)
+        u = s - pf[seg]
+        c = pf[n + 8 * seg: n + 8 * seg + 8]  # c0x c0y c1x c1y c2x c2y c3x c3y
+        return (c[0] + u * (c[2] + u * (c[4] + u * c[6])),
+                c[1] + u * (c[3] + u * (c[5] + u * c[7])),
+                c[2] + u * (2.0 * c[4] + 3.0 * u * c[6]),
+                c[3] + u * (2.0 * c[5] + 3.0 * u * c[7]),
+                2.0 * c[4] + 6.0 * u * c[6],
+                2.0 * c[5] + 6.0 * u * c[7])
+    out = np.empty(6)
+    if kind == NUMBA_CALLABLE:  # pi = (address of the C callback,)
+        call_path(pi[0], s, out)
+    else:  # PYTHON_CALLABLE, pi = (handle,)
+        handle = pi[0]
+        with numba.objmode():
+            _python_path_at(handle, s, out)
+    return out[0], out[1], out[2], out[3], out[4], out[5]
+
+
+@kernel
+def _evaluate(kind: int, pf: np.ndarray, pi: np.ndarray, s: np.ndarray, out: np.ndarray) -> None:
+    """:func:`path_at` at every ``s[b]`` into ``out (3, B, 2)`` (value, first, second derivative)."""
+    for b in range(s.shape[0]):
+        px, py, dpx, dpy, ddpx, ddpy = path_at(kind, pf, pi, s[b])
+        out[0, b, 0], out[0, b, 1] = px, py
+        out[1, b, 0], out[1, b, 1] = dpx, dpy
+        out[2, b, 0], out[2, b, 1] = ddpx, ddpy
+
+
 
 
 class Path(ABC):
@@ -55,18 +138,27 @@ class Path(ABC):
 
     length: float
 
+    @property
     @abstractmethod
+    def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """``(kind, float parameters, int parameters)`` describing the path to :func:`path_at`."""
+
     def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
-        """Position and derivatives at parameters ``s`` ``(B,)``.
+        """Position and derivatives at parameters ``s`` ``(B,)`` (computed by :func:`path_at`).
 
         Args:
-            s: Path parameters, shape ``(B,)``.
+            s: Path parameters, shape ``(B,)`` (float64 or float32; the result has its dtype).
             order: Highest derivative returned (0, 1 or 2).
 
         Returns:
             ``order + 1`` arrays of shape ``(B, 2)``: :math:`p_0` [m],
             :math:`dp_0/ds` and :math:`d^2p_0/ds^2`.
         """
+        s = np.ascontiguousarray(val.as_float(s))
+        out = np.empty((3, s.shape[0], 2), dtype=s.dtype)
+        kind, pf, pi = self.kernel_args
+        _evaluate(kind, pf, pi, s, out)
+        return tuple(out[: order + 1])
 
     def sample(self, n: int = 256) -> np.ndarray:
         """``(n, 2)`` points along the path from ``s = 0`` to ``s = length``."""
@@ -95,14 +187,9 @@ class _PlacedPath(Path):
     start: tuple[float, float]
     heading: float
 
-    def _place(self, local: list[np.ndarray]) -> tuple[np.ndarray, ...]:
-        if self.heading == 0.0 and self.start == (0.0, 0.0):
-            return tuple(local)
-        dtype = local[0].dtype
-        rot_t = _rotation(self.heading).T.astype(dtype)
-        out = [local[0] @ rot_t + np.asarray(self.start, dtype=dtype)]
-        out.extend(d @ rot_t for d in local[1:])
-        return tuple(out)
+    def _placement(self) -> list[float]:
+        """``(x0, y0, cos heading, sin heading)``: the first parameters of a placed kind."""
+        return [*self.start, math.cos(self.heading), math.sin(self.heading)]
 
     def _validate_placement(self) -> None:
         object.__setattr__(self, "start", val.as_tuple(val.array("path.start", self.start, (2,))))
@@ -127,16 +214,9 @@ class StraightPath(_PlacedPath):
         object.__setattr__(self, "length", val.positive("path.length", self.length))
         self._validate_placement()
 
-    def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
-        s = val.as_float(s)
-        n = s.shape[0]
-        c, sn = math.cos(self.heading), math.sin(self.heading)
-        out: list[np.ndarray] = [_columns(self.start[0] + c * s, self.start[1] + sn * s, n, s.dtype)]
-        if order >= 1:
-            out.append(_columns(c, sn, n, s.dtype))
-        if order >= 2:
-            out.append(np.zeros((n, 2), dtype=s.dtype))
-        return tuple(out)
+    @functools.cached_property
+    def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
+        return STRAIGHT, np.array(self._placement()), np.zeros(1, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -163,18 +243,10 @@ class SinePath(_PlacedPath):
         object.__setattr__(self, "length", val.positive("path.length", self.length))
         self._validate_placement()
 
-    def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
-        s = val.as_float(s)
-        n, a = s.shape[0], self.amplitude
+    @functools.cached_property
+    def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
         k = 2.0 * math.pi / self.wavelength
-        arg = k * s
-        sin = np.sin(arg)
-        local = [_columns(s, a * sin, n, s.dtype)]
-        if order >= 1:
-            local.append(_columns(1.0, (a * k) * np.cos(arg), n, s.dtype))
-        if order >= 2:
-            local.append(_columns(0.0, (-a * k * k) * sin, n, s.dtype))
-        return self._place(local)
+        return SINE, np.array([*self._placement(), self.amplitude, k]), np.zeros(1, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -207,20 +279,11 @@ class CirclePath(Path):
         object.__setattr__(self, "clockwise", val.boolean("path.clockwise", self.clockwise))
         object.__setattr__(self, "length", 2.0 * math.pi * self.radius * self.laps)
 
-    def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
-        s = val.as_float(s)
-        sign = -1.0 if self.clockwise else 1.0
-        w = sign / self.radius
-        theta = self.start_angle + w * s
-        c, sn = np.cos(theta), np.sin(theta)
-        r, n = self.radius, s.shape[0]
-        cx, cy = self.center
-        out: list[np.ndarray] = [_columns(cx + r * c, cy + r * sn, n, s.dtype)]
-        if order >= 1:
-            out.append(_columns((-r * w) * sn, (r * w) * c, n, s.dtype))
-        if order >= 2:
-            out.append(_columns((-r * w * w) * c, (-r * w * w) * sn, n, s.dtype))
-        return tuple(out)
+    @functools.cached_property
+    def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
+        w = (-1.0 if self.clockwise else 1.0) / self.radius
+        return (CIRCLE, np.array([*self.center, self.radius, w, self.start_angle]),
+                np.zeros(1, dtype=np.int64))
 
 
 @dataclass(frozen=True)
@@ -249,18 +312,9 @@ class LemniscatePath(_PlacedPath):
         self._validate_placement()
         object.__setattr__(self, "length", 2.0 * math.pi * self.laps)
 
-    def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
-        s = val.as_float(s)
-        a = self.size
-        sin, cos = np.sin(s), np.cos(s)
-        n = s.shape[0]
-        sin_cos = sin * cos
-        local = [_columns(a * sin, a * sin_cos, n, s.dtype)]
-        if order >= 1:
-            local.append(_columns(a * cos, a * (cos * cos - sin * sin), n, s.dtype))
-        if order >= 2:
-            local.append(_columns(-a * sin, (-4.0 * a) * sin_cos, n, s.dtype))
-        return self._place(local)
+    @functools.cached_property
+    def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
+        return LEMNISCATE, np.array([*self._placement(), self.size]), np.zeros(1, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -320,30 +374,45 @@ class WaypointPath(Path):
         object.__setattr__(self, "length", float(knots[-1]))
         self._check_regular()
 
-    def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
-        s = val.as_float(s)
-        seg = np.clip(np.searchsorted(self._knots, s, side="right") - 1, 0, len(self._coef) - 1)
-        knots, coef = self._knots, self._coef
-        if s.dtype != knots.dtype:
-            knots, coef = knots.astype(s.dtype), coef.astype(s.dtype)
-        u = (s - knots[seg])[:, None]
-        c = coef[seg]
-        out: list[np.ndarray] = [c[:, 0] + u * (c[:, 1] + u * (c[:, 2] + u * c[:, 3]))]
-        if order >= 1:
-            out.append(c[:, 1] + u * (2.0 * c[:, 2] + 3.0 * u * c[:, 3]))
-        if order >= 2:
-            out.append(2.0 * c[:, 2] + 6.0 * u * c[:, 3])
-        return tuple(out)
+    @functools.cached_property
+    def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
+        params = np.concatenate([self._knots, self._coef.reshape(-1)])
+        return WAYPOINTS, params, np.array([self._knots.size], dtype=np.int64)
 
 
 PathFunction = Callable[[np.ndarray], np.ndarray]
 
+_HANDLES = itertools.count()
+
+
+def _compile_path(position: Callable, velocity: Callable, acceleration: Callable) -> Any:
+    """The C callback (:data:`~formation_envs.jit.PATH_SIGNATURE`) of three numba-compiled
+    scalar functions ``s -> (x, y)``."""
+
+    @numba.cfunc(PATH_SIGNATURE)
+    def path_callback(s, out_ptr):  # pragma: no cover - compiled
+        out = numba.carray(out_ptr, 6)
+        out[0], out[1] = position(s)
+        out[2], out[3] = velocity(s)
+        out[4], out[5] = acceleration(s)
+
+    return path_callback
+
 
 @dataclass(frozen=True)
 class CallablePath(Path):
-    """A user-supplied path from three vectorised callables.
+    """A user-supplied path from three callables: position, velocity, acceleration.
 
-    Each callable maps parameters ``s`` of shape ``(B,)`` to an array ``(B, 2)``.
+    Two kinds of callables are accepted (all three of one kind):
+
+    * **numba-compiled** (``@numba.njit``) *scalar* functions ``s -> (x, y)``: the
+      simulator's kernels call them through a C callback at full speed (they are
+      compiled into the callback once per process, about 0.2 s);
+    * **plain Python** *vectorised* functions mapping parameters ``s`` of shape
+      ``(B,)`` to an array ``(B, 2)``: the kernels call them through
+      ``numba.objmode``, one parameter at a time (several calls per step, about
+      5 µs each: fine for experiments, slow for large batches).
+
     The path is checked on a dense sample at construction: shapes, finiteness,
     and a non-vanishing first derivative.
 
@@ -360,9 +429,15 @@ class CallablePath(Path):
     length: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("position", "velocity", "acceleration"):
-            if not callable(getattr(self, name)):
-                raise ValueError(f"path.{name}: expected a callable s -> (B, 2) array")
+        funcs = [getattr(self, name) for name in ("position", "velocity", "acceleration")]
+        for name, f in zip(("position", "velocity", "acceleration"), funcs, strict=True):
+            if not callable(f):
+                raise ValueError(f"path.{name}: expected a callable s -> (B, 2) array "
+                                 "(or a numba-compiled s -> (x, y))")
+        jitted = [is_jitted(f) for f in funcs]
+        if any(jitted) and not all(jitted):
+            raise ValueError("path.position / velocity / acceleration: either all three "
+                             "numba-compiled or all three plain Python callables")
         object.__setattr__(self, "length", val.positive("path.length", self.length))
         try:
             self._check_regular()
@@ -371,10 +446,36 @@ class CallablePath(Path):
         except Exception as exc:  # user code failed on the probe
             raise ValueError(f"path: evaluating the user-supplied callables failed: {exc}") from exc
 
+    @property
+    def compiled(self) -> bool:
+        """Whether the callables are numba-compiled (the kernels' fast path)."""
+        return is_jitted(self.position)
+
+    @property
+    def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
+        cache = self.__dict__.setdefault("_kernel_cache", {})
+        if "args" not in cache:
+            if self.compiled:
+                callback = _compile_path(self.position, self.velocity, self.acceleration)
+                cache["callback"] = callback  # keeps the C function alive
+                cache["args"] = (NUMBA_CALLABLE, np.zeros(1),
+                                 np.array([callback.address], dtype=np.int64))
+            else:
+                handle = next(_HANDLES)
+                _PYTHON_PATHS[handle] = self
+                cache["args"] = (PYTHON_CALLABLE, np.zeros(1), np.array([handle], dtype=np.int64))
+        return cache["args"]
+
     def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
+        if self.compiled:
+            return super().evaluate(s, order)
         s = val.as_float(s)
         funcs = (self.position, self.velocity, self.acceleration)[: order + 1]
         return tuple(np.asarray(f(s), dtype=s.dtype).reshape(s.shape[0], 2) for f in funcs)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the compiled callback and the objmode handle belong to this process
+        return {k: v for k, v in self.__dict__.items() if k != "_kernel_cache"}
 
 
 #: Built-in path classes by short name (used by configuration overrides and docs).

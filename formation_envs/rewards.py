@@ -6,6 +6,9 @@ Every term is a weight times a dimensionless value in :math:`[-1, 0]` (penalties
 ``RewardWeights.bounds()``. Errors are mapped through the saturating
 :func:`saturate`, :math:`x \mapsto x/(1+x)`, which is linear near 0 (precision at
 the paper's scale still pays) and tends to 1 for large errors.
+
+The terms of one robot are the compiled kernel :func:`robot_terms` (called by the
+simulator's step kernel); :func:`reward_terms` applies it to batches.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import math
 import numpy as np
 
 from .config import RewardWeights, ScenarioConfig
+from .jit import kernel
 
 #: Names of the reward terms, in the order they are reported.
 REWARD_TERMS: tuple[str, ...] = (
@@ -36,14 +40,72 @@ def effort_scale(config: ScenarioConfig) -> np.ndarray:
     return np.array([x if math.isfinite(x) else 1.0 for x in (config.v_max, config.omega_max)])
 
 
-def saturate(x: np.ndarray) -> np.ndarray:
+def packed_weights(weights: RewardWeights) -> np.ndarray:
+    """The kernel's ``(11,)`` array: the weights in :data:`REWARD_TERMS` order, then
+    ``tracking_scale`` and ``safety_distance``."""
+    w = weights.weights
+    return np.array([w[t] for t in REWARD_TERMS] + [weights.tracking_scale,
+                                                    weights.safety_distance])
+
+
+@kernel
+def saturate(x: float) -> float:
     r""":math:`x/(1+x)` for :math:`x \ge 0`: 0 at 0, slope 1 there, below 1 everywhere."""
     return x / (1.0 + x)
 
 
-def margin_violation(gap: np.ndarray, safety_distance: float) -> np.ndarray:
+@kernel
+def margin_violation(gap: float, safety_distance: float) -> float:
     r""":math:`\min(1, \max(0, 1 - g/d_s))`: 0 beyond the safety distance, 1 at contact."""
-    return np.clip(1.0 - gap * (1.0 / safety_distance), 0.0, 1.0)
+    return min(max(1.0 - gap * (1.0 / safety_distance), 0.0), 1.0)
+
+
+@kernel
+def robot_terms(w: np.ndarray, rho: float, formation_error: float, progress: float, u0: float,
+                u1: float, prev0: float, prev1: float, obstacle_gap: float,
+                robot_gap: float) -> tuple:
+    r"""The nine terms of one robot, in :data:`REWARD_TERMS` order.
+
+    Args:
+        w: :func:`packed_weights`.
+        rho: Its tracking error after the step [m].
+        formation_error: :math:`e = \sqrt{F(x - x_0)/F_s}` after the step.
+        progress: The leader's distance this step over ``c0 * dt``.
+        u0, u1: Its commanded controls of this step over the limits.
+        prev0, prev1: Those of the previous step (0 after a reset).
+        obstacle_gap, robot_gap: Clearance to the nearest obstacle's surface and gap to
+            the nearest other robot's body [m] (``nan``: none; the terms are then 0).
+    """
+    a0, a1 = min(max(u0, -1.0), 1.0), min(max(u1, -1.0), 1.0)
+    d0, d1 = a0 - min(max(prev0, -1.0), 1.0), a1 - min(max(prev1, -1.0), 1.0)
+    effort = min(0.5 * (a0 * a0 + a1 * a1), 1.0)
+    jerk = min((d0 * d0 + d1 * d1) * 0.125, 1.0)
+    obstacle_margin = obstacle_collision = robot_margin = robot_collision = 0.0
+    if not math.isnan(obstacle_gap):
+        obstacle_margin = -w[5] * margin_violation(obstacle_gap, w[10])
+        obstacle_collision = -w[7] if obstacle_gap < 0.0 else 0.0
+    if not math.isnan(robot_gap):
+        robot_margin = -w[6] * margin_violation(robot_gap, w[10])
+        robot_collision = -w[8] if robot_gap < 0.0 else 0.0
+    return (-w[0] * saturate(rho * (1.0 / w[9])),
+            -w[1] * saturate(formation_error),
+            w[2] * min(max(progress, 0.0), 1.0),
+            -w[3] * effort,
+            -w[4] * jerk,
+            obstacle_margin, robot_margin, obstacle_collision, robot_collision)
+
+
+@kernel
+def _terms_all(w: np.ndarray, rho: np.ndarray, formation_error: np.ndarray,
+               progress: np.ndarray, u: np.ndarray, prev: np.ndarray, obstacle_gap: np.ndarray,
+               robot_gap: np.ndarray, out: np.ndarray) -> None:
+    for b in range(rho.shape[0]):
+        for i in range(rho.shape[1]):
+            terms = robot_terms(w, rho[b, i], formation_error[b], progress[b], u[b, i, 0],
+                                u[b, i, 1], prev[b, i, 0], prev[b, i, 1], obstacle_gap[b, i],
+                                robot_gap[b, i])
+            for k in range(9):
+                out[k, b, i] = terms[k]
 
 
 def reward_terms(
@@ -57,7 +119,8 @@ def reward_terms(
     obstacle_gap: np.ndarray | None,
     robot_gap: np.ndarray | None,
 ) -> dict[str, np.ndarray]:
-    """Every reward term, each ``(B, m)``, in the order of :data:`REWARD_TERMS`.
+    """Every reward term, each ``(B, m)``, in the order of :data:`REWARD_TERMS`
+    (:func:`robot_terms` per robot).
 
     Args:
         weights: Reward weights and scales.
@@ -72,27 +135,17 @@ def reward_terms(
         robot_gap: ``(B, m)`` gap between each robot's body and the nearest other
             robot's body [m], or ``None`` for a single robot.
     """
+    rho = np.asarray(rho)
     b, m = rho.shape
-    dtype = rho.dtype.type
-    zeros = np.zeros((b, m), dtype=rho.dtype)
-    u = np.clip(controls, -1.0, 1.0)
-    du = u - np.clip(previous_controls, -1.0, 1.0)
-    effort = np.minimum(0.5 * (u[..., 0] ** 2 + u[..., 1] ** 2), 1.0)
-    jerk = np.minimum((du[..., 0] ** 2 + du[..., 1] ** 2) * 0.125, 1.0)
-    shared = np.ones((1, m), dtype=rho.dtype)
-    terms = {
-        "tracking": dtype(-weights.tracking) * saturate(rho * (1.0 / weights.tracking_scale)),
-        "formation": dtype(-weights.formation) * saturate(formation_error)[:, None] * shared,
-        "progress": dtype(weights.progress) * np.clip(progress, 0.0, 1.0)[:, None] * shared,
-        "control": dtype(-weights.control) * effort,
-        "smoothness": dtype(-weights.smoothness) * jerk,
-    }
-    for name, gap in (("obstacle", obstacle_gap), ("robot", robot_gap)):
-        if gap is None:
-            terms[f"{name}_margin"] = zeros
-            terms[f"{name}_collision"] = zeros.copy()
-            continue
-        terms[f"{name}_margin"] = dtype(-getattr(weights, f"{name}_margin")) * margin_violation(
-            gap, weights.safety_distance)
-        terms[f"{name}_collision"] = (gap < 0.0) * dtype(-getattr(weights, f"{name}_collision"))
-    return {name: terms[name].astype(rho.dtype, copy=False) for name in REWARD_TERMS}
+    dtype = rho.dtype if rho.dtype in (np.float32, np.float64) else np.dtype(np.float64)
+
+    def f64(a, shape):
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), shape))
+
+    none = np.full((b, m), np.nan)
+    out = np.empty((len(REWARD_TERMS), b, m))
+    _terms_all(packed_weights(weights), f64(rho, (b, m)), f64(formation_error, (b,)),
+               f64(progress, (b,)), f64(controls, (b, m, 2)), f64(previous_controls, (b, m, 2)),
+               none if obstacle_gap is None else f64(obstacle_gap, (b, m)),
+               none if robot_gap is None else f64(robot_gap, (b, m)), out)
+    return {name: out[k].astype(dtype, copy=False) for k, name in enumerate(REWARD_TERMS)}

@@ -1,48 +1,403 @@
-"""The batched closed-loop simulator: one implementation behind every environment view.
+"""The batched closed-loop simulator: one compiled implementation behind every view.
 
 :class:`FormationSim` holds ``B`` independent copies of a scenario as arrays
 with a leading batch axis (poses ``(B, m, 3)``, references ``(B, m, 2)``, leader
-parameter ``(B,)``, ...) and advances them together: exact unicycle arcs under
-zero-order-hold controls (:mod:`~formation_envs.dynamics`), RK4 leader and
-reference dynamics (:mod:`~formation_envs.coordination`), then observations,
-rewards and episode flags. Any subset of the batch can be reset by mask, each
-index with its own random generator, so a batch of ``B`` equals ``B`` single
-simulators seeded alike. No Python loop runs over envs or robots in
-:meth:`FormationSim.step`.
+parameter ``(B,)``, ...) and advances them with one call of a compiled kernel
+per step: per env, the controls are saturated, the leader and the references are
+integrated over the robots' exact arcs (:mod:`~formation_envs.coordination`,
+:mod:`~formation_envs.dynamics`), then everything the next step and the
+observations need is derived (reference velocity and acceleration, pairwise
+gaps), and the rewards (:mod:`~formation_envs.rewards`) and episode flags are
+written. Observations are a second kernel
+(:func:`~formation_envs.observations.observe_robot` per robot). The kernels loop
+over envs and robots as the paper writes its laws; from
+:data:`~formation_envs.jit.PARALLEL_MIN_ENVS` envs on, the loop over envs runs on
+numba's threads.
+
+Python keeps what is not arithmetic: validation, configuration, the per-env
+random generators (reset and noise draws), resets by mask and the read-outs.
+Any subset of the batch can be reset, each index with its own generator, so a
+batch of ``B`` equals ``B`` single simulators seeded alike.
+
+The scenario reaches the kernels as one parameter record (:data:`MODEL`) and two
+packed tables (path, formation, obstacle and reward parameters), built once by
+:func:`pack`.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
+from . import jit
 from .config import ScenarioConfig
-from .coordination import Coordination, Rates, RobotMotion
-from .dynamics import as_complex, as_real, saturate, unit, wrap_angle
+from .coordination import Coordination, advance, formation_value, rates, reference_kinematics, robot_positions
+from .dynamics import clip, wrap, wrap_angle
 from .expert import ExpertParams, expert_controls
-from .observations import Geometry, GeometryKernel, ObservationLayout, observe
-from .rewards import effort_scale, reward_terms
+from .formations import PYTHON_CALLABLE as PYTHON_FORMATION
+from .jit import kernel
+from .observations import Geometry, ObservationLayout, nearest_gaps, observe_robot, pairwise_geometry
+from .paths import PYTHON_CALLABLE as PYTHON_PATH
+from .rewards import REWARD_TERMS, effort_scale, packed_weights, robot_terms
+
+#: The scenario's scalar parameters as the kernels read them (``p.<field>``).
+MODEL = np.dtype([
+    # Section II gains, time, path end, descent tolerance, drift
+    ("dt", "f8"), ("c", "f8"), ("alpha", "f8"), ("c0", "f8"), ("alpha0", "f8"),
+    ("length", "f8"), ("rtol", "f8"), ("drift_x", "f8"), ("drift_y", "f8"),
+    # control limits, reward normalisation, bodies
+    ("v_max", "f8"), ("omega_max", "f8"), ("effort_v", "f8"), ("effort_w", "f8"),
+    ("formation_unit", "f8"), ("robot_radius", "f8"),
+    # observation clips and the last action's bounds
+    ("position_clip", "f8"), ("velocity_clip", "f8"), ("acceleration_clip", "f8"),
+    ("v_bound", "f8"), ("omega_bound", "f8"),
+    # sizes and switches
+    ("m", "i8"), ("substeps", "i8"), ("n_nb", "i8"), ("n_ob", "i8"),
+    ("terminate_on_collision", "i8"),
+    # where the path, formation, obstacles and reward weights sit in the packed tables
+    ("path_kind", "i8"), ("path_f0", "i8"), ("path_f1", "i8"), ("path_i0", "i8"),
+    ("path_i1", "i8"), ("form_kind", "i8"), ("form_f0", "i8"), ("form_f1", "i8"),
+    ("form_i0", "i8"), ("form_i1", "i8"), ("obst_f0", "i8"), ("obst_f1", "i8"),
+    ("reward_f0", "i8"),
+    # observation layout offsets (ObservationLayout.slices)
+    ("o_ref", "i8"), ("o_vel", "i8"), ("o_acc", "i8"), ("o_lead", "i8"), ("o_nb", "i8"),
+    ("o_ob", "i8"), ("o_rad", "i8"), ("o_pres", "i8"), ("o_act", "i8"), ("o_prog", "i8"),
+])
+
+# Per-env derived quantities (``env_d[b, E_*]``) and per-robot ones (``robot_d[b, i, R_*]``).
+E_P0, E_DP0, E_DDP0, E_S0DOT, E_ARCDOT, E_FREFS, E_FROBOTS, ENV_FIELDS = 0, 2, 4, 6, 7, 8, 9, 10
+R_RHO, R_WAIT, R_GRAD, R_VEL, R_ACC, R_CLEAR, R_SEP, ROBOT_FIELDS = 0, 1, 2, 4, 6, 8, 9, 10
+#: Rows of the step's output: the reward terms (REWARD_TERMS order), then their sum.
+N_TERMS = len(REWARD_TERMS)
+
+
+def pack(config: ScenarioConfig, layout: ObservationLayout,
+         formation_unit: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scenario for the kernels: ``(record (1,) of MODEL, float table, int table)``."""
+    g, oc = config.gains, config.observation
+    path_kind, path_f, path_i = config.path.kernel_args
+    form_kind, form_f, form_i = config.formation.kernel_args
+    obstacles = np.asarray(config.obstacles, dtype=np.float64).reshape(-1)
+    weights = packed_weights(config.rewards)
+    floats = [path_f, form_f, obstacles, weights]
+    starts = np.cumsum([0] + [a.size for a in floats])
+    ints = [path_i, form_i]
+    istarts = np.cumsum([0] + [a.size for a in ints])
+    rec = np.zeros(1, dtype=MODEL)
+    sl = layout.slices
+    effort = effort_scale(config)
+    values = {
+        "dt": config.dt, "c": g.c, "alpha": g.alpha, "c0": g.c0, "alpha0": g.alpha0,
+        "length": config.path.length,
+        "rtol": Coordination(config.path, config.formation, g, config.precision).descent_rtol,
+        "drift_x": config.disturbance[0], "drift_y": config.disturbance[1],
+        "v_max": config.v_max, "omega_max": config.omega_max,
+        "effort_v": effort[0], "effort_w": effort[1], "formation_unit": formation_unit,
+        "robot_radius": config.robot_radius,
+        "position_clip": oc.position_clip, "velocity_clip": oc.velocity_clip,
+        "acceleration_clip": oc.acceleration_clip,
+        "v_bound": layout.high[sl["last_action"].start],
+        "omega_bound": layout.high[sl["last_action"].start + 1],
+        "m": config.m, "substeps": config.substeps, "n_nb": config.n_neighbors,
+        "n_ob": config.n_observed_obstacles,
+        "terminate_on_collision": int(config.terminate_on_collision),
+        "path_kind": path_kind, "path_f0": starts[0], "path_f1": starts[1],
+        "path_i0": istarts[0], "path_i1": istarts[1],
+        "form_kind": form_kind, "form_f0": starts[1], "form_f1": starts[2],
+        "form_i0": istarts[1], "form_i1": istarts[2],
+        "obst_f0": starts[2], "obst_f1": starts[3], "reward_f0": starts[3],
+        "o_ref": sl["ref_pos"].start, "o_vel": sl["ref_vel"].start, "o_acc": sl["ref_acc"].start,
+        "o_lead": sl["leader_pos"].start, "o_nb": sl["neighbors"].start,
+        "o_ob": sl["obstacles"].start, "o_rad": sl["obstacle_radius"].start,
+        "o_pres": sl["obstacle_present"].start, "o_act": sl["last_action"].start,
+        "o_prog": sl["progress"].start,
+    }
+    for name, value in values.items():
+        rec[0][name] = value
+    table_f = np.concatenate([np.asarray(a, dtype=np.float64) for a in floats])
+    table_i = np.concatenate([np.asarray(a, dtype=np.int64) for a in ints])
+    return rec, table_f, table_i
+
+
+# ----------------------------------------------------------------------------------------------
+# Kernels: one env
+# ----------------------------------------------------------------------------------------------
+
+
+@kernel
+def _scenario(p, tab_f: np.ndarray, tab_i: np.ndarray) -> tuple:
+    """``(path, form, obstacles (K, 3), reward weights)`` views of the packed tables."""
+    path = (p.path_kind, tab_f[p.path_f0:p.path_f1], tab_i[p.path_i0:p.path_i1])
+    form = (p.form_kind, tab_f[p.form_f0:p.form_f1], tab_i[p.form_i0:p.form_i1])
+    obstacles = tab_f[p.obst_f0:p.obst_f1].reshape(((p.obst_f1 - p.obst_f0) // 3, 3))
+    return path, form, obstacles, tab_f[p.reward_f0:p.reward_f0 + N_TERMS + 2]
+
+
+@kernel
+def _scratch(m: int, k: int) -> tuple:
+    """Per-thread work arrays: ``(work (18, m, 2), vec (8, m), pose (m, 3), keys, order)``."""
+    n = max(m, k, 1)
+    return (np.empty((18, m, 2)), np.empty((8, m)), np.empty((m, 3)), np.empty(n),
+            np.empty(n, dtype=np.int64))
+
+
+@kernel
+def _derive_env(p, path: tuple, form: tuple, obstacles: np.ndarray, pose: np.ndarray,
+                xt: np.ndarray, s0: float, applied: np.ndarray, robot_d: np.ndarray,
+                env_d: np.ndarray, work: np.ndarray, vec: np.ndarray) -> None:
+    """Everything the next step and the observations need at one env's current state
+    (``pose``: a float64 copy): the coordination rates, the references' velocity and
+    acceleration under the last applied controls, F of the robots, and each robot's
+    nearest gaps."""
+    m = pose.shape[0]
+    x, xy, grad, xt_dot = work[6], work[10], work[14], work[8]
+    robot_vel, vel, acc, rel = work[11], work[12], work[13], work[15]
+    rho, wait, rho_dot, clearance, separation = vec[2], vec[3], vec[4], vec[5], vec[6]
+    for i in range(m):
+        x[i, 0], x[i, 1] = xt[i, 0], xt[i, 1]
+        xy[i, 0], xy[i, 1] = pose[i, 0], pose[i, 1]
+        phi = pose[i, 2]
+        robot_vel[i, 0] = applied[i, 0] * math.cos(phi) + p.drift_x
+        robot_vel[i, 1] = applied[i, 0] * math.sin(phi) + p.drift_y
+    lead = rates(p, path, form, s0, x, xy, rho, wait, grad, xt_dot, False)
+    reference_kinematics(p, form, lead, x, xy, rho, wait, grad, robot_vel, vel, acc, work[16:18],
+                         rho_dot)
+    for i in range(m):
+        rel[i, 0], rel[i, 1] = xy[i, 0] - lead[3], xy[i, 1] - lead[4]
+    env_d[E_FROBOTS] = formation_value(form, rel, work[5])
+    nearest_gaps(xy, obstacles, p.robot_radius, clearance, separation)
+    env_d[E_S0DOT], env_d[E_ARCDOT], env_d[E_FREFS] = lead[0], lead[1], lead[2]
+    for k in range(6):
+        env_d[E_P0 + k] = lead[3 + k]
+    for i in range(m):
+        robot_d[i, R_RHO], robot_d[i, R_WAIT] = rho[i], wait[i]
+        for c in range(2):
+            robot_d[i, R_GRAD + c] = grad[i, c]
+            robot_d[i, R_VEL + c] = vel[i, c]
+            robot_d[i, R_ACC + c] = acc[i, c]
+        robot_d[i, R_CLEAR], robot_d[i, R_SEP] = clearance[i], separation[i]
+
+
+@kernel
+def _step_env(p, path: tuple, form: tuple, obstacles: np.ndarray, weights: np.ndarray,
+              b: int, pose: np.ndarray, xt: np.ndarray, s0: np.ndarray, arc: np.ndarray,
+              controls: np.ndarray, applied: np.ndarray, previous: np.ndarray,
+              steps: np.ndarray, u_in: np.ndarray, act_noise: np.ndarray, robot_d: np.ndarray,
+              env_d: np.ndarray, out: np.ndarray, done: np.ndarray, refinements: np.ndarray,
+              max_cycles: int, scratch: tuple) -> bool:
+    """One step of env ``b`` (see the module docstring); returns whether its new state and
+    rewards are finite."""
+    work, vec, pose_w = scratch[0], scratch[1], scratch[2]
+    m = pose.shape[1]
+    x0, x_new, k1_xt_dot, u = work[6], work[7], work[8], work[9]
+    for i in range(m):
+        for c in range(3):
+            pose_w[i, c] = pose[b, i, c]
+        x0[i, 0], x0[i, 1] = xt[b, i, 0], xt[b, i, 1]
+        # saturated commanded controls; the applied ones carry the actuation noise
+        previous[b, i, 0], previous[b, i, 1] = controls[b, i, 0], controls[b, i, 1]
+        controls[b, i, 0] = clip(u_in[b, i, 0], p.v_max)
+        controls[b, i, 1] = clip(u_in[b, i, 1], p.omega_max)
+        applied[b, i, 0] = controls[b, i, 0] + act_noise[b, i, 0]
+        applied[b, i, 1] = controls[b, i, 1] + act_noise[b, i, 1]
+        u[i, 0], u[i, 1] = applied[b, i, 0], applied[b, i, 1]
+        k1_xt_dot[i, 0] = robot_d[b, i, R_GRAD] * -robot_d[b, i, R_WAIT]
+        k1_xt_dot[i, 1] = robot_d[b, i, R_GRAD + 1] * -robot_d[b, i, R_WAIT]
+    arc_before = arc[b]
+    k1 = (env_d[b, E_S0DOT], env_d[b, E_ARCDOT])
+    s_new, a_new, level = advance(p, path, form, pose_w, u, s0[b], arc_before, x0, k1, k1_xt_dot,
+                                  env_d[b, E_FREFS], x_new, work, vec)
+    xy = work[10]
+    robot_positions(pose_w, u, p.drift_x, p.drift_y, p.dt, xy)
+    for i in range(m):
+        pose[b, i, 0], pose[b, i, 1] = xy[i, 0], xy[i, 1]
+        pose[b, i, 2] = wrap(pose_w[i, 2] + u[i, 1] * p.dt)
+        xt[b, i, 0], xt[b, i, 1] = x_new[i, 0], x_new[i, 1]
+    s0[b], arc[b] = s_new, a_new
+    steps[b] += 1
+    refinements[b] = level
+    for i in range(m):
+        for c in range(3):
+            pose_w[i, c] = pose[b, i, c]
+    _derive_env(p, path, form, obstacles, pose_w, xt[b], s0[b], applied[b], robot_d[b], env_d[b],
+                work, vec)
+    # rewards and episode flags
+    formation_error = math.sqrt(max(env_d[b, E_FROBOTS], 0.0) * (1.0 / p.formation_unit))
+    progress = (arc[b] - arc_before) / (p.c0 * p.dt)
+    collided = False
+    finite = True
+    for i in range(m):
+        obstacle_gap = robot_d[b, i, R_CLEAR] if obstacles.shape[0] > 0 else np.nan
+        robot_gap = robot_d[b, i, R_SEP] - 2.0 * p.robot_radius if m > 1 else np.nan
+        collided = collided or obstacle_gap < 0.0 or robot_gap < 0.0
+        terms = robot_terms(weights, robot_d[b, i, R_RHO], formation_error, progress,
+                            controls[b, i, 0] / p.effort_v, controls[b, i, 1] / p.effort_w,
+                            previous[b, i, 0] / p.effort_v, previous[b, i, 1] / p.effort_w,
+                            obstacle_gap, robot_gap)
+        total = 0.0
+        for k in range(N_TERMS):
+            out[k, b, i] = terms[k]
+            total += out[k, b, i]
+        out[N_TERMS, b, i] = total
+        finite = (finite and math.isfinite(total) and math.isfinite(pose[b, i, 0])
+                  and math.isfinite(pose[b, i, 1]) and math.isfinite(xt[b, i, 0])
+                  and math.isfinite(xt[b, i, 1]))
+    terminated = s0[b] >= p.length or (p.terminate_on_collision != 0 and collided)
+    done[0, b] = terminated
+    done[1, b] = steps[b] >= max_cycles and not terminated
+    return finite
+
+
+@kernel
+def _observe_env(p, obstacles: np.ndarray, b: int, pose: np.ndarray, xt: np.ndarray,
+                 s0: np.ndarray, controls: np.ndarray, noise: np.ndarray, robot_d: np.ndarray,
+                 env_d: np.ndarray, out: np.ndarray, scratch: tuple) -> None:
+    """Every robot's observation of env ``b``, from measured positions and headings
+    (true ones plus ``noise``, zero without measurement noise)."""
+    work, keys, order = scratch[0], scratch[3], scratch[4]
+    m = pose.shape[1]
+    xy = work[0]
+    p0x, p0y = env_d[b, E_P0], env_d[b, E_P0 + 1]
+    for i in range(m):
+        xy[i, 0] = pose[b, i, 0] + noise[b, i, 0]
+        xy[i, 1] = pose[b, i, 1] + noise[b, i, 1]
+    for i in range(m):
+        ref_x = (xt[b, i, 0] - pose[b, i, 0]) + p0x - noise[b, i, 0]
+        ref_y = (xt[b, i, 1] - pose[b, i, 1]) + p0y - noise[b, i, 1]
+        observe_robot(p, obstacles, i, xy, pose[b, i, 2] + noise[b, i, 2], s0[b], p0x, p0y,
+                      ref_x, ref_y, robot_d[b, i, R_VEL:R_VEL + 2], robot_d[b, i, R_ACC:R_ACC + 2],
+                      controls[b, i], out[b, i], keys, order)
+
+
+# ----------------------------------------------------------------------------------------------
+# Kernels: the batch (serial and parallel drivers of the same per-env kernels)
+# ----------------------------------------------------------------------------------------------
+
+
+@kernel
+def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: np.ndarray,
+                pose, xt, s0, arc, controls, applied, previous, steps, u_in, act_noise, robot_d,
+                env_d, out, done, refinements, max_cycles) -> int:
+    p = model[0]
+    path, form, obstacles, weights = _scenario(p, tab_f, tab_i)
+    scratch = _scratch(pose.shape[1], obstacles.shape[0])
+    bad = 0
+    for b in range(lo, hi):
+        if not _step_env(p, path, form, obstacles, weights, b, pose, xt, s0, arc, controls,
+                         applied, previous, steps, u_in, act_noise, robot_d, env_d, out, done,
+                         refinements, max_cycles, scratch):
+            bad += 1
+    return bad
+
+
+@kernel
+def step_serial(model, tab_f, tab_i, pose, xt, s0, arc, controls, applied, previous, steps, u_in,
+                act_noise, robot_d, env_d, out, done, refinements, max_cycles, chunks) -> int:
+    """Step every env (one thread; ``chunks`` is ignored); returns the number of envs whose
+    state is not finite."""
+    return _step_chunk(0, pose.shape[0], model, tab_f, tab_i, pose, xt, s0, arc, controls,
+                       applied, previous, steps, u_in, act_noise, robot_d, env_d, out, done,
+                       refinements, max_cycles)
+
+
+@kernel(parallel=True)
+def step_parallel(model, tab_f, tab_i, pose, xt, s0, arc, controls, applied, previous, steps,
+                  u_in, act_noise, robot_d, env_d, out, done, refinements, max_cycles,
+                  chunks) -> int:
+    """:func:`step_serial` with the envs split into ``chunks`` over numba's threads."""
+    n = pose.shape[0]
+    bad = 0
+    for c in numba.prange(chunks):
+        bad += _step_chunk(c * n // chunks, (c + 1) * n // chunks, model, tab_f, tab_i, pose, xt,
+                           s0, arc, controls, applied, previous, steps, u_in, act_noise, robot_d,
+                           env_d, out, done, refinements, max_cycles)
+    return bad
+
+
+@kernel
+def _observe_chunk(lo: int, hi: int, model, tab_f, tab_i, pose, xt, s0, controls, noise,
+                   robot_d, env_d, out) -> None:
+    p = model[0]
+    obstacles = _scenario(p, tab_f, tab_i)[2]
+    scratch = _scratch(pose.shape[1], obstacles.shape[0])
+    for b in range(lo, hi):
+        _observe_env(p, obstacles, b, pose, xt, s0, controls, noise, robot_d, env_d, out, scratch)
+
+
+@kernel
+def observe_serial(model, tab_f, tab_i, pose, xt, s0, controls, noise, robot_d, env_d, out,
+                   chunks) -> None:
+    """Every env's observations into ``out (B, m, D)`` (one thread; ``chunks`` is ignored)."""
+    _observe_chunk(0, pose.shape[0], model, tab_f, tab_i, pose, xt, s0, controls, noise, robot_d,
+                   env_d, out)
+
+
+@kernel(parallel=True)
+def observe_parallel(model, tab_f, tab_i, pose, xt, s0, controls, noise, robot_d, env_d, out,
+                     chunks) -> None:
+    """:func:`observe_serial` with the envs split into ``chunks`` over numba's threads."""
+    n = pose.shape[0]
+    for c in numba.prange(chunks):
+        _observe_chunk(c * n // chunks, (c + 1) * n // chunks, model, tab_f, tab_i, pose, xt, s0,
+                       controls, noise, robot_d, env_d, out)
+
+
+@kernel
+def derive(model, tab_f, tab_i, pose, xt, s0, applied, mask, robot_d, env_d) -> None:
+    """Recompute the derived quantities of the envs selected by ``mask`` (reset, set_state)."""
+    p = model[0]
+    path, form, obstacles, _ = _scenario(p, tab_f, tab_i)
+    work, vec, pose_w, _, _ = _scratch(pose.shape[1], obstacles.shape[0])
+    for b in range(pose.shape[0]):
+        if mask[b]:
+            for i in range(pose.shape[1]):
+                for c in range(3):
+                    pose_w[i, c] = pose[b, i, c]
+            _derive_env(p, path, form, obstacles, pose_w, xt[b], s0[b], applied[b], robot_d[b],
+                        env_d[b], work, vec)
+
+
+# ----------------------------------------------------------------------------------------------
+# The simulator
+# ----------------------------------------------------------------------------------------------
 
 
 @dataclass
 class Derived:
-    """Quantities derived from the current state (cached after every step/reset)."""
+    """Quantities derived from the current state (copies; built on access).
 
-    rates: Rates
-    heading: np.ndarray  # (B, m) complex unit headings e^{i phi}
-    ref_vel: np.ndarray  # (B, m, 2) world velocity of each reference [m/s]
-    ref_acc: np.ndarray  # (B, m, 2) world acceleration [m/s^2]
+    Attributes:
+        p0, dp0, ddp0: ``(B, 2)`` leader position [m] and path derivatives at ``s0``.
+        s0_dot: ``(B,)`` :math:`\\dot s_0`; ``arc_dot``: the leader's speed [m/s].
+        F_refs: ``(B,)`` F of the references; ``F_robots``: F of ``x - x0``.
+        rho: ``(B, m)`` tracking errors [m]; ``wait``: :math:`c\\,e^{-\\alpha\\rho_i}`.
+        grad: ``(B, m, 2)`` :math:`\\nabla F` of the references.
+        ref_vel, ref_acc: ``(B, m, 2)`` world velocity [m/s] / acceleration [m/s²] of the
+            references.
+        clearance: ``(B, m)`` clearance to the nearest obstacle surface [m] (``inf``: none).
+        separation: ``(B, m)`` distance to the nearest other robot [m] (``inf``: none).
+        geometry: Pairwise geometry of the robot positions.
+    """
+
+    p0: np.ndarray
+    dp0: np.ndarray
+    ddp0: np.ndarray
+    s0_dot: np.ndarray
+    arc_dot: np.ndarray
+    F_refs: np.ndarray
+    F_robots: np.ndarray
+    rho: np.ndarray
+    wait: np.ndarray
+    grad: np.ndarray
+    ref_vel: np.ndarray
+    ref_acc: np.ndarray
+    clearance: np.ndarray
+    separation: np.ndarray
     geometry: Geometry
-    F_robots: np.ndarray  # (B,) F(x - x0)
-
-    def put(self, idx: np.ndarray, other: Derived) -> None:
-        """Overwrite the envs ``idx`` with ``other`` (in place)."""
-        self.rates.put(idx, other.rates)
-        self.geometry.put(idx, other.geometry)
-        for k in ("heading", "ref_vel", "ref_acc", "F_robots"):
-            getattr(self, k)[idx] = getattr(other, k)
 
 
 @dataclass
@@ -56,7 +411,7 @@ class StepResult:
             collision when ``terminate_on_collision``).
         truncated: ``(B,)`` time limit ``max_cycles`` reached (and not terminated).
         refinements: ``(B,)`` substep doublings used by the descent safeguard
-            (``-1``: leader and references held).
+            (``-1``: references held).
     """
 
     reward: np.ndarray
@@ -83,11 +438,15 @@ class FormationSim:
             (v [m/s], omega [rad/s]): what the robots observe as their last action.
         applied: ``(B, m, 2)`` controls the robots actually executed over the last step:
             ``controls`` plus actuation noise (equal without ``noise.speed/turn_rate``).
+        previous_controls: ``(B, m, 2)`` ``controls`` of the step before.
         measurement_noise: ``(B, m, 3)`` the current measurement errors of every robot's
             position [m] and heading [rad] (zeros without ``noise.position/heading``).
         steps: ``(B,)`` steps since the last reset.
         invalid_actions: ``(B,)`` non-finite action entries replaced this episode
             (``invalid_actions="zero"`` only).
+
+    The state arrays are updated in place by every step (copy what you keep); any of
+    them may be replaced by an array of the same shape and dtype.
     """
 
     def __init__(self, config: ScenarioConfig, num_envs: int = 1, seed: int | None = None):
@@ -104,8 +463,10 @@ class FormationSim:
         self.expert_params = ExpertParams.from_config(config)
         self.obstacles = np.asarray(config.obstacles, dtype=dt).reshape(-1, 3)
         self.initial_poses = np.asarray(config.initial_poses, dtype=np.float64)
-        self._geometry = GeometryKernel(m, self.obstacles, config.robot_radius)
-        self.effort_scale = effort_scale(config).astype(dt)
+        #: F of the shape grown by ``rewards.formation_scale``: formation error 1 (reward).
+        self.formation_unit = max(config.formation.scaled_value(config.rewards.formation_scale),
+                                  1e-12)
+        self._model = pack(config, self.layout, self.formation_unit)
         self.pose = np.zeros((b, m, 3), dtype=dt)
         self.xt = np.zeros((b, m, 2), dtype=dt)
         self.s0 = np.zeros(b, dtype=dt)
@@ -114,23 +475,55 @@ class FormationSim:
         self.applied = np.zeros((b, m, 2), dtype=dt)
         self.previous_controls = np.zeros((b, m, 2), dtype=dt)
         self.measurement_noise = np.zeros((b, m, 3), dtype=dt)
+        self.steps = np.zeros(b, dtype=np.int64)
+        self.invalid_actions = np.zeros(b, dtype=np.int64)
+        self._robot_d = np.zeros((b, m, ROBOT_FIELDS))
+        self._env_d = np.zeros((b, ENV_FIELDS))
+        self._act_noise = np.zeros((b, m, 2), dtype=dt)
         nc = config.noise
         #: Per-robot noise standard deviations: measured x, y, heading; applied v, omega.
         self._noise_sigma = np.array([nc.position, nc.position, nc.heading, nc.speed,
                                       nc.turn_rate])
         self._noisy = bool(np.any(self._noise_sigma > 0))
-        drift = np.asarray(config.disturbance, dtype=dt)
-        self._drift = drift if np.any(drift != 0) else None
-        #: F of the shape grown by ``rewards.formation_scale``: formation error 1 (reward).
-        self.formation_unit = max(config.formation.scaled_value(config.rewards.formation_scale),
-                                  1e-12)
-        self.steps = np.zeros(b, dtype=np.int64)
-        self.invalid_actions = np.zeros(b, dtype=np.int64)
         #: Episode length before truncation [steps] (starts at ``config.max_cycles``).
         self.max_cycles = config.max_cycles
+        python_callable = (config.path.kernel_args[0] == PYTHON_PATH
+                           or config.formation.kernel_args[0] == PYTHON_FORMATION)
+        # objmode callbacks of Python functions need the interpreter: one thread
+        parallel = b >= jit.PARALLEL_MIN_ENVS and not python_callable
+        self._parallel = parallel
+        self._step_kernel = step_parallel if parallel else step_serial
+        self._observe_kernel = observe_parallel if parallel else observe_serial
+        self._observe_ready: set[np.dtype] = set()
+        self._derived: Derived | None = None
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(b)]
-        self.derived: Derived
+        jit.ensure_compiled(derive, self._derive_args(np.ones(b, dtype=bool)))
+        jit.ensure_compiled(self._step_kernel, self._step_args(self.controls, self._new_outputs()))
         self.reset(seeds=None if seed is None else [seed + i for i in range(b)])
+
+    # -- kernel arguments ------------------------------------------------------------------
+
+    def _derive_args(self, mask: np.ndarray) -> tuple:
+        return (*self._model, self.pose, self.xt, self.s0, self.applied, mask, self._robot_d,
+                self._env_d)
+
+    def _new_outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        b = self.num_envs
+        return (np.empty((N_TERMS + 1, b, self.m), dtype=self.dtype), np.empty((2, b), dtype=bool),
+                np.empty(b, dtype=np.int64))
+
+    def _step_args(self, u: np.ndarray, outputs: tuple) -> tuple:
+        return (*self._model, self.pose, self.xt, self.s0, self.arc, self.controls, self.applied,
+                self.previous_controls, self.steps, u, self._act_noise, self._robot_d,
+                self._env_d, *outputs, int(self.max_cycles), self._chunks())
+
+    def _chunks(self) -> int:
+        """Pieces the parallel kernels split the batch into (4 per numba thread)."""
+        return min(self.num_envs, 4 * numba.get_num_threads()) if self._parallel else 1
+
+    def _refresh(self, mask: np.ndarray) -> None:
+        derive(*self._derive_args(mask))
+        self._derived = None
 
     # -- reset -----------------------------------------------------------------------------
 
@@ -159,7 +552,13 @@ class FormationSim:
             seeds: Optional seeds, one per selected env (``None`` entries keep the
                 env's generator running).
         """
-        idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        if mask is None:
+            selected = np.ones(self.num_envs, dtype=bool)
+        else:
+            selected = np.asarray(mask, dtype=bool)
+            if selected.shape != (self.num_envs,):
+                raise ValueError(f"mask: expected shape ({self.num_envs},), got {selected.shape}")
+        idx = np.flatnonzero(selected)
         if seeds is not None:
             self.seed(seeds, idx)
         if idx.size == 0:
@@ -172,27 +571,15 @@ class FormationSim:
                 noise[row] = self._rngs[int(i)].uniform(-1.0, 1.0, size=(self.m, 3)) * bound
         pose = (self.initial_poses + noise).astype(self.dtype)
         pose[..., 2] = wrap_angle(pose[..., 2])
-        s0 = np.zeros(idx.size, dtype=self.dtype)
-        p0 = self.coordination.path.evaluate(s0, order=0)[0]
+        p0 = self.coordination.path.evaluate(np.zeros(idx.size, dtype=self.dtype), order=0)[0]
         self.pose[idx] = pose
         self.xt[idx] = pose[..., :2] - p0[:, None, :]
-        self.s0[idx] = 0.0
-        self.arc[idx] = 0.0
-        self.controls[idx] = 0.0
-        self.applied[idx] = 0.0
-        self.previous_controls[idx] = 0.0
-        self.measurement_noise[idx] = 0.0
+        for name in ("s0", "arc", "controls", "applied", "previous_controls",
+                     "measurement_noise", "steps", "invalid_actions"):
+            getattr(self, name)[idx] = 0
         if self._noisy and self.config.noise.measurement:
             self._draw_noise(idx, columns=3)
-        self.steps[idx] = 0
-        self.invalid_actions[idx] = 0
-        rates = self.coordination.rates(s0, self.xt[idx], pose[..., :2], order=2)
-        derived = self._derive(rates, pose, self.xt[idx], unit(pose[..., 2]),
-                               self.applied[idx])
-        if idx.size == self.num_envs:
-            self.derived = derived
-        else:
-            self.derived.put(idx, derived)
+        self._refresh(selected)
 
     def set_state(
         self,
@@ -203,7 +590,7 @@ class FormationSim:
     ) -> None:
         """Place every env in a given state (for tests, oracles and analysis).
 
-        Derived quantities (rates, reference velocity and acceleration, geometry) are
+        Derived quantities (rates, reference velocity and acceleration, gaps) are
         recomputed; the step counter and the leader's travelled distance restart at 0.
 
         Args:
@@ -230,54 +617,43 @@ class FormationSim:
             raise ValueError(f"s0: must lie in [0, L = {self.coordination.length:g}]")
         pose = checked["pose"].copy()
         pose[..., 2] = wrap_angle(pose[..., 2])
-        self.pose, self.xt, self.s0 = pose, checked["xt"].copy(), s0.copy()
-        self.controls = checked["controls"].copy()
-        self.applied = self.controls.copy()
-        self.previous_controls = np.zeros_like(self.controls)
-        self.arc = np.zeros(b, dtype=self.dtype)
-        self.steps = np.zeros(b, dtype=np.int64)
-        rates = self.coordination.rates(self.s0, self.xt, pose[..., :2], order=2)
-        self.derived = self._derive(rates, pose, self.xt, unit(pose[..., 2]), self.controls)
-
-    def _derive(
-        self, rates: Rates, pose: np.ndarray, xt: np.ndarray, heading: np.ndarray,
-        controls: np.ndarray,
-    ) -> Derived:
-        robot_vel = as_real(heading * controls[..., 0])
-        if self._drift is not None:
-            robot_vel = robot_vel + self._drift
-        ref_vel, ref_acc = self.coordination.reference_kinematics(rates, xt, robot_vel)
-        geometry = self._geometry(pose[..., :2])
-        rel = as_real(as_complex(pose[..., :2]) - as_complex(rates.p0)[:, None])
-        F_robots = self.config.formation.value(rel)
-        return Derived(rates, heading, ref_vel, ref_acc, geometry, F_robots)
+        self.pose[...], self.xt[...], self.s0[...] = pose, checked["xt"], s0
+        self.controls[...] = checked["controls"]
+        self.applied[...] = self.controls
+        self.previous_controls[...] = 0.0
+        self.arc[...] = 0.0
+        self.steps[...] = 0
+        self._refresh(np.ones(b, dtype=bool))
 
     # -- step ------------------------------------------------------------------------------
 
     def check_controls(self, controls: np.ndarray) -> np.ndarray:
         """Validate a ``(B, m, 2)`` control array; handle non-finite entries per config.
 
+        Returns a C-contiguous array of the simulation's dtype.
+
         Raises:
             ValueError: wrong shape, or NaN/inf with ``invalid_actions="raise"``.
         """
         try:
-            u = np.asarray(controls, dtype=self.dtype)
+            u = np.ascontiguousarray(controls, dtype=self.dtype)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"controls: expected a numeric array, got {controls!r:.80}") from exc
         want = (self.num_envs, self.m, 2)
         if u.shape != want:
             raise ValueError(f"controls: expected shape {want}, got {u.shape}")
-        finite = np.isfinite(u)
-        if not finite.all():
-            if self.config.invalid_actions == "raise":
-                b, i, k = np.argwhere(~finite)[0]
-                raise ValueError(
-                    f"action: non-finite value {u[b, i, k]} for robot_{i} (env {b}, "
-                    f"component {'v' if k == 0 else 'omega'}); set invalid_actions='zero' "
-                    "to replace such entries by 0 instead"
-                )
-            self.invalid_actions += (~finite).sum(axis=(1, 2))
-            u = np.where(finite, u, 0.0)
+        if not np.isfinite(u.sum()):  # fast path; the exact check below (sums can overflow)
+            finite = np.isfinite(u)
+            if not finite.all():
+                if self.config.invalid_actions == "raise":
+                    b, i, k = np.argwhere(~finite)[0]
+                    raise ValueError(
+                        f"action: non-finite value {u[b, i, k]} for robot_{i} (env {b}, "
+                        f"component {'v' if k == 0 else 'omega'}); set invalid_actions='zero' "
+                        "to replace such entries by 0 instead"
+                    )
+                self.invalid_actions += (~finite).sum(axis=(1, 2))
+                u = np.where(finite, u, 0.0).astype(self.dtype)
         return u
 
     def _draw_noise(self, idx: np.ndarray, columns: int = 5) -> np.ndarray:
@@ -301,70 +677,28 @@ class FormationSim:
                 vector env's autoreset): they draw no noise, so their generators stay
                 in step with a single env's.
         """
-        cfg = self.config
-        u = saturate(self.check_controls(controls), cfg.v_max, cfg.omega_max)
-        applied = u
+        u = self.check_controls(controls)
         if self._noisy:
             idx = (np.arange(self.num_envs) if skip_noise is None
                    else np.flatnonzero(~np.asarray(skip_noise, dtype=bool)))
             draws = self._draw_noise(idx)
-            if cfg.noise.actuation:
-                applied = u.copy()
-                applied[idx] += draws[..., 3:].astype(self.dtype)
-        with np.errstate(over="ignore", invalid="ignore"):  # checked once, below
-            result = self._advance(u, applied)
-        self._check_finite(result.reward)
-        return result
+            if self.config.noise.actuation:
+                self._act_noise[...] = 0.0
+                self._act_noise[idx] = draws[..., 3:]
+        outputs = self._new_outputs()
+        bad = self._step_kernel(*self._step_args(u, outputs))
+        self._derived = None
+        out, done, refinements = outputs
+        if bad:
+            self._refuse_nonfinite(out[N_TERMS])
+        terms = dict(zip(REWARD_TERMS, out, strict=False))
+        return StepResult(out[N_TERMS], terms, done[0], done[1], refinements)
 
-    def _advance(self, u: np.ndarray, applied: np.ndarray) -> StepResult:
-        cfg = self.config
-        d = self.derived
-        motion = RobotMotion(self.pose[..., :2], d.heading, applied, cfg.dt, self._drift)
-        arc_before = self.arc
-        s0, arc, xt, rates, arcs, refinements = self.coordination.integrate(
-            self.s0, self.arc, self.xt, d.rates, motion, cfg.substeps
-        )
-        pose = np.empty_like(self.pose)
-        pose[..., :2] = arcs.positions[-1]
-        pose[..., 2] = wrap_angle(self.pose[..., 2] + applied[..., 1] * cfg.dt)
-        self.previous_controls = self.controls
-        self.pose, self.xt, self.s0, self.arc, self.controls = pose, xt, s0, arc, u
-        self.applied = applied
-        self.steps = self.steps + 1
-        self.derived = d = self._derive(rates, pose, xt, arcs.end_heading, applied)
-
-        obstacle_gap = d.geometry.min_clearance if self.obstacles.shape[0] else None
-        robot_gap = d.geometry.min_separation - 2.0 * cfg.robot_radius if self.m > 1 else None
-        terms = reward_terms(
-            cfg.rewards,
-            rho=rates.rho,
-            formation_error=np.sqrt(np.maximum(d.F_robots, 0.0) * (1.0 / self.formation_unit)),
-            progress=(arc - arc_before) / (cfg.gains.c0 * cfg.dt),
-            controls=u / self.effort_scale,
-            previous_controls=self.previous_controls / self.effort_scale,
-            obstacle_gap=obstacle_gap,
-            robot_gap=robot_gap,
-        )
-        reward = sum(terms.values())
-        terminated = s0 >= self.coordination.length
-        if cfg.terminate_on_collision:
-            for gap in (obstacle_gap, robot_gap):
-                if gap is not None:
-                    terminated = terminated | (gap < 0.0).any(axis=1)
-        truncated = (self.steps >= self.max_cycles) & ~terminated
-        return StepResult(reward, terms, terminated, truncated, refinements)
-
-    def _check_finite(self, reward: np.ndarray) -> None:
+    def _refuse_nonfinite(self, reward: np.ndarray) -> None:
         """Refuse to go on from a non-finite state (instead of spreading NaN/inf)."""
-        # fast path: a whole-array sum is finite iff every entry is (barring overflow of
-        # the sum itself, which then takes the exact path below)
-        if np.isfinite(self.pose.sum() + self.xt.sum() + reward.sum()):
-            return
         ok = (np.isfinite(self.pose).all(axis=(1, 2)) & np.isfinite(self.xt).all(axis=(1, 2))
               & np.isfinite(reward).all(axis=1))
-        if ok.all():
-            return
-        b = int(np.flatnonzero(~ok)[0])
+        b = int(np.flatnonzero(~ok)[0]) if not ok.all() else 0
         raise FloatingPointError(
             f"env {b}: the state overflowed (poses, references or rewards are no longer finite; "
             "reset the env). Controls are probably unbounded: set finite v_max/omega_max or "
@@ -380,29 +714,14 @@ class FormationSim:
             dtype: Returned dtype (float64 by default; the env views ask for the
                 config's ``observation.dtype``).
         """
-        d = self.derived
-        xy, heading, ref_delta, geometry = self.pose[..., :2], d.heading, d.rates.delta, d.geometry
-        if self._noisy and self.config.noise.measurement:
-            # every relative vector from measured positions, rotated by the measured heading
-            n = self.measurement_noise.astype(self.dtype)
-            xy = xy + n[..., :2]
-            heading = unit(self.pose[..., 2] + n[..., 2])
-            ref_delta = ref_delta - n[..., :2]
-            geometry = self._geometry(xy)
-        return observe(
-            self.config,
-            self.layout,
-            heading=heading,
-            last_controls=self.controls,
-            s0=self.s0,
-            leader_rel=as_real(as_complex(d.rates.p0)[:, None] - as_complex(xy)),
-            ref_delta=ref_delta,
-            ref_vel=d.ref_vel,
-            ref_acc=d.ref_acc,
-            geometry=geometry,
-            obstacles=self.obstacles,
-            dtype=dtype,
-        )
+        out = np.empty((self.num_envs, self.m, self.layout.size), dtype=dtype)
+        args = (*self._model, self.pose, self.xt, self.s0, self.controls, self.measurement_noise,
+                self._robot_d, self._env_d, out, self._chunks())
+        if out.dtype not in self._observe_ready:
+            jit.ensure_compiled(self._observe_kernel, args)
+            self._observe_ready.add(out.dtype)
+        self._observe_kernel(*args)
+        return out
 
     def expert(self, observations: np.ndarray | None = None) -> np.ndarray:
         """Algorithm III.1 controls ``(B, m, 2)`` [m/s, rad/s] from the observations."""
@@ -410,14 +729,33 @@ class FormationSim:
         return expert_controls(self.layout.unpack(obs), self.expert_params)
 
     @property
+    def derived(self) -> Derived:
+        """The derived quantities of the current state (:class:`Derived`, copies)."""
+        if self._derived is None:
+            e, r = self._env_d, self._robot_d
+            b, m = self.num_envs, self.m
+            self._derived = Derived(
+                p0=e[:, E_P0:E_P0 + 2].copy(), dp0=e[:, E_DP0:E_DP0 + 2].copy(),
+                ddp0=e[:, E_DDP0:E_DDP0 + 2].copy(), s0_dot=e[:, E_S0DOT].copy(),
+                arc_dot=e[:, E_ARCDOT].copy(), F_refs=e[:, E_FREFS].copy(),
+                F_robots=e[:, E_FROBOTS].copy(), rho=r[..., R_RHO].copy(),
+                wait=r[..., R_WAIT].copy(), grad=r[..., R_GRAD:R_GRAD + 2].copy(),
+                ref_vel=r[..., R_VEL:R_VEL + 2].copy(), ref_acc=r[..., R_ACC:R_ACC + 2].copy(),
+                clearance=r[..., R_CLEAR].copy(), separation=r[..., R_SEP].copy(),
+                geometry=pairwise_geometry(self.pose[..., :2].reshape(b, m, 2), self.obstacles,
+                                           self.config.robot_radius),
+            )
+        return self._derived
+
+    @property
     def leader_xy(self) -> np.ndarray:
         """``(B, 2)`` leader positions [m]."""
-        return self.derived.rates.p0
+        return self._env_d[:, E_P0:E_P0 + 2].astype(self.dtype)
 
     @property
     def refs_world(self) -> np.ndarray:
         """``(B, m, 2)`` virtual references in the world frame [m]."""
-        return self.derived.rates.p0[:, None, :] + self.xt
+        return (self._env_d[:, None, E_P0:E_P0 + 2] + self.xt).astype(self.dtype)
 
     def metrics(self, full: bool = True) -> dict[str, np.ndarray]:
         """Per-env read-outs of the current state.
@@ -428,16 +766,18 @@ class FormationSim:
         nearest other robot [m]), and with ``full`` also ``grad_norm (B,)`` and
         ``heading_error (B, m)`` [rad] (bearing of the reference minus heading, wrapped).
         """
-        d = self.derived
-        r = d.rates
-        out = {"rho": r.rho, "F_refs": r.F, "F_robots": d.F_robots, "leader_s": self.s0}
+        e, r = self._env_d, self._robot_d
+        out = {"rho": r[..., R_RHO].copy(), "F_refs": e[:, E_FREFS].copy(),
+               "F_robots": e[:, E_FROBOTS].copy(), "leader_s": self.s0.copy()}
         if self.obstacles.shape[0]:
-            out["clearance"] = d.geometry.min_clearance
+            out["clearance"] = r[..., R_CLEAR].copy()
         if self.m > 1:
-            out["separation"] = d.geometry.min_separation
+            out["separation"] = r[..., R_SEP].copy()
         if full:
-            out["grad_norm"] = np.sqrt((r.grad * r.grad).reshape(self.num_envs, -1).sum(axis=1))
-            bearing = np.angle(as_complex(r.delta))
+            grad = r[..., R_GRAD:R_GRAD + 2]
+            out["grad_norm"] = np.sqrt((grad * grad).reshape(self.num_envs, -1).sum(axis=1))
+            delta = (self.xt - self.pose[..., :2]) + e[:, None, E_P0:E_P0 + 2]
+            bearing = np.arctan2(delta[..., 1], delta[..., 0])
             out["heading_error"] = wrap_angle(bearing - self.pose[..., 2])
         return out
 

@@ -23,10 +23,10 @@ u_\epsilon)^2` with ``REF_SPEED_EPS``; the avoidance weight uses
 :math:`\max(d, d_{min})` with ``OBSTACLE_D_MIN``, active for a centre distance
 :math:`d <` radius + activation; at :math:`\rho = 0`, :math:`\Delta\varphi = 0`.
 
-One documented difference is kept on purpose: the paper's bearing rate uses the
-robot's *applied* speed, :math:`\Delta\dot x = \dot x_d - v(\cos\varphi, \sin\varphi)`; the
-package uses the unsaturated :math:`v = \gamma r_x`. With saturated speeds the
-two differ; that comparison is a strict xfail until the package is fixed.
+The paper's bearing rate uses the robot's *applied* speed,
+:math:`\Delta\dot x = \dot x_d - v(\cos\varphi, \sin\varphi)`, so with saturated speeds the
+oracle uses the saturated :math:`v` there (``bearing_speed="commanded"`` gives the
+unsaturated :math:`\gamma\rho\cos\Delta\varphi`, the package's law before issue 10).
 """
 
 from __future__ import annotations
@@ -452,14 +452,6 @@ def test_obstacle_avoidance_matches_the_oracle(name):
     assert np.array_equal(differs, active.any(axis=2))
 
 
-SIGNED_ZERO = (
-    "package bug: at rho = 0 (or on an obstacle's centre) the body-frame vector is a signed "
-    "zero; rotated by a heading with cos(phi) < 0 it can become (-0, +0), and atan2 gives pi "
-    "instead of the documented 0 (so omega jumps by k*pi, or the avoidance turn of -pi "
-    "becomes 0). Fix: atan2 of (r + 0.0), or an explicit rho == 0 branch; then remove this mark"
-)
-
-
 def _on_obstacle_centre(heading: str):
     cfg = scenarios.get("triangle_obstacle", **F64, **UNSATURATED)
     states = random_states(cfg, 8, seed=3, at_end=False)
@@ -477,13 +469,13 @@ def test_robot_on_an_obstacle_centre_turns_by_minus_pi():
     _compare(cfg, states, check_kinematics=False)
 
 
-@pytest.mark.xfail(strict=True, reason=SIGNED_ZERO)
 def test_robot_on_an_obstacle_centre_facing_back_turns_by_minus_pi():
+    """The same facing back: the rotated zero vector is a signed zero (-0, +0), whose
+    atan2 would be pi; the expert takes the bearing of the vector plus 0.0."""
     cfg, states = _on_obstacle_centre("backward")
     _compare(cfg, states, check_kinematics=False)
 
 
-@pytest.mark.xfail(strict=True, reason=SIGNED_ZERO)
 @pytest.mark.parametrize("name", ["triangle", "square_figure_eight"])
 def test_robot_on_its_reference_facing_back_has_zero_bearing_error(name):
     cfg = scenarios.get(name, **F64, **UNSATURATED)
@@ -503,30 +495,12 @@ def test_expert_with_control_limits_matches_where_speed_is_not_saturated(name):
     assert (np.abs(mine[..., 0]) < cfg.v_max).all()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known fidelity bug: with a saturated speed the package's bearing rate uses the "
-    "unsaturated v = gamma * r_x, the paper the applied one (fixed by the next issue; "
-    "then remove this mark)"))
 def test_expert_with_saturated_speed_matches_the_paper():
+    """The bearing rate's feed-forward uses the applied (saturated) speed, as the paper's
+    phi_d under the robot's actual motion; docs/fidelity.md."""
     cfg = scenarios.get("triangle", **F64, omega_max=math.inf)
     states = random_states(cfg, 16, seed=5, rho_max=3.0)
     mine, theirs = oracle_controls(cfg, *states)[0], package_controls(cfg, *states)[0]
     assert (np.abs(mine[..., 0]) == cfg.v_max).sum() >= 10  # the case under test occurs
     np.testing.assert_array_equal(np.abs(theirs[..., 0] - mine[..., 0]) <= V_TOL, True)
     _compare(cfg, states)
-
-
-def test_saturated_case_fails_only_for_the_stated_reason():
-    """Today's package is the oracle with the *commanded* speed in the bearing rate, to the
-    tight tolerances: the strict xfail above fails for that reason and no other. When the
-    package is fixed this test fails too: delete it together with the xfail mark."""
-    cfg = scenarios.get("triangle", **F64, omega_max=math.inf)
-    states = random_states(cfg, 16, seed=5, rho_max=3.0)
-    applied = oracle_controls(cfg, *states)[0]
-    commanded = oracle_controls(cfg, *states, bearing_speed="commanded")[0]
-    theirs = package_controls(cfg, *states)[0]
-    saturated = np.abs(applied[..., 0]) == cfg.v_max
-    assert np.abs(commanded[..., 1] - applied[..., 1])[saturated].max() > 1e-2  # a real gap
-    np.testing.assert_allclose(theirs[..., 0], commanded[..., 0], rtol=0, atol=V_TOL)
-    dw = np.abs(theirs[..., 1] - commanded[..., 1]) / (1.0 + np.abs(commanded[..., 1]))
-    assert dw.max() <= OMEGA_RTOL, "fixed? then delete this test and the xfail mark above"

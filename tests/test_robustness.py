@@ -59,9 +59,7 @@ def test_robot_on_an_obstacle_centre():
     # the start check refuses this config, so put the robot there by hand
     sim = FormationSim(scenarios.get("triangle_obstacle"), seed=0)
     sim.pose[0, 0, :2] = sim.obstacles[0, :2]
-    sim.reset(mask=np.zeros(1, bool))  # no-op; keep the hand-made state
-    sim.derived = sim._derive(sim.derived.rates, sim.pose, sim.xt, sim.derived.heading,
-                              sim.controls)
+    sim.set_state(sim.pose, sim.xt, sim.s0, sim.controls)  # recompute what depends on it
     obs = sim.observe()
     u = sim.expert(obs)
     assert np.all(np.isfinite(u)) and np.all(np.abs(u[..., 1]) <= sim.config.omega_max)

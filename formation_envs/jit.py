@@ -1,0 +1,183 @@
+"""How the compiled core is compiled: numba options, thread settings, start-up notice.
+
+Every kernel of the package is a numba ``@njit`` function decorated through
+:func:`kernel` (``cache=True``: compiled once per machine and cached on disk,
+float64 arithmetic without ``fastmath``, numpy's floating-point error model:
+``x / 0`` gives ``inf``/``nan`` instead of raising). Kernels read like the paper:
+explicit loops over envs and robots, one line per formula.
+
+**Threads.** The batched kernels exist in a serial and a parallel (``prange``)
+version; :class:`~formation_envs.sim.FormationSim` uses the parallel one from
+:data:`PARALLEL_MIN_ENVS` envs on. The parallel kernels use numba's thread pool:
+its size is ``NUMBA_NUM_THREADS`` (default: the number of CPU cores) and can be
+lowered at run time with ``numba.set_num_threads(n)``; the threading layer is
+numba's default (``NUMBA_THREADING_LAYER``).
+
+**Cache.** Compiled kernels are stored beside the sources (``__pycache__``) or,
+where that is not writable, in numba's user cache directory; ``NUMBA_CACHE_DIR``
+overrides both. :func:`precompile` fills the cache for every kernel the
+simulator uses (CI runs it once before the parallel test workers start, so that
+they only read the cache). A first use that compiles for longer than
+:data:`NOTICE_AFTER_S` prints one line to stderr.
+
+**User functions.** Numba-compiled path and formation functions are wrapped into
+C callbacks (``numba.cfunc``) whose addresses the kernels call through
+:func:`call_path`, :func:`call_value_gradient` and :func:`call_hvp`, so the cached
+kernels serve every user function without recompiling. Plain Python functions are
+called from inside the kernels through ``numba.objmode`` (about 5 µs per call).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numba
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+#: Options of every kernel: cached, IEEE arithmetic (no fastmath), numpy's error model.
+JIT_OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": "numpy"}
+#: Batch size from which the parallel (``prange``) kernels are used (measured on a 2-core
+#: machine: below it thread start-up costs more than the loop; see docs/performance.md).
+PARALLEL_MIN_ENVS = 256
+#: A compilation that takes longer than this prints a one-line notice [s].
+NOTICE_AFTER_S = 2.0
+
+
+def kernel(fn: Callable | None = None, *, parallel: bool = False) -> Any:
+    """``numba.njit`` with :data:`JIT_OPTIONS` (``parallel=True`` enables ``prange``)."""
+    options = dict(JIT_OPTIONS, parallel=parallel)
+    if fn is None:
+        return lambda f: numba.njit(**options)(f)
+    return numba.njit(**options)(fn)
+
+
+# ----------------------------------------------------------------------------------------------
+# Start-up: compile once, say so when it takes a while
+# ----------------------------------------------------------------------------------------------
+
+_READY: set[tuple[int, tuple]] = set()
+
+
+@contextlib.contextmanager
+def compile_notice(what: str = "the simulator's numba kernels") -> Iterator[None]:
+    """Print one line to stderr if the enclosed block runs longer than :data:`NOTICE_AFTER_S`."""
+    start = time.perf_counter()
+    timer = threading.Timer(NOTICE_AFTER_S, lambda: print(
+        f"formation_envs: compiling {what} for this machine (first use; cached afterwards) ...",
+        file=sys.stderr, flush=True))
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+        took = time.perf_counter() - start
+        if took > NOTICE_AFTER_S:
+            print(f"formation_envs: compiled in {took:.1f} s", file=sys.stderr, flush=True)
+
+
+def ensure_compiled(dispatcher: Any, args: tuple) -> None:
+    """Compile (or load from the cache) ``dispatcher`` for the types of ``args``, once per
+    process, under :func:`compile_notice`."""
+    sig = tuple(numba.typeof(a) for a in args)
+    key = (id(dispatcher), sig)
+    if key in _READY:
+        return
+    if sig not in dispatcher.overloads:
+        with compile_notice():
+            dispatcher.compile(sig)
+    _READY.add(key)
+
+
+def precompile() -> None:
+    """Compile every kernel the simulator and its views use (float64 and float32, serial
+    and parallel), filling the cache; what CI runs before its parallel test workers."""
+    import numpy as np
+
+    from . import scenarios
+    from .sim import FormationSim
+
+    with compile_notice("every kernel"):
+        for precision in ("float64", "float32"):
+            for name in ("triangle_obstacle",):
+                cfg = scenarios.get(name, precision=precision)
+                for b in (1, PARALLEL_MIN_ENVS):
+                    sim = FormationSim(cfg, num_envs=b, seed=0)
+                    for dtype in (np.float32, np.float64):
+                        obs = sim.observe(dtype)
+                    u = sim.expert(obs)
+                    sim.step(u)
+                    sim.reset(mask=np.arange(b) % 2 == 0)
+                    sim.metrics()
+
+
+# ----------------------------------------------------------------------------------------------
+# Calls through C function pointers (numba-compiled user functions)
+# ----------------------------------------------------------------------------------------------
+
+#: ``void path(double s, double *out6)``: writes p0, dp0/ds, d²p0/ds² (x, y each).
+PATH_SIGNATURE = types.void(types.float64, types.CPointer(types.float64))
+#: ``double value_gradient(int64 m, double *x, double *grad)``: returns F, writes ∇F.
+VALUE_GRADIENT_SIGNATURE = types.float64(types.int64, types.CPointer(types.float64),
+                                         types.CPointer(types.float64))
+#: ``void hvp(int64 m, double *x, double *v, double *out)``: writes (∇²F) v.
+HVP_SIGNATURE = types.void(types.int64, types.CPointer(types.float64),
+                           types.CPointer(types.float64), types.CPointer(types.float64))
+
+_DOUBLE = ir.DoubleType()
+_DOUBLE_PTR = _DOUBLE.as_pointer()
+_I64 = ir.IntType(64)
+
+
+def _data(context: Any, builder: Any, arrtype: Any, arr: Any) -> Any:
+    return context.make_array(arrtype)(context, builder, arr).data
+
+
+@intrinsic
+def call_path(typingctx: Any, address: Any, s: Any, out: Any) -> Any:
+    """Call the C path function at ``address`` (:data:`PATH_SIGNATURE`) into ``out`` (6,)."""
+    sig = types.void(types.int64, types.float64, out)
+
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(ir.VoidType(), [_DOUBLE, _DOUBLE_PTR])
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(fn, [args[1], _data(context, builder, signature.args[2], args[2])])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def call_value_gradient(typingctx: Any, address: Any, m: Any, x: Any, grad: Any) -> Any:
+    """Call the C function at ``address`` (:data:`VALUE_GRADIENT_SIGNATURE`): F, ∇F into ``grad``."""
+    sig = types.float64(types.int64, types.int64, x, grad)
+
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(_DOUBLE, [_I64, _DOUBLE_PTR, _DOUBLE_PTR])
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(fn, [args[1], _data(context, builder, signature.args[2], args[2]),
+                                 _data(context, builder, signature.args[3], args[3])])
+
+    return sig, codegen
+
+
+@intrinsic
+def call_hvp(typingctx: Any, address: Any, m: Any, x: Any, v: Any, out: Any) -> Any:
+    """Call the C function at ``address`` (:data:`HVP_SIGNATURE`): (∇²F) v into ``out``."""
+    sig = types.void(types.int64, types.int64, x, v, out)
+
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(ir.VoidType(), [_I64, _DOUBLE_PTR, _DOUBLE_PTR, _DOUBLE_PTR])
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(fn, [args[1]] + [_data(context, builder, signature.args[k], args[k])
+                                      for k in (2, 3, 4)])
+        return context.get_dummy_value()
+
+    return sig, codegen
