@@ -66,6 +66,8 @@ class Renderer:
             ob = np.asarray(config.obstacles)
             pts.append(ob[:, :2] + ob[:, 2:3])
             pts.append(ob[:, :2] - ob[:, 2:3])
+        if config.procedural is not None:  # a new task at every reset: frame the whole area
+            pts.append(np.array([[-1.0, -1.0], [1.0, 1.0]]) * config.procedural.extent)
         allp = np.vstack(pts)
         margin = 0.6 + config.formation.scale
         self.lo = allp.min(axis=0) - margin
@@ -132,6 +134,7 @@ class Renderer:
         leader: np.ndarray,
         t: float,
         formation_error: float,
+        task: ScenarioConfig | None = None,
     ) -> np.ndarray | None:
         """Draw one frame; return it (``rgb_array``) or show it (``human``, returns ``None``).
 
@@ -141,14 +144,17 @@ class Renderer:
             leader: ``(2,)`` leader position.
             t: Time [s] (for the caption).
             formation_error: :math:`F(x - x_0)` (for the caption).
+            task: The path and obstacles to draw, when they are not the renderer's
+                config's (the ``procedural`` scenario's drawn task).
         """
         self._ensure()
         pygame, surf = self._pygame, self._surface
         surf.fill((255, 255, 255))
         s = self.scale
-        path = self._px(self.config.path.sample(300))
+        task = self.config if task is None else task
+        path = self._px(task.path.sample(300))
         pygame.draw.lines(surf, (215, 215, 215), False, path.tolist(), max(2, int(0.08 * s)))
-        for x, y, r in self.config.obstacles:
+        for x, y, r in task.obstacles:
             c = self._px(np.array([x, y]))
             pygame.draw.circle(surf, (90, 90, 90), c.tolist(), max(1, r * s))
             reach = (r + self.config.obstacle_activation) * s
@@ -189,6 +195,7 @@ class Renderer:
         return self.draw(
             sim.pose[b], sim.refs_world[b], sim.leader_xy[b],
             float(sim.steps[b] * sim.config.dt), float(sim.derived.F_robots[b]),
+            sim.tasks[b] if hasattr(sim, "tasks") else None,
         )
 
     def restart(self, sim, b: int = 0) -> None:

@@ -162,7 +162,9 @@ class Recording:
         lengths: ``(N,)`` samples per episode (steps + 1).
         terminated_at: ``(N,)`` sample index of termination, ``-1`` if none.
         refinements: ``(N,)`` steps in which the descent safeguard refined the RK4 step.
-        obstacles: ``(K, 3)`` obstacles.
+        obstacles: ``(K, 3)`` obstacles (procedural scenario: ``(N, K, 3)``, padded).
+        tasks: Each episode's task when the simulator draws one per episode (the
+            ``procedural`` scenario), else ``None``.
     """
 
     config: ScenarioConfig
@@ -172,6 +174,7 @@ class Recording:
     terminated_at: np.ndarray
     refinements: np.ndarray
     obstacles: np.ndarray
+    tasks: list[ScenarioConfig] | None = None
 
     def trajectory(self, k: int) -> Trajectory:
         """Episode ``k`` as a :class:`Trajectory`."""
@@ -179,9 +182,12 @@ class Recording:
         arrays = {name: (self.arrays[name][k, :t] if name in self.arrays else None)
                   for name in TRAJECTORY_ARRAYS}
         term = int(self.terminated_at[k])
-        return Trajectory(**arrays, obstacles=self.obstacles.copy(),
+        config = self.config if self.tasks is None else self.tasks[k]
+        obstacles = (self.obstacles.copy() if self.tasks is None
+                     else np.asarray(config.obstacles, dtype=np.float64).reshape(-1, 3))
+        return Trajectory(**arrays, obstacles=obstacles,
                           terminated_at=None if term < 0 else term,
-                          refinements=int(self.refinements[k]), config=self.config)
+                          refinements=int(self.refinements[k]), config=config)
 
 
 def record_episodes(
@@ -265,7 +271,8 @@ def record_episodes(
             a[i, lengths[i]:] = np.nan
         arrays[key] = a
     return Recording(config, list(seeds), arrays, lengths, terminated_at, refinements,
-                     sim.obstacles.astype(np.float64))
+                     sim.obstacles.astype(np.float64),
+                     list(sim.tasks) if hasattr(sim, "tasks") else None)
 
 
 def policy_controls(policy: Any, config: ScenarioConfig, seed: int | None) -> ControlsFn:

@@ -292,3 +292,7 @@ def describe(name: str) -> str:
     """The scenario's one-paragraph description."""
     return get(name).description
 
+
+from .procedural import procedural_config  # noqa: E402  (last: "procedural" is the last name)
+
+register_custom("procedural", procedural_config)

@@ -123,6 +123,8 @@ def world_bound(config: ScenarioConfig) -> float:
     pts = [np.abs(config.path.sample(512)).max(), np.abs(np.asarray(config.initial_poses)[:, :2]).max()]
     if config.obstacles:
         pts.append(np.abs(np.asarray(config.obstacles)[:, :2]).max())
+    if config.procedural is not None:  # tasks drawn at every reset
+        pts.append(config.procedural.extent)
     return float(math.ceil(max(pts) + config.observation.position_clip))
 
 
@@ -132,6 +134,8 @@ def state_box(config: ScenarioConfig, dtype: str) -> spaces.Box:
     m, k = config.m, config.n_obstacles
     pose = np.tile([w, w, math.pi], m)
     r_max = max([r for _, _, r in config.obstacles], default=0.0)
+    if config.procedural is not None:  # drawn obstacles, padded to a fixed number of slots
+        k, r_max = config.procedural.max_obstacles, config.procedural.radius_bound
     high = np.concatenate([pose, np.full(2 * m + 2, w), [1.0], np.tile([w, w, r_max], k)])
     low = np.concatenate([-pose, np.full(2 * m + 2, -w), [0.0], np.tile([-w, -w, 0.0], k)])
     return spaces.Box(low=low.astype(dtype), high=high.astype(dtype), dtype=np.dtype(dtype))
@@ -148,8 +152,8 @@ def global_state(sim: FormationSim, box: spaces.Box) -> np.ndarray:
         sim.pose.reshape(b, -1),
         sim.refs_world.reshape(b, -1),
         sim.leader_xy,
-        (sim.s0 / sim.config.path.length)[:, None],
-        np.broadcast_to(sim.obstacles.reshape(1, -1), (b, sim.obstacles.size)),
+        (sim.s0 / sim.coordination.length)[:, None],
+        np.broadcast_to(sim.obstacles, (b, *sim.obstacles.shape[-2:])).reshape(b, -1),
     ]
     out = np.concatenate(parts, axis=1)
     return np.clip(out, box.low, box.high).astype(box.dtype)
@@ -188,7 +192,7 @@ def info_arrays(sim: FormationSim, result: StepResult | None) -> dict[str, Any]:
     met = sim.metrics(full=False)
     out: dict[str, Any] = {k: met[k] for k in AGENT_INFO_KEYS if k in met}
     out["F_refs"], out["F_robots"], out["leader_s"] = met["F_refs"], met["F_robots"], sim.s0
-    out["path_progress"] = np.minimum(sim.s0 / sim.config.path.length, 1.0)
+    out["path_progress"] = np.minimum(sim.s0 / sim.coordination.length, 1.0)
     out["invalid_actions"] = sim.invalid_actions
     shape = (sim.num_envs, sim.m)
     if result is None:

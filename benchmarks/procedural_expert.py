@@ -1,0 +1,106 @@
+"""The expert (Algorithm III.1) on the ``procedural`` scenario: finish and collision rates.
+
+Runs ``--draws`` episodes per split (episode ``k`` seeded ``k``: its task is the one
+``scenarios.get("procedural", split=...)`` draws from seed ``k`` in every view) through
+the package's rollout loop and prints, per split:
+
+* the finish rate: the leader reached the end of its path before ``max_cycles``;
+* the collision rate: a robot overlapped an obstacle or another robot at some step;
+* the smallest obstacle clearance and robot gap seen, and the generator's rejections;
+* optionally (``--speed``) the simulator's env-steps/s at batch 1 and 64 (expert + step).
+
+Usage::
+
+    python benchmarks/procedural_expert.py --draws 500
+    python benchmarks/procedural_expert.py --draws 50 --speed
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from formation_envs import scenarios
+from formation_envs.rollout import record_episodes
+from formation_envs.sim import make_sim
+
+
+def evaluate(split: str, draws: int, batch: int = 100, m: int | None = None) -> dict[str, object]:
+    """Finish/collision statistics of the expert over ``draws`` seeded tasks of ``split``."""
+    over = {} if m is None else {"procedural": {"m": m}}
+    config = scenarios.get("procedural", split=split, **over)
+    finished, collided, clearance, gap, failures = [], [], [], [], []
+    rejections = []
+    for start in range(0, draws, batch):
+        seeds = list(range(start, min(draws, start + batch)))
+        sim_holder: dict[str, object] = {}
+
+        def expert(sim, obs, active, holder=sim_holder):
+            holder.setdefault("sim", sim)
+            return sim.expert(obs)
+
+        rec = record_episodes(config, expert, seeds)
+        sim = sim_holder["sim"]
+        rejections += [p.rejections for p in sim.task_params]
+        clear = rec.arrays.get("clearance")
+        sep = rec.arrays["separation"] - 2.0 * config.robot_radius
+        for k, seed in enumerate(seeds):
+            c = np.inf if clear is None else float(np.nanmin(clear[k]))
+            g = float(np.nanmin(sep[k]))
+            done = bool(rec.terminated_at[k] >= 0)
+            hit = c < 0.0 or g < 0.0
+            finished.append(done)
+            collided.append(hit)
+            clearance.append(c)
+            gap.append(g)
+            if hit or not done:
+                failures.append((seed, sim.task_params[k], done, c, g))
+    return {
+        "split": split, "draws": draws,
+        "finish_rate": float(np.mean(finished)), "collision_rate": float(np.mean(collided)),
+        "min_clearance": float(np.min(clearance)), "min_robot_gap": float(np.min(gap)),
+        "mean_rejections": float(np.mean(rejections)), "max_rejections": int(np.max(rejections)),
+        "failures": failures,
+    }
+
+
+def speed(batch: int, steps: int = 200, split: str = "train") -> float:
+    """Env-steps/s of expert + step at ``batch`` envs (resets excluded)."""
+    sim = make_sim(scenarios.get("procedural", split=split), num_envs=batch, seed=0)
+    sim.max_cycles = 10**9
+    for _ in range(5):
+        sim.step(sim.expert())
+    t = time.perf_counter()
+    for _ in range(steps):
+        sim.step(sim.expert())
+    return batch * steps / (time.perf_counter() - t)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--draws", type=int, default=500)
+    parser.add_argument("--batch", type=int, default=100)
+    parser.add_argument("--m", type=int, default=None, help="robots (default: the spec's 4)")
+    parser.add_argument("--split", choices=["train", "test", "both"], default="both")
+    parser.add_argument("--speed", action="store_true", help="also time batch 1 and 64")
+    args = parser.parse_args()
+    splits = ["train", "test"] if args.split == "both" else [args.split]
+    for split in splits:
+        t = time.perf_counter()
+        res = evaluate(split, args.draws, args.batch, args.m)
+        print(f"{split}: {res['draws']} draws, finish rate {res['finish_rate']:.3f}, collision "
+              f"rate {res['collision_rate']:.3f}, min obstacle clearance "
+              f"{res['min_clearance']:.3f} m, min robot gap {res['min_robot_gap']:.3f} m, "
+              f"rejections per draw {res['mean_rejections']:.2f} (max "
+              f"{res['max_rejections']}) [{time.perf_counter() - t:.0f} s]")
+        for seed, params, done, c, g in res["failures"]:
+            print(f"  seed {seed}: finished={done} clearance={c:.3f} gap={g:.3f} {params}")
+    if args.speed:
+        for b in (1, 64):
+            print(f"ProceduralSim expert + step, B = {b}: {speed(b):,.0f} env-steps/s")
+
+
+if __name__ == "__main__":
+    main()

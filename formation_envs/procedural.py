@@ -1,0 +1,868 @@
+r"""The ``procedural`` scenario: a new task for every env at every reset.
+
+Every reset of an env draws, from that env's own generator (so the same seed gives
+the same task in every view):
+
+* a **path** from :mod:`~formation_envs.paths`: its kind (``straight``, ``sine``,
+  ``arc`` (a :class:`~formation_envs.paths.CirclePath` piece), ``lemniscate`` or
+  ``waypoints``), its length along the curve :math:`\ell \in` ``path_length`` [m], its
+  heading (any) and its largest curvature :math:`\kappa_{max}` [1/m] from the split's
+  ``curvature`` range (sine: amplitude :math:`A = \kappa/k^2` for a wavelength
+  :math:`2\pi/k \in [3, 6]` m; arc: radius :math:`1/\kappa`; lemniscate: size
+  :math:`1/\kappa`; waypoints: 3-5 points zig-zagging sideways, scaled until the spline's
+  :math:`\kappa_{max}` is the drawn one; arcs and lemniscates use
+  :math:`\max(\kappa, 0.05)`, a straight path has :math:`\kappa = 0`);
+* a **rigid formation** (:func:`~formation_envs.formations.shape_points` of a random
+  ``shapes`` kind, spacing from the split's ``spacing`` range [m], every point jittered
+  by up to ``jitter`` times the spacing per axis, then
+  :func:`~formation_envs.formations.rigid_with_stiffness`);
+* **start poses**: the shape grown by 1.1-1.3, turned by ±0.3 rad from the path's initial
+  heading, jittered ±0.1 m, around the path's start; headings along the path ±0.4 rad
+  (the config's ``init_position_noise`` / ``init_heading_noise`` are then drawn on top
+  by :class:`~formation_envs.sim.FormationSim`'s reset, as in every scenario);
+* **0 to max_obstacles obstacles**, radii from the split's ``obstacle_radius`` range
+  [m], centred on or beside the path (at a random point of it, up to 1 m before its end,
+  offset sideways by up to the formation's radius + the obstacle's radius + the
+  avoidance's activation distance): on the leader's path, inside the formation or
+  beside it.
+
+The task is an ordinary validated :class:`~formation_envs.config.ScenarioConfig`
+(``ProceduralSim.tasks[b]``), run by an ordinary batch-1
+:class:`~formation_envs.sim.FormationSim`: every physical computation is that
+simulator's. The observation shapes never change: ``m - 1`` neighbour slots,
+``max_obstacles`` obstacle slots (empty ones flagged absent) and one
+``observation.max_obstacle_radius`` (the largest radius either split draws).
+
+**Held-out test split.** ``scenarios.get("procedural", split="test")`` draws from
+ranges disjoint from the train split's (checked when a :class:`ProceduralSpec` is
+built, so overrides cannot make them overlap), which the train split never produces:
+
+=====================  =====================  =====================
+quantity               train                  test
+=====================  =====================  =====================
+formation spacing      0.5-0.75 m             1.0-1.2 m
+path curvature         0-0.45 1/m             0.55-0.9 1/m (never straight)
+obstacle radius        0.15-0.3 m             0.32-0.42 m
+=====================  =====================  =====================
+
+and adds the fixed scenarios' held-out conditions
+(:data:`~formation_envs.scenarios.TEST_CONDITIONS`: headings anywhere, ±0.25 m start
+spread, measurement and actuation noise, a constant drift).
+
+**Rejection.** A draw the expert might not solve is rejected and redrawn (at most
+``max_tries`` times, then :class:`ValueError`), by cheap geometric rules:
+
+* robots start at least :math:`2r + 2\sqrt2\,n_p` + 0.1 m apart (:math:`r` the
+  robot radius, :math:`n_p` the start noise): no collision even after the worst noise;
+* every obstacle's surface is at least :math:`r + \sqrt2\,n_p` + the activation
+  distance from every start position (the avoidance is not active at the start), at
+  least the formation's radius + :math:`r` + 0.3 m from the path's end, and at least
+  ``OBSTACLE_GAP`` from every other obstacle's surface (no narrow passages);
+* no robot's reference track (the path shifted by the robot's place in the formation,
+  the formation turned by up to ``TRACK_TURN`` either way from its start) comes within
+  :math:`r` + ``TRACK_MARGIN`` of an obstacle's surface: the references never lead a
+  robot into an obstacle, so the reactive avoidance only has to keep robots off the
+  obstacles they pass, never to get them around one that blocks their reference (where
+  it can trap a robot, which then races back at full speed, too fast to turn away from
+  the obstacle or its neighbours; measured: 2-4 % of the draws without this rule);
+* the path's measured :math:`\kappa_{max}` lies in the split's range.
+
+``benchmarks/procedural_expert.py`` measures the expert on 500 draws per split
+(finish and collision rates); ``tests/test_procedural.py`` checks it.
+
+**Speed.** :class:`ProceduralSim` loops over its envs in Python (one batch-1
+:class:`FormationSim` each), because its envs hold different formations, paths and
+obstacle counts, which the batched simulator's arrays cannot mix. It is therefore much
+slower per env-step than a fixed scenario in large batches; a compiled core that
+batches heterogeneous envs is planned separately.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import formations as fm
+from . import paths
+from . import validation as val
+from .config import SPLITS, ObservationConfig, ScenarioConfig, _replace, with_overrides
+from .observations import ObservationLayout
+from .sim import Derived, FormationSim, StepResult
+
+#: Path kinds the generator draws from.
+PATH_KINDS: tuple[str, ...] = ("straight", "sine", "arc", "lemniscate", "waypoints")
+#: Shape kinds (keys of :data:`formation_envs.formations.SHAPES` valid for every m).
+SHAPE_KINDS: tuple[str, ...] = ("polygon", "line", "column", "wedge", "grid")
+#: Smallest surface-to-surface distance between two obstacles [m].
+OBSTACLE_GAP = 1.0
+#: Config fields the generator draws (refused as overrides of the ``procedural`` scenario).
+DRAWN_FIELDS: tuple[str, ...] = ("formation", "path", "initial_poses", "obstacles")
+#: Samples used to measure a path's length and curvature.
+PATH_SAMPLES = 2049
+#: Smallest curvature used for arcs and lemniscates (a radius of at most 20 m) [1/m].
+MIN_ROUND_CURVATURE = 0.05
+#: Placement attempts per obstacle before the whole task is redrawn.
+OBSTACLE_TRIES = 20
+#: Smallest clearance of every robot's reference track from an obstacle's surface [m]
+#: (beyond the robot radius), and the formation turns the tracks are checked for [rad].
+TRACK_MARGIN = 0.1
+TRACK_TURN = 0.3
+
+Band = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class SplitRanges:
+    """The ranges one split draws from (``(low, high)`` each, inclusive).
+
+    Attributes:
+        spacing: Nearest-neighbour spacing of the formation shape [m].
+        curvature: Largest curvature of the leader's path [1/m].
+        obstacle_radius: Obstacle radii [m].
+    """
+
+    spacing: Band
+    curvature: Band
+    obstacle_radius: Band
+
+
+#: Allowed bounds of each :class:`SplitRanges` field.
+RANGE_LIMITS: dict[str, tuple[float, float]] = {
+    "spacing": (0.2, 5.0),
+    "curvature": (0.0, 2.0),
+    "obstacle_radius": (0.01, 1.0),
+}
+
+
+def _band(name: str, value: Any, low: float, high: float) -> Band:
+    """A validated ``(lo, hi)`` range with ``low <= lo <= hi <= high``."""
+    arr = val.array(name, value, (2,))
+    lo, hi = float(arr[0]), float(arr[1])
+    if not (low <= lo <= hi <= high):
+        raise ValueError(f"{name}: expected (low, high) with {low:g} <= low <= high <= {high:g}, "
+                         f"got ({lo:g}, {hi:g})")
+    return lo, hi
+
+
+def _kinds(name: str, value: Any, options: Sequence[str]) -> tuple[str, ...]:
+    if isinstance(value, str) or not isinstance(value, Sequence) or len(value) == 0:
+        raise ValueError(f"{name}: expected a non-empty list of names from {list(options)}, "
+                         f"got {value!r:.80}")
+    out = tuple(val.choice(name, v, options) for v in value)
+    if len(set(out)) != len(out):
+        raise ValueError(f"{name}: names must not repeat, got {list(out)}")
+    return out
+
+
+@dataclass(frozen=True)
+class ProceduralSpec:
+    """What the ``procedural`` scenario draws (validated, frozen).
+
+    Override it field by field through the scenario:
+    ``scenarios.get("procedural", procedural={"m": 6, "train": {"spacing": (0.6, 0.8)}})``.
+
+    Attributes:
+        m: Number of robots, >= 2.
+        max_obstacles: Most obstacles in a task, in [0, 3] (also the number of obstacle
+            slots of every observation).
+        path_kinds: Path kinds drawn (:data:`PATH_KINDS`).
+        shapes: Formation shapes drawn (:data:`SHAPE_KINDS`).
+        path_length: Range of the path's length along the curve [m], in [1, 50].
+        jitter: Largest per-axis displacement of a shape point, relative to the
+            spacing, in [0, 0.1].
+        train: Ranges of the train split (:class:`SplitRanges`).
+        test: Ranges of the test split; every range disjoint from the train split's.
+        max_tries: Draws per reset before the generator gives up, in [1, 10000].
+    """
+
+    m: int = 4
+    max_obstacles: int = 3
+    path_kinds: tuple[str, ...] = PATH_KINDS
+    shapes: tuple[str, ...] = SHAPE_KINDS
+    path_length: Band = (4.0, 7.0)
+    jitter: float = 0.05
+    train: SplitRanges = field(default_factory=lambda: SplitRanges(
+        spacing=(0.5, 0.75), curvature=(0.0, 0.45), obstacle_radius=(0.15, 0.3)))
+    test: SplitRanges = field(default_factory=lambda: SplitRanges(
+        spacing=(1.0, 1.2), curvature=(0.55, 0.9), obstacle_radius=(0.32, 0.42)))
+    max_tries: int = 100
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "m", val.integer("procedural.m", self.m, low=2))
+        set_(self, "max_obstacles", val.integer("procedural.max_obstacles", self.max_obstacles,
+                                                low=0, high=3))
+        set_(self, "path_kinds", _kinds("procedural.path_kinds", self.path_kinds, PATH_KINDS))
+        set_(self, "shapes", _kinds("procedural.shapes", self.shapes, SHAPE_KINDS))
+        set_(self, "path_length", _band("procedural.path_length", self.path_length, 1.0, 50.0))
+        set_(self, "jitter", val.real("procedural.jitter", self.jitter, low=0.0, high=0.1))
+        set_(self, "max_tries", val.integer("procedural.max_tries", self.max_tries, low=1,
+                                            high=10000))
+        for split in SPLITS:
+            ranges = getattr(self, split)
+            if not isinstance(ranges, SplitRanges):
+                raise ValueError(f"procedural.{split}: expected a SplitRanges or a dict of its "
+                                 "fields (spacing, curvature, obstacle_radius)")
+            set_(self, split, SplitRanges(**{
+                name: _band(f"procedural.{split}.{name}", getattr(ranges, name), *limits)
+                for name, limits in RANGE_LIMITS.items()
+            }))
+        for name in RANGE_LIMITS:
+            (a, b), (c, d) = getattr(self.train, name), getattr(self.test, name)
+            if not (b < c or d < a):
+                raise ValueError(
+                    f"procedural.test.{name}: must not overlap procedural.train.{name} = "
+                    f"({a:g}, {b:g}) (the test split draws what the train split never does), "
+                    f"got ({c:g}, {d:g})")
+        for split in SPLITS:
+            lo = getattr(self, split).curvature[0]
+            if lo > 0 and self.path_kinds == ("straight",):
+                raise ValueError(
+                    f"procedural.path_kinds: a straight path has curvature 0, outside "
+                    f"procedural.{split}.curvature = {getattr(self, split).curvature}; add a "
+                    "curved kind")
+
+    def ranges(self, split: str) -> SplitRanges:
+        """The ranges of ``split`` (``"train"`` or ``"test"``)."""
+        return getattr(self, val.choice("split", split, list(SPLITS)))
+
+    @property
+    def radius_bound(self) -> float:
+        """The largest obstacle radius either split draws [m] (``observation.max_obstacle_radius``)."""
+        return max(self.train.obstacle_radius[1], self.test.obstacle_radius[1])
+
+    @property
+    def extent(self) -> float:
+        """A bound on ``|x|`` and ``|y|`` of every path point, start position and obstacle [m]
+        (every path starts at the origin)."""
+        spacing = max(self.train.spacing[1], self.test.spacing[1])
+        shape = max(float(np.abs(fm.shape_points(s, self.m, spacing)).max()) for s in self.shapes)
+        return float(self.path_length[1] + 1.3 * shape * (1.0 + 2.0 * self.jitter) + 1.5)
+
+
+@dataclass(frozen=True)
+class TaskParams:
+    """The drawn parameters of one task (for analysis and tests).
+
+    Attributes:
+        split: The split it was drawn for.
+        path_kind: One of :data:`PATH_KINDS`.
+        path_length: Length along the curve [m].
+        curvature: Measured largest curvature of the path [1/m].
+        shape: One of :data:`SHAPE_KINDS`.
+        spacing: Nominal spacing of the shape [m].
+        jitter: Relative jitter of the shape points.
+        obstacle_radii: Radii of the obstacles [m].
+        rejections: Draws rejected before this one.
+    """
+
+    split: str
+    path_kind: str
+    path_length: float
+    curvature: float
+    shape: str
+    spacing: float
+    jitter: float
+    obstacle_radii: tuple[float, ...]
+    rejections: int
+
+
+# ----------------------------------------------------------------------------------------------
+# Drawing one task
+# ----------------------------------------------------------------------------------------------
+
+
+def path_geometry(path: paths.Path, n: int = PATH_SAMPLES) -> tuple[np.ndarray, np.ndarray,
+                                                                      np.ndarray]:
+    r"""``(s, cumulative length [m], curvature [1/m])`` on ``n`` samples of ``[0, L]``;
+    curvature :math:`\kappa = |p' \times p''| / \lVert p'\rVert^3`."""
+    s = np.linspace(0.0, path.length, n)
+    _, d1, d2 = path.evaluate(s, order=2)
+    speed = np.hypot(d1[:, 0], d1[:, 1])
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(s))])
+    kappa = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed**3
+    return s, cum, kappa
+
+
+def max_curvature(path: paths.Path) -> float:
+    """The path's largest curvature on a dense sample [1/m]."""
+    return float(path_geometry(path)[2].max())
+
+
+def _cut(path: paths.Path, length: float) -> float:
+    """The parameter at which ``path`` has covered ``length`` [m] along the curve."""
+    s, cum, _ = path_geometry(path)
+    if cum[-1] < length:
+        raise ValueError("path: probe too short")  # internal: probes are long enough
+    return float(np.interp(length, cum, s))
+
+
+def _draw_path(kind: str, length: float, kappa: float, rng: np.random.Generator) -> paths.Path:
+    """A path of ``kind`` from the origin, ``length`` [m] long, largest curvature ``kappa``."""
+    heading = float(rng.uniform(-math.pi, math.pi))
+    if kind == "straight":
+        return paths.StraightPath(length=length, heading=heading)
+    if kind == "sine":
+        wavelength = float(rng.uniform(3.0, 6.0))
+        k = 2.0 * math.pi / wavelength
+        amplitude = float(rng.choice([-1.0, 1.0])) * kappa / k**2
+        probe = paths.SinePath(amplitude=amplitude, wavelength=wavelength, length=length,
+                               heading=heading)
+        return dataclasses.replace(probe, length=_cut(probe, length))
+    if kind == "arc":
+        radius = 1.0 / max(kappa, MIN_ROUND_CURVATURE)
+        clockwise = bool(rng.integers(2))
+        start_angle = heading + (math.pi / 2 if clockwise else -math.pi / 2)
+        centre = (-radius * math.cos(start_angle), -radius * math.sin(start_angle))
+        return paths.CirclePath(radius=radius, center=centre, laps=length / (2 * math.pi * radius),
+                                start_angle=start_angle, clockwise=clockwise)
+    if kind == "lemniscate":
+        size = 1.0 / max(kappa, MIN_ROUND_CURVATURE)
+        # one loop of the eight is longer than 4 * size (it spans 2 * size twice)
+        probe = paths.LemniscatePath(size=size, laps=length / (4.0 * size) + 0.5,
+                                     heading=heading - math.pi / 4)
+        return dataclasses.replace(probe, laps=_cut(probe, length) / (2 * math.pi))
+    if kind == "waypoints":
+        n = int(rng.integers(3, 6))
+        # zig-zag offsets (alternating sides), so that growing them bends the spline more
+        sides = float(rng.choice([-1.0, 1.0])) * (-1.0) ** np.arange(n - 1)
+        lateral = np.concatenate([[0.0], sides * rng.uniform(0.4, 1.0, n - 1)])
+        rot = np.array([[math.cos(heading), -math.sin(heading)],
+                        [math.sin(heading), math.cos(heading)]])
+
+        def build(amp: float, scale: float = 1.0) -> paths.WaypointPath:
+            pts = np.column_stack([np.linspace(0.0, 1.0, n), amp * lateral]) * scale
+            return paths.WaypointPath(waypoints=val.as_tuple(pts @ rot.T))
+
+        # kappa_max * length does not change when the path is scaled: find the offsets that
+        # give kappa * length on a unit chord (fixed-point steps, kappa_max ~ offsets), then
+        # scale the path to the length
+        target, amp = kappa * length, kappa * length / (4.0 * (n - 1) ** 2)
+        for _ in range(8):
+            _, cum, kap = path_geometry(build(amp))
+            got = kap.max() * cum[-1]
+            if target == 0.0 or got <= 0.0 or abs(got / target - 1.0) < 1e-3:
+                break
+            amp *= target / got
+        return build(amp, length / cum[-1])
+    raise ValueError(f"procedural.path_kinds: unknown kind {kind!r}")  # pragma: no cover
+
+
+def _unit(angle: float) -> np.ndarray:
+    return np.array([math.cos(angle), math.sin(angle)])
+
+
+def draw_task(template: ScenarioConfig, rng: np.random.Generator) -> tuple[ScenarioConfig,
+                                                                          TaskParams]:
+    """Draw one task of ``template``'s procedural spec and split from ``rng``.
+
+    Returns:
+        The task (an ordinary config: ``procedural = None``) and its drawn parameters.
+
+    Raises:
+        ValueError: no draw passed the rejection rules in ``spec.max_tries`` tries.
+    """
+    spec: ProceduralSpec = template.procedural
+    ranges = spec.ranges(template.split)
+    m, r_robot = spec.m, template.robot_radius
+    noise = math.sqrt(2.0) * template.init_position_noise
+    kinds = [k for k in spec.path_kinds if k != "straight" or ranges.curvature[0] == 0.0]
+    reason = ""
+    for attempt in range(spec.max_tries):
+        # -- path
+        kind = kinds[int(rng.integers(len(kinds)))]
+        length = float(rng.uniform(*spec.path_length))
+        kappa = 0.0 if kind == "straight" else float(rng.uniform(*ranges.curvature))
+        if kind in ("arc", "lemniscate"):
+            kappa = max(kappa, min(MIN_ROUND_CURVATURE, ranges.curvature[1]))
+        path = _draw_path(kind, length, kappa, rng)
+        s, cum, kap = path_geometry(path)
+        measured = float(kap.max())
+        lo, hi = ranges.curvature
+        # -- formation
+        shape = spec.shapes[int(rng.integers(len(spec.shapes)))]
+        spacing = float(rng.uniform(*ranges.spacing))
+        jitter = float(rng.uniform(0.0, spec.jitter))
+        pts = fm.shape_points(shape, m, spacing)
+        pts = pts + rng.uniform(-1.0, 1.0, pts.shape) * jitter * spacing
+        pts -= pts.mean(axis=0)
+        # -- start poses
+        p0, dp0 = (a[0] for a in path.evaluate(np.zeros(1), order=1)[:2])
+        heading0 = math.atan2(dp0[1], dp0[0])
+        turn = heading0 + float(rng.uniform(-0.3, 0.3))
+        rot = np.array([[math.cos(turn), -math.sin(turn)], [math.sin(turn), math.cos(turn)]])
+        xy = float(rng.uniform(1.1, 1.3)) * pts @ rot.T + p0 + rng.uniform(-0.1, 0.1, (m, 2))
+        phi = heading0 + rng.uniform(-0.4, 0.4, m)
+        # -- obstacles
+        n_obs = int(rng.integers(spec.max_obstacles + 1))
+        radii = rng.uniform(*ranges.obstacle_radius, n_obs)
+        if not (lo <= measured <= hi):
+            reason = f"path curvature {measured:.3g} outside {ranges.curvature}"
+            continue
+        gaps = np.linalg.norm(xy[:, None] - xy[None], axis=-1)[np.triu_indices(m, 1)]
+        need = 2.0 * r_robot + 2.0 * noise + 0.1
+        if gaps.min() < need:
+            reason = f"robots start {gaps.min():.3g} m apart (< {need:.3g} m)"
+            continue
+        obstacles = _place_obstacles(path, s, cum, xy, pts @ rot.T, radii, template, noise, rng)
+        if obstacles is None:
+            reason = "no room for the obstacles"
+            continue
+        try:
+            task = dataclasses.replace(
+                template, formation=fm.rigid_with_stiffness(pts), path=path,
+                initial_poses=val.as_tuple(np.column_stack([xy, phi])),
+                obstacles=val.as_tuple(obstacles) if n_obs else (), procedural=None)
+        except ValueError as exc:  # e.g. a start the config's own checks refuse
+            reason = str(exc)
+            continue
+        params = TaskParams(template.split, kind, float(cum[-1]), measured, shape, spacing,
+                            jitter, tuple(float(r) for r in radii), attempt)
+        return task, params
+    raise ValueError(
+        f"procedural: no task passed the rejection rules in {spec.max_tries} draws (last: "
+        f"{reason}); widen the ranges of procedural.{template.split}, lower "
+        "procedural.max_obstacles or raise procedural.max_tries")
+
+
+def _place_obstacles(
+    path: paths.Path, s: np.ndarray, cum: np.ndarray, start: np.ndarray, slots: np.ndarray,
+    radii: np.ndarray, template: ScenarioConfig, noise: float, rng: np.random.Generator,
+) -> np.ndarray | None:
+    """``(n, 3)`` obstacles placed by the rules of the module docstring, or ``None``.
+
+    Args:
+        slots: ``(m, 2)`` the formation's points around the leader, as it starts [m].
+    """
+    out = np.zeros((radii.size, 3))
+    total = cum[-1]
+    end = path.evaluate(np.array([path.length]), order=0)[0][0]
+    reach = template.robot_radius + noise + template.obstacle_activation
+    radius_f = float(np.linalg.norm(slots, axis=1).max())
+    # the robots' reference tracks: the path shifted by each slot, the formation turned by
+    # up to TRACK_TURN either way (its final orientation depends on the start noise)
+    p = path.evaluate(s[::8], order=0)[0]
+    tracks = np.concatenate([
+        (p[:, None, :] + slots @ np.array([[math.cos(a), math.sin(a)],
+                                           [-math.sin(a), math.cos(a)]])[None]).reshape(-1, 2)
+        for a in np.linspace(-TRACK_TURN, TRACK_TURN, 5)])
+    for j, r in enumerate(radii):
+        width = radius_f + r + template.obstacle_activation
+        for _ in range(OBSTACLE_TRIES):
+            at = float(np.interp(rng.uniform(0.0, max(total - 1.0, 0.0)), cum, s))
+            q, dq = (a[0] for a in path.evaluate(np.array([at]), order=1)[:2])
+            normal = np.array([-dq[1], dq[0]]) / math.hypot(dq[0], dq[1])
+            c = q + float(rng.uniform(-width, width)) * normal
+            if np.linalg.norm(start - c, axis=1).min() - r < reach:
+                continue
+            if np.linalg.norm(end - c) - r < radius_f + template.robot_radius + 0.3:
+                continue
+            if np.linalg.norm(tracks - c, axis=1).min() - r < template.robot_radius + TRACK_MARGIN:
+                continue
+            if j and (np.linalg.norm(out[:j, :2] - c, axis=1) - out[:j, 2] - r).min() < OBSTACLE_GAP:
+                continue
+            out[j] = (c[0], c[1], r)
+            break
+        else:
+            return None
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# The scenario
+# ----------------------------------------------------------------------------------------------
+
+DESCRIPTION = (
+    "A new task at every reset: a random path (straight, sine, arc, lemniscate or waypoints), "
+    "a random rigid formation of m robots (4 by default), 0-3 obstacles near the path and "
+    "random start poses, drawn from the env's generator; the test split draws formation "
+    "sizes, path curvatures and obstacle radii the train split never does "
+    "(formation_envs.procedural)."
+)
+
+
+def template_config(spec: ProceduralSpec, split: str = "train") -> ScenarioConfig:
+    """The ``procedural`` config of ``spec`` and ``split``.
+
+    Its shared fields (gains, ``dt``, limits, rewards, noise, ``max_cycles``, ...) apply to
+    every drawn task; its formation, path, start poses and obstacles are a placeholder
+    (the nominal shape on a straight path), replaced at every reset.
+    """
+    val.choice("split", split, list(SPLITS))
+    pts = fm.shape_points(spec.shapes[0], spec.m, float(np.mean(spec.train.spacing)))
+    poses = np.column_stack([1.2 * pts, np.zeros(spec.m)])
+    config = ScenarioConfig(
+        name="procedural",
+        description=DESCRIPTION,
+        formation=fm.rigid_with_stiffness(pts),
+        path=paths.StraightPath(length=float(np.mean(spec.path_length))),
+        initial_poses=val.as_tuple(poses),
+        dt=0.05,
+        max_cycles=1200,
+        init_position_noise=0.05,
+        init_heading_noise=0.1,
+        procedural=spec,
+        observation=ObservationConfig(n_obstacles=spec.max_obstacles,
+                                      max_obstacle_radius=spec.radius_bound),
+    )
+    if split == "test":
+        from .scenarios import TEST_CONDITIONS
+
+        config = with_overrides(dataclasses.replace(config, split="test"), **TEST_CONDITIONS)
+    return config
+
+
+def procedural_config(split: str = "train", **overrides: Any) -> ScenarioConfig:
+    """``scenarios.get("procedural", split=..., **overrides)``.
+
+    ``procedural`` may be a :class:`ProceduralSpec` or a dict of its fields (nested
+    dicts for ``train`` / ``test``); the other overrides apply to the shared fields.
+
+    Raises:
+        ValueError: an unknown key or bad value, or an override of a drawn field
+            (:data:`DRAWN_FIELDS`).
+    """
+    for key in DRAWN_FIELDS:
+        if key in overrides:
+            raise ValueError(f"{key}: the procedural scenario draws it at every reset; change "
+                             "the generator through procedural={...} (see "
+                             "formation_envs.procedural.ProceduralSpec)")
+    spec: Any = ProceduralSpec()
+    if "procedural" in overrides:
+        value = overrides.pop("procedural")
+        if isinstance(value, ProceduralSpec):
+            spec = value
+        elif isinstance(value, Mapping):
+            spec = _replace(spec, value, "procedural")
+        else:
+            raise ValueError(f"procedural: expected a ProceduralSpec or a dict of its fields, "
+                             f"got {value!r:.80}")
+    config = template_config(spec, split)
+    return with_overrides(config, **overrides) if overrides else config
+
+
+# ----------------------------------------------------------------------------------------------
+# The simulator
+# ----------------------------------------------------------------------------------------------
+
+#: Batch-1 arrays of a child that are not per-env state (never stacked).
+_NOT_STATE = frozenset({"obstacles", "initial_poses"})
+
+
+def _stack(values: list[Any]) -> Any:
+    """Concatenate the batch-1 pieces of a result along the batch axis (recursively)."""
+    first = values[0]
+    if first is None:
+        return None
+    if isinstance(first, np.ndarray):
+        return np.concatenate(values)
+    if isinstance(first, dict):
+        return {k: _stack([v[k] for v in values]) for k in first}
+    if dataclasses.is_dataclass(first):
+        return type(first)(**{f.name: _stack([getattr(v, f.name) for v in values])
+                              for f in dataclasses.fields(first)})
+    return np.array(values)
+
+
+class _Coordinations:
+    """The children's :class:`~formation_envs.coordination.Coordination` objects.
+
+    Attributes:
+        length: ``(B,)`` each env's path end ``L`` (path parameter).
+        members: The ``B`` coordination objects.
+    """
+
+    def __init__(self, b: int) -> None:
+        self.length = np.zeros(b)
+        self.members: list[Any] = [None] * b
+
+
+class ProceduralSim:
+    """``B`` envs of the procedural scenario: each a batch-1 :class:`FormationSim` of its
+    own drawn task, rebuilt at every reset of that env.
+
+    The public interface is :class:`FormationSim`'s. Every per-env state array of the
+    children (``pose``, ``xt``, ``s0``, ``arc``, ``controls``, ``steps``, ... whatever
+    :class:`FormationSim` holds with a leading batch axis) lives in one ``(B, ...)`` array
+    here, and each child works on a view of its row, so reading ``sim.pose`` costs
+    nothing and writing into it reaches the child. The children draw their start noise
+    and measurement/actuation noise from this simulator's per-env generators
+    (:attr:`rngs`), after the task itself: the same seed gives the same task and the same
+    episode in every view. :meth:`step`, :meth:`observe`, :meth:`expert` and
+    :meth:`metrics` loop over the children in Python (see the module docstring).
+
+    Args:
+        config: A ``procedural`` config (:func:`procedural_config`).
+        num_envs: Batch size ``B``.
+        seed: Seed of env 0; env ``i`` is seeded ``seed + i`` (``None``: fresh entropy).
+
+    Attributes:
+        tasks: ``B`` drawn task configs (ordinary :class:`ScenarioConfig`).
+        task_params: ``B`` :class:`TaskParams`, what was drawn.
+        obstacles: ``(B, K, 3)`` each env's obstacles (x [m], y [m], radius [m]) padded
+            with zero rows to ``K = max_obstacles``.
+        coordination: ``coordination.length`` is ``(B,)``: each env's path end.
+    """
+
+    # bookkeeping shared with FormationSim (no physics in them)
+    seed = FormationSim.seed
+    check_controls = FormationSim.check_controls
+    rngs = FormationSim.rngs
+
+    def __init__(self, config: ScenarioConfig, num_envs: int = 1, seed: int | None = None):
+        if not isinstance(config, ScenarioConfig) or not isinstance(config.procedural,
+                                                                    ProceduralSpec):
+            raise ValueError("config: expected a procedural ScenarioConfig "
+                             "(formation_envs.scenarios.get('procedural'))")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs: expected an integer >= 1, got {num_envs!r}")
+        spec = config.procedural
+        if spec.m != config.m:
+            raise ValueError(f"procedural.m: {spec.m} differs from the config's m = {config.m}; "
+                             "build it with formation_envs.scenarios.get('procedural', "
+                             f"procedural={{'m': {spec.m}}})")
+        oc = config.observation
+        if oc.n_obstacles is None:
+            raise ValueError("observation.n_obstacles: the procedural scenario needs a fixed "
+                             f"number of obstacle slots (an integer; default {spec.max_obstacles})")
+        if oc.max_obstacle_radius is None or oc.max_obstacle_radius < spec.radius_bound:
+            raise ValueError(f"observation.max_obstacle_radius: must be >= the largest drawn "
+                             f"radius {spec.radius_bound:g} m, got {oc.max_obstacle_radius}")
+        self.__dict__["_state"] = {}
+        self.config = config
+        self.spec = spec
+        self.num_envs = b = int(num_envs)
+        self.m = config.m
+        self.dtype = np.dtype(config.precision)
+        self.layout = ObservationLayout.from_config(config)
+        self.obstacles = np.zeros((b, spec.max_obstacles, 3), dtype=self.dtype)
+        self.coordination = _Coordinations(b)
+        self.tasks: list[ScenarioConfig] = [config] * b
+        self.task_params: list[TaskParams | None] = [None] * b
+        self._children: list[FormationSim] = []
+        self._max_cycles = config.max_cycles
+        self._derived: Derived | None = None
+        self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(b)]
+        self.reset(seeds=None if seed is None else [seed + i for i in range(b)])
+
+    # -- per-env state ---------------------------------------------------------------------
+
+    def __getattr__(self, name: str) -> Any:
+        state = self.__dict__.get("_state", {})
+        if name in state:
+            return state[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        state = self.__dict__.get("_state", {})
+        if name in state:
+            state[name][...] = value  # in place: the children hold views of the rows
+        else:
+            object.__setattr__(self, name, value)
+
+    def _sync(self, idx: Sequence[int]) -> None:
+        """Copy the children ``idx``'s state arrays into the batch arrays; give them views."""
+        state = self._state
+        for i in idx:
+            child = self._children[i]
+            for name, arr in list(vars(child).items()):
+                if (name.startswith("_") or name in _NOT_STATE or not isinstance(arr, np.ndarray)
+                        or arr.ndim == 0 or arr.shape[0] != 1):
+                    continue
+                if name not in state:
+                    state[name] = np.zeros((self.num_envs, *arr.shape[1:]), dtype=arr.dtype)
+                row = state[name][i:i + 1]
+                if arr is not row:
+                    row[...] = arr
+                    setattr(child, name, row)
+        self._derived = None
+
+    @property
+    def max_cycles(self) -> int:
+        """Episode length before truncation [steps], shared by every env (settable)."""
+        return self._max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value: int) -> None:
+        self._max_cycles = value
+        for child in self._children:
+            child.max_cycles = value
+
+    # -- reset -----------------------------------------------------------------------------
+
+    def _build(self, i: int) -> None:
+        """Draw env ``i``'s next task from its generator and start its simulator."""
+        rng = self._rngs[i]
+        task, params = draw_task(self.config, rng)
+        child = FormationSim(task, num_envs=1, seed=0)
+        child.rngs[0] = rng
+        child.max_cycles = self._max_cycles
+        child.reset()
+        if i < len(self._children):
+            self._children[i] = child
+        else:
+            self._children.append(child)
+        self.tasks[i], self.task_params[i] = task, params
+        k = len(task.obstacles)
+        self.obstacles[i] = 0.0
+        self.obstacles[i, :k] = child.obstacles
+        self.coordination.members[i] = child.coordination
+        self.coordination.length[i] = child.coordination.length
+
+    def reset(
+        self, mask: np.ndarray | None = None, seeds: Sequence[int | None] | None = None
+    ) -> None:
+        """Draw new tasks and start new episodes in the envs selected by ``mask``
+        (``(B,)`` bool; default all), as :meth:`FormationSim.reset`.
+
+        Args:
+            mask: Which envs to reset.
+            seeds: Optional seeds, one per selected env (``None`` entries keep the
+                env's generator running).
+        """
+        if mask is None:
+            idx = np.arange(self.num_envs)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,):
+                raise ValueError(f"mask: expected shape ({self.num_envs},), got {mask.shape}")
+            idx = np.flatnonzero(mask)
+        if seeds is not None:
+            self.seed(seeds, idx)
+        for i in idx:
+            self._build(int(i))
+        self._sync(idx)
+
+    def set_state(
+        self,
+        pose: np.ndarray,
+        xt: np.ndarray,
+        s0: np.ndarray,
+        controls: np.ndarray | None = None,
+    ) -> None:
+        """Place every env in a given state (:meth:`FormationSim.set_state`, env by env;
+        ``s0[b]`` must lie in ``[0, coordination.length[b]]``)."""
+        b, m = self.num_envs, self.m
+        arrays = {"pose": (pose, (b, m, 3)), "xt": (xt, (b, m, 2)), "s0": (s0, (b,))}
+        if controls is not None:
+            arrays["controls"] = (controls, (b, m, 2))
+        checked = {}
+        for name, (value, shape) in arrays.items():
+            checked[name] = np.asarray(value, dtype=self.dtype)
+            if checked[name].shape != shape:
+                raise ValueError(f"{name}: expected a finite array of shape {shape}, got "
+                                 f"{checked[name].shape}")
+        for i, child in enumerate(self._children):
+            row = {k: v[i:i + 1] for k, v in checked.items()}
+            child.set_state(row["pose"], row["xt"], row["s0"], row.get("controls"))
+        self._sync(range(b))
+
+    # -- step ------------------------------------------------------------------------------
+
+    def step(self, controls: np.ndarray, **options: Any) -> StepResult:
+        """Advance every env by one step (:meth:`FormationSim.step` of each child).
+
+        Args:
+            controls: ``(B, m, 2)`` physical controls (v [m/s], omega [rad/s]).
+            **options: :meth:`FormationSim.step`'s other arguments (per-env arrays such
+                as ``skip_noise`` are split by env).
+        """
+        u = self.check_controls(controls)
+        results = []
+        for i, child in enumerate(self._children):
+            child.rngs[0] = self._rngs[i]  # a view may have installed a new generator
+            row = {k: (v if v is None or np.ndim(v) == 0 else np.asarray(v)[i:i + 1])
+                   for k, v in options.items()}
+            try:
+                results.append(child.step(u[i:i + 1], **row))
+            except FloatingPointError as exc:
+                raise FloatingPointError(str(exc).replace("env 0:", f"env {i}:", 1)) from exc
+        self._sync(range(self.num_envs))
+        return _stack(results)
+
+    # -- read-outs -------------------------------------------------------------------------
+
+    def observe(self, dtype: np.dtype | str = np.float64) -> np.ndarray:
+        """``(B, m, D)`` observations (one layout for every task: :attr:`layout`)."""
+        return np.concatenate([c.observe(dtype) for c in self._children])
+
+    def expert(self, observations: np.ndarray | None = None) -> np.ndarray:
+        """Algorithm III.1 controls ``(B, m, 2)`` [m/s, rad/s] (each child's expert)."""
+        if observations is None:
+            return np.concatenate([c.expert() for c in self._children])
+        obs = np.asarray(observations)
+        return np.concatenate([c.expert(obs[i:i + 1]) for i, c in enumerate(self._children)])
+
+    def metrics(self, full: bool = True) -> dict[str, np.ndarray]:
+        """:meth:`FormationSim.metrics` of every env; ``clearance`` is present whenever
+        ``max_obstacles > 0`` and ``inf`` in envs without obstacles."""
+        parts = [c.metrics(full) for c in self._children]
+        keys = list(dict.fromkeys(k for p in parts for k in p))
+        if self.spec.max_obstacles and "clearance" not in keys:
+            keys.insert(4, "clearance")
+        out = {}
+        for key in keys:
+            like = next((p[key] for p in parts if key in p), np.zeros((1, self.m)))
+            out[key] = np.concatenate([p[key] if key in p else np.full_like(like, np.inf)
+                                       for p in parts])
+        return out
+
+    @property
+    def derived(self) -> Derived:
+        """The children's :class:`~formation_envs.sim.Derived` stacked, obstacle axes
+        padded to ``max_obstacles`` (clearance ``inf``, offsets 0)."""
+        if self._derived is None:
+            k = self.spec.max_obstacles
+            parts = []
+            for c in self._children:
+                d, g = c.derived, c.derived.geometry
+                pad = k - g.obstacle_clearance.shape[-1]
+                if pad:
+                    b, m = g.obstacle_clearance.shape[:2]
+                    g = dataclasses.replace(
+                        g,
+                        obstacle_diff=np.concatenate(
+                            [g.obstacle_diff, np.zeros((b, m, pad, 2), g.obstacle_diff.dtype)], 2),
+                        obstacle_clearance=np.concatenate(
+                            [g.obstacle_clearance,
+                             np.full((b, m, pad), np.inf, g.obstacle_clearance.dtype)], 2))
+                    d = dataclasses.replace(d, geometry=g)
+                parts.append(d)
+            self._derived = _stack(parts)
+        return self._derived
+
+    @property
+    def leader_xy(self) -> np.ndarray:
+        """``(B, 2)`` leader positions [m]."""
+        return np.concatenate([c.leader_xy for c in self._children])
+
+    @property
+    def refs_world(self) -> np.ndarray:
+        """``(B, m, 2)`` virtual references in the world frame [m]."""
+        return np.concatenate([c.refs_world for c in self._children])
+
+    @property
+    def initial_poses(self) -> np.ndarray:
+        """``(B, m, 3)`` each env's drawn nominal start poses (before the start noise)."""
+        return np.stack([c.initial_poses for c in self._children])
+
+
+__all__ = [
+    "DRAWN_FIELDS",
+    "PATH_KINDS",
+    "SHAPE_KINDS",
+    "ProceduralSim",
+    "ProceduralSpec",
+    "SplitRanges",
+    "TaskParams",
+    "draw_task",
+    "max_curvature",
+    "path_geometry",
+    "procedural_config",
+    "template_config",
+]

@@ -1,0 +1,370 @@
+"""The ``procedural`` scenario: validation, fixed shapes, seeding across views, the test
+split's disjointness, the expert's solvability, and reset by mask."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import formation_envs as fe
+from formation_envs import scenarios
+from formation_envs.config import UnknownConfigKeyError, with_overrides
+from formation_envs.envs.vector import FormationVectorEnv
+from formation_envs.procedural import (
+    ProceduralSim,
+    ProceduralSpec,
+    draw_task,
+    max_curvature,
+)
+from formation_envs.rollout import record_episodes
+from formation_envs.sim import FormationSim, make_sim
+
+EXAMPLES = int(os.environ.get("FORMATION_HYPOTHESIS_EXAMPLES", "60"))
+ID = "FormationEnvs/Procedural-v1"
+
+
+# ------------------------------------------------------------------------------------------
+# Validation
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("procedural", "match"), [
+    ({"m": 1}, r"procedural\.m: must be an integer in \[2, inf\], got 1"),
+    ({"m": 2.5}, r"procedural\.m: expected an integer"),
+    ({"max_obstacles": 4}, r"procedural\.max_obstacles: must be an integer in \[0, 3\]"),
+    ({"max_obstacles": -1}, r"procedural\.max_obstacles"),
+    ({"path_length": (7.0, 4.0)}, r"procedural\.path_length: expected \(low, high\)"),
+    ({"path_length": (0.1, 4.0)}, r"procedural\.path_length: .*1 <= low"),
+    ({"jitter": 0.5}, r"procedural\.jitter: must lie in \[0, 0\.1\]"),
+    ({"train": {"spacing": (0.8, 0.5)}}, r"procedural\.train\.spacing: expected \(low, high\)"),
+    ({"train": {"spacing": (0.1, 0.5)}}, r"procedural\.train\.spacing: .*0\.2 <= low"),
+    ({"test": {"obstacle_radius": (0.2, 0.2, 0.3)}}, r"procedural\.test\.obstacle_radius: "
+                                                     r"expected shape \(2\)"),
+    ({"test": {"spacing": (0.7, 1.0)}}, r"procedural\.test\.spacing: must not overlap"),
+    ({"test": {"curvature": (0.3, 0.6)}}, r"procedural\.test\.curvature: must not overlap"),
+    ({"train": {"curvature": (0.0, float("nan"))}}, r"procedural\.train\.curvature"),
+    ({"path_kinds": ["helix"]}, r"procedural\.path_kinds: must be one of"),
+    ({"path_kinds": []}, r"procedural\.path_kinds: expected a non-empty list"),
+    ({"path_kinds": ["sine", "sine"]}, r"procedural\.path_kinds: names must not repeat"),
+    ({"path_kinds": ["straight"]}, r"procedural\.path_kinds: a straight path has curvature 0"),
+    ({"shapes": ["square"]}, r"procedural\.shapes: must be one of"),
+    ({"max_tries": 0}, r"procedural\.max_tries"),
+    ({"mm": 3}, r"procedural\.mm: unknown configuration key"),
+    ({"train": {"size": (1, 2)}}, r"procedural\.train\.size: unknown configuration key"),
+])
+def test_bad_spec_raises_value_error_naming_the_field(procedural, match):
+    with pytest.raises(ValueError, match=match):
+        scenarios.get("procedural", procedural=procedural)
+
+
+def test_unknown_keys_are_also_type_errors_and_specs_validate_directly():
+    with pytest.raises(UnknownConfigKeyError):
+        scenarios.get("procedural", procedural={"robots": 3})
+    with pytest.raises(ValueError, match=r"procedural\.m"):
+        ProceduralSpec(m=0)
+    with pytest.raises(ValueError, match="split: must be one of"):
+        scenarios.get("procedural", split="validation")
+    with pytest.raises(ValueError, match="procedural: expected a ProceduralSpec or a dict"):
+        scenarios.get("procedural", procedural=4)
+
+
+@pytest.mark.parametrize("field", ["formation", "path", "initial_poses", "obstacles"])
+def test_drawn_fields_cannot_be_overridden(field):
+    with pytest.raises(ValueError, match=rf"^{field}: the procedural scenario draws it"):
+        scenarios.get("procedural", **{field: None})
+
+
+def test_simulator_refuses_templates_it_cannot_keep_fixed_shapes_for():
+    cfg = scenarios.get("procedural")
+    with pytest.raises(ValueError, match=r"observation\.n_obstacles: the procedural scenario"):
+        ProceduralSim(with_overrides(cfg, observation={"n_obstacles": None}))
+    with pytest.raises(ValueError, match=r"observation\.max_obstacle_radius: must be >="):
+        ProceduralSim(with_overrides(cfg, observation={"max_obstacle_radius": 0.1}))
+    with pytest.raises(ValueError, match=r"procedural\.m: 6 differs from the config's m = 4"):
+        ProceduralSim(with_overrides(cfg, procedural={"m": 6}))
+    with pytest.raises(ValueError, match="num_envs"):
+        ProceduralSim(cfg, num_envs=0)
+
+
+def test_generator_gives_up_with_a_clear_error():
+    # a start spread no draw can keep collision-free: every draw is rejected
+    cfg = scenarios.get("procedural", init_position_noise=3.0, procedural={"max_tries": 5})
+    with pytest.raises(ValueError, match=r"procedural: no task passed the rejection rules in 5 "
+                                         r"draws \(last: robots start"):
+        make_sim(cfg, seed=0)
+
+
+# ------------------------------------------------------------------------------------------
+# The scenario and its shapes
+# ------------------------------------------------------------------------------------------
+
+
+def test_procedural_is_the_last_scenario_with_a_gymnasium_id():
+    assert scenarios.names()[-1] == "procedural"
+    assert fe.env_id("procedural") == ID and ID in gym.registry
+    assert scenarios.get("procedural").m == 4
+    assert scenarios.get("procedural").procedural == ProceduralSpec()
+
+
+def test_observation_shapes_are_fixed_across_draws_and_splits():
+    spaces = {}
+    for split in ("train", "test"):
+        env = fe.parallel_env("procedural", split=split)
+        space = env.observation_space("robot_0")
+        spaces[split] = (space.shape, space.low.tolist(), space.high.tolist(),
+                         env.state_space.shape)
+        counts = set()
+        for seed in range(40):
+            obs, _ = env.reset(seed=seed)
+            k = len(env.sim.tasks[0].obstacles)
+            counts.add(k)
+            state = env.state()
+            assert env.state_space.contains(state)
+            for o in obs.values():
+                assert o.shape == space.shape and space.contains(o)
+                present = env.layout.unpack(o)["obstacle_present"]
+                assert present.shape == (3,) and present.sum() == k
+        assert counts == {0, 1, 2, 3}  # the shapes stayed fixed while the task changed
+    assert spaces["train"] == spaces["test"]  # a policy trained on one runs on the other
+
+
+@pytest.mark.parametrize("m", [2, 6])
+def test_any_number_of_robots(m):
+    cfg = scenarios.get("procedural", procedural={"m": m})
+    assert cfg.m == m and cfg.procedural.m == m
+    env = fe.parallel_env("procedural", procedural={"m": m})
+    obs, _ = env.reset(seed=3)
+    assert len(obs) == m
+    assert env.layout.unpack(obs["robot_0"])["neighbors"].shape == (m - 1, 2)
+    sim = make_sim(cfg, num_envs=3, seed=0)
+    assert all(t.m == m for t in sim.tasks)
+    sim.step(sim.expert())
+    assert sim.pose.shape == (3, m, 3)
+
+
+def test_tasks_are_ordinary_configs_run_by_formation_sims():
+    sim = make_sim(scenarios.get("procedural"), num_envs=4, seed=11)
+    assert isinstance(sim, ProceduralSim)
+    for b, task in enumerate(sim.tasks):
+        assert task.procedural is None and task.name == "procedural"
+        assert isinstance(sim._children[b], FormationSim) and sim._children[b].config is task
+        assert sim.coordination.length[b] == task.path.length
+        k = len(task.obstacles)
+        np.testing.assert_array_equal(sim.obstacles[b, :k], np.reshape(task.obstacles, (k, 3)))
+        assert not sim.obstacles[b, k:].any()  # padding
+
+
+# ------------------------------------------------------------------------------------------
+# Seeding: the same seed gives the same task and episode in every view
+# ------------------------------------------------------------------------------------------
+
+
+def _actions(seed, steps, m):
+    return np.random.default_rng(seed).uniform(-1, 1, size=(steps, m, 2)).astype(np.float32)
+
+
+@pytest.mark.parametrize("split", ["train", "test"])
+def test_same_seed_same_task_and_episode_in_every_view(split):
+    seed, steps = 21, 12
+    par = fe.parallel_env("procedural", split=split)
+    genv = gym.make(ID, split=split)
+    venv = FormationVectorEnv("procedural", num_envs=3, split=split)
+    par.reset(seed=seed + 1)
+    genv.reset(seed=seed + 1)
+    venv.reset(seed=seed)  # copy i is seeded seed + i
+    task = par.sim.tasks[0]
+    assert genv.unwrapped.sim.tasks[0] == task
+    assert venv.sim.tasks[1] == task
+    assert venv.sim.tasks[0] != task and venv.sim.tasks[2] != task
+    acts = _actions(5, steps, 4)
+    for a in acts:
+        obs_p = par.step(dict(zip(par.possible_agents, a, strict=True)))[0]
+        obs_g = genv.step(a.reshape(-1))[0]
+        obs_v = venv.step(np.stack([a, a, a]).reshape(3, -1))[0]
+        joint = np.concatenate([obs_p[agent] for agent in par.possible_agents])
+        np.testing.assert_array_equal(obs_g, joint)
+        np.testing.assert_array_equal(obs_v[1], joint)
+
+
+def test_sb3_vecenv_draws_the_same_tasks():
+    pytest.importorskip("stable_baselines3")
+    from formation_envs.envs.sb3 import FormationSB3VecEnv
+
+    sb3 = FormationSB3VecEnv("procedural", num_envs=2, seed=40)
+    sb3.reset()
+    single = make_sim(scenarios.get("procedural"), seed=40 + 4)  # copy 1: seed + 1 * m
+    assert sb3.sim.tasks[1] == single.tasks[0]
+
+
+def test_sb3_checkers_and_a_short_ppo_run():
+    pytest.importorskip("stable_baselines3")
+    import warnings
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from formation_envs.envs.sb3 import FormationSB3VecEnv
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_check_env(gym.make(ID).unwrapped, warn=True)
+    assert [str(w.message) for w in caught] == []
+    venv = VecMonitor(FormationSB3VecEnv("procedural", num_envs=2, max_cycles=40))
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=300)  # episodes end and reset (new tasks) inside step_wait
+    assert model.num_timesteps >= 256
+
+
+def test_a_batch_equals_single_simulators_seeded_alike():
+    cfg = scenarios.get("procedural", split="test")  # with noise and drift
+    batch = make_sim(cfg, num_envs=3, seed=5)
+    singles = [make_sim(cfg, num_envs=1, seed=5 + i) for i in range(3)]
+    for _ in range(30):
+        u = batch.expert()
+        batch.step(u)
+        for i, s in enumerate(singles):
+            s.step(u[i:i + 1])
+    for i, s in enumerate(singles):
+        assert s.tasks[0] == batch.tasks[i]
+        np.testing.assert_array_equal(s.pose[0], batch.pose[i])
+        np.testing.assert_array_equal(s.observe()[0], batch.observe()[i])
+
+
+def test_reset_by_mask_draws_only_those_envs():
+    sim = make_sim(scenarios.get("procedural"), num_envs=4, seed=0)
+    for _ in range(5):
+        sim.step(sim.expert())
+    before = list(sim.tasks)
+    pose = sim.pose.copy()
+    steps = sim.steps.copy()
+    sim.reset(mask=np.array([False, True, False, True]))
+    assert sim.tasks[0] is before[0] and sim.tasks[2] is before[2]
+    assert sim.tasks[1] != before[1] and sim.tasks[3] != before[3]
+    np.testing.assert_array_equal(sim.pose[[0, 2]], pose[[0, 2]])
+    np.testing.assert_array_equal(sim.steps, [steps[0], 0, steps[2], 0])
+    # the redrawn env continues its generator: what a single sim draws at its second reset
+    single = make_sim(scenarios.get("procedural"), num_envs=1, seed=1)
+    for _ in range(5):
+        single.step(single.expert())
+    single.reset()
+    assert single.tasks[0] == sim.tasks[1]
+
+
+def test_state_arrays_are_shared_with_the_tasks_simulators():
+    sim = make_sim(scenarios.get("procedural"), num_envs=2, seed=2)
+    sim.pose[1, 0, :2] += 0.5  # written through to env 1's simulator (as in FormationSim)
+    np.testing.assert_array_equal(sim._children[1].pose[0], sim.pose[1])
+    pose = sim.pose.copy()
+    pose[0, :, 2] = 1.0
+    sim.set_state(pose, pose[..., :2] - sim.leader_xy[:, None], np.zeros(2))
+    np.testing.assert_allclose(sim.pose[0, :, 2], 1.0)
+    assert np.all(sim.metrics()["rho"] < 1e-12)
+    with pytest.raises(ValueError, match=r"pose: expected a finite array of shape \(2, 4, 3\)"):
+        sim.set_state(pose[:1], pose[:1, :, :2], np.zeros(1))
+
+
+def test_metrics_have_clearance_for_every_env():
+    sim = make_sim(scenarios.get("procedural"), num_envs=12, seed=0)
+    met = sim.metrics()
+    counts = np.array([len(t.obstacles) for t in sim.tasks])
+    assert (counts == 0).any() and (counts > 0).any()
+    assert met["clearance"].shape == (12, 4)
+    assert np.all(np.isinf(met["clearance"][counts == 0]))
+    assert np.all(np.isfinite(met["clearance"][counts > 0]))
+    assert sim.derived.geometry.obstacle_clearance.shape == (12, 4, 3)
+    no_obstacles = make_sim(scenarios.get("procedural", procedural={"max_obstacles": 0}), seed=0)
+    assert "clearance" not in no_obstacles.metrics() and no_obstacles.obstacles.shape == (1, 0, 3)
+
+
+def test_simulate_records_the_drawn_task():
+    traj = fe.simulate("procedural", seed=3, steps=5)
+    task = make_sim(scenarios.get("procedural"), seed=3).tasks[0]
+    assert traj.config == task
+    np.testing.assert_array_equal(traj.obstacles, np.asarray(task.obstacles).reshape(-1, 3))
+
+
+def test_frames_keep_their_size_across_tasks():
+    pytest.importorskip("pygame")
+    env = fe.parallel_env("procedural", render_mode="rgb_array")
+    shapes = set()
+    for seed in range(3):
+        env.reset(seed=seed)
+        shapes.add(env.render().shape)
+    assert len(shapes) == 1
+
+
+# ------------------------------------------------------------------------------------------
+# The test split draws what the train split never does
+# ------------------------------------------------------------------------------------------
+
+
+def _measured(task):
+    """Quantities read off a drawn task itself (not from the generator's records)."""
+    d = np.asarray(task.formation.distances)
+    nearest = d[np.triu_indices(task.m, 1)].min()
+    radii = [r for _, _, r in task.obstacles]
+    return nearest, max_curvature(task.path), radii
+
+
+@settings(max_examples=EXAMPLES, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), split=st.sampled_from(["train", "test"]))
+def test_splits_are_disjoint(seed, split):
+    template = scenarios.get("procedural", split=split)
+    spec = template.procedural
+    task, params = draw_task(template, np.random.default_rng(seed))
+    own, other = spec.ranges(split), spec.ranges("test" if split == "train" else "train")
+    # every point moves at most jitter * spacing per axis: a pair's distance changes by at
+    # most 2 sqrt(2) jitter * spacing, and every shape's nearest pair is `spacing` apart
+    slack = 2.0 * math.sqrt(2.0) * spec.jitter
+    nearest, kappa, radii = _measured(task)
+    assert own.spacing[0] * (1 - slack) <= nearest <= own.spacing[1] * (1 + slack)
+    assert not other.spacing[0] * (1 - slack) <= nearest <= other.spacing[1] * (1 + slack)
+    assert own.curvature[0] <= kappa <= own.curvature[1]
+    assert not other.curvature[0] <= kappa <= other.curvature[1]
+    for r in radii:
+        assert own.obstacle_radius[0] <= r <= own.obstacle_radius[1]
+        assert not other.obstacle_radius[0] <= r <= other.obstacle_radius[1]
+    assert own.spacing[0] <= params.spacing <= own.spacing[1]
+    assert task.split == split and len(task.obstacles) <= spec.max_obstacles
+    if split == "test":
+        assert task.init_heading_noise == math.pi and task.noise.position > 0
+        assert task.disturbance != (0.0, 0.0) and params.path_kind != "straight"
+
+
+# ------------------------------------------------------------------------------------------
+# The expert solves the draws
+# ------------------------------------------------------------------------------------------
+
+
+def _expert_outcomes(split, seeds):
+    cfg = scenarios.get("procedural", split=split)
+    rec = record_episodes(cfg, lambda sim, obs, active: sim.expert(obs), seeds)
+    clear = np.nanmin(rec.arrays["clearance"], axis=(1, 2))
+    gap = np.nanmin(rec.arrays["separation"], axis=(1, 2)) - 2 * cfg.robot_radius
+    return rec, clear, gap
+
+
+@pytest.mark.parametrize("split", ["train", "test"])
+def test_expert_solves_the_draws(split):
+    seeds = list(range(1000, 1004))
+    rec, clear, gap = _expert_outcomes(split, seeds)
+    assert np.all(rec.terminated_at >= 0), "the leader did not reach the end of its path"
+    assert np.all(clear > 0.0), f"obstacle collision: clearances {clear}"
+    assert np.all(gap > 0.0), f"robot collision: gaps {gap}"
+    assert any(len(t.obstacles) for t in rec.tasks)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("split", ["train", "test"])
+def test_expert_solves_500_draws(split):
+    for start in range(0, 500, 100):
+        rec, clear, gap = _expert_outcomes(split, list(range(start, start + 100)))
+        bad = np.flatnonzero((rec.terminated_at < 0) | (clear <= 0) | (gap <= 0))
+        assert bad.size == 0, f"seeds {[start + int(k) for k in bad]} not solved"
