@@ -91,7 +91,9 @@ from . import formations as fm
 from . import paths
 from . import validation as val
 from .config import SPLITS, ObservationConfig, ScenarioConfig, _replace, with_overrides
+from .expert import ExpertParams
 from .observations import ObservationLayout
+from .rewards import effort_scale
 from .sim import Derived, FormationSim, StepResult
 
 #: Path kinds the generator draws from.
@@ -640,6 +642,8 @@ class ProceduralSim:
         self.m = config.m
         self.dtype = np.dtype(config.precision)
         self.layout = ObservationLayout.from_config(config)
+        self.expert_params = ExpertParams.from_config(config)
+        self.effort_scale = effort_scale(config).astype(self.dtype)
         self.obstacles = np.zeros((b, spec.max_obstacles, 3), dtype=self.dtype)
         self.coordination = _Coordinations(b)
         self.tasks: list[ScenarioConfig] = [config] * b
@@ -700,6 +704,10 @@ class ProceduralSim:
         rng = self._rngs[i]
         task, params = draw_task(self.config, rng)
         child = FormationSim(task, num_envs=1, seed=0)
+        if (child.layout.shapes != self.layout.shapes or child.expert_params != self.expert_params
+                or not np.array_equal(child.layout.high, self.layout.high)):
+            raise RuntimeError("procedural: a drawn task changed the observation layout or the "
+                               "expert's constants; every task must share the template's")
         child.rngs[0] = rng
         child.max_cycles = self._max_cycles
         child.reset()
@@ -845,6 +853,11 @@ class ProceduralSim:
     def refs_world(self) -> np.ndarray:
         """``(B, m, 2)`` virtual references in the world frame [m]."""
         return np.concatenate([c.refs_world for c in self._children])
+
+    @property
+    def formation_unit(self) -> np.ndarray:
+        """``(B,)`` each task's formation-error unit (:attr:`FormationSim.formation_unit`)."""
+        return np.array([c.formation_unit for c in self._children])
 
     @property
     def initial_poses(self) -> np.ndarray:

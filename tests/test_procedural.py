@@ -3,6 +3,7 @@ split's disjointness, the expert's solvability, and reset by mask."""
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 
@@ -268,6 +269,12 @@ def test_state_arrays_are_shared_with_the_tasks_simulators():
     assert np.all(sim.metrics()["rho"] < 1e-12)
     with pytest.raises(ValueError, match=r"pose: expected a finite array of shape \(2, 4, 3\)"):
         sim.set_state(pose[:1], pose[:1, :, :2], np.zeros(1))
+    twin = copy.deepcopy(sim)  # copies keep the sharing (e.g. PettingZoo's seed test)
+    twin.step(twin.expert())
+    sim.step(sim.expert())
+    np.testing.assert_array_equal(twin.pose, sim.pose)
+    assert np.shares_memory(twin._children[0].pose, twin.pose)
+    assert not np.shares_memory(twin.pose, sim.pose)
 
 
 def test_metrics_have_clearance_for_every_env():
