@@ -799,12 +799,9 @@ class ProceduralSim:
         """``(B, m, D)`` observations (one layout for every task: :attr:`layout`)."""
         return np.concatenate([c.observe(dtype) for c in self._children])
 
-    def expert(self, observations: np.ndarray | None = None) -> np.ndarray:
-        """Algorithm III.1 controls ``(B, m, 2)`` [m/s, rad/s] (each child's expert)."""
-        if observations is None:
-            return np.concatenate([c.expert() for c in self._children])
-        obs = np.asarray(observations)
-        return np.concatenate([c.expert(obs[i:i + 1]) for i, c in enumerate(self._children)])
+    #: Algorithm III.1 from the observations, batched: every task shares the template's
+    #: layout and expert constants (checked when it is drawn).
+    expert = FormationSim.expert
 
     def metrics(self, full: bool = True) -> dict[str, np.ndarray]:
         """:meth:`FormationSim.metrics` of every env; ``clearance`` is present whenever

@@ -360,7 +360,7 @@ def _expert_outcomes(split, seeds):
 
 @pytest.mark.parametrize("split", ["train", "test"])
 def test_expert_solves_the_draws(split):
-    seeds = list(range(1000, 1004))
+    seeds = list(range(1000, 1012))
     rec, clear, gap = _expert_outcomes(split, seeds)
     assert np.all(rec.terminated_at >= 0), "the leader did not reach the end of its path"
     assert np.all(clear > 0.0), f"obstacle collision: clearances {clear}"
