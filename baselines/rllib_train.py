@@ -340,10 +340,12 @@ def ray_session(num_env_runners: int, verbose: int = 0) -> Iterator[Any]:
     try:
         cpus = int(ray.cluster_resources().get("CPU", 0))
         if num_env_runners > cpus:
-            where = os.environ.get("RAY_ADDRESS") or "this machine's Ray instance"
+            address = os.environ.get("RAY_ADDRESS")
+            where = (f"the Ray cluster at {address} has {cpus} (add nodes or use fewer runners)"
+                     if address else f"this machine's Ray instance has {cpus} (set RAY_ADDRESS "
+                     "to use a cluster)")
             raise ValueError(f"num_env_runners: {num_env_runners} env runners need "
-                             f"{num_env_runners} CPUs, {where} has {cpus} (set RAY_ADDRESS "
-                             "to use a cluster)")
+                             f"{num_env_runners} CPUs; {where}")
         yield ray
     finally:
         if started:
