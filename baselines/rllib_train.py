@@ -332,7 +332,7 @@ def ray_session(num_env_runners: int, verbose: int = 0) -> Iterator[Any]:
         if address:
             ray.init(address=address, **quiet)
         else:
-            ray.init(num_cpus=os.cpu_count() or 1, **quiet)
+            ray.init(address="local", num_cpus=os.cpu_count() or 1, **quiet)
         started = True
         # ray.init makes SIGTERM exit at once; keep the handler that saves a checkpoint
         if threading.current_thread() is threading.main_thread() and callable(previous):

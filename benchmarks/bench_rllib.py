@@ -81,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import ray
 
-    ray.init(num_cpus=max(max(args.runners), 1), include_dashboard=False, log_to_driver=False,
+    ray.init(address="local", num_cpus=max(max(args.runners), 1), include_dashboard=False,
+             log_to_driver=False,
              logging_level=logging.ERROR)
     logging.getLogger("ray.rllib").setLevel(logging.ERROR)
     try:

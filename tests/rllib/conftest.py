@@ -11,6 +11,6 @@ import pytest
 def ray_local():
     """``ray.init(num_cpus=2)`` once; ``baselines.rllib_train`` reuses a running Ray."""
     ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()
