@@ -23,8 +23,23 @@ import time
 import numpy as np
 
 from formation_envs import scenarios
+from formation_envs.actors import ExpertPolicy
 from formation_envs.rollout import record_episodes
 from formation_envs.sim import make_sim
+
+
+class Expert:
+    """Algorithm III.1 in physical units, for the rollout loop (its ``controls``, or
+    called as ``fn(sim, obs, active)``)."""
+
+    def __init__(self, config) -> None:
+        self._policy = ExpertPolicy(config)
+
+    def controls(self, observations: np.ndarray) -> np.ndarray:
+        return self._policy.controls(observations)
+
+    def __call__(self, sim, observations: np.ndarray, active: np.ndarray) -> np.ndarray:
+        return self.controls(observations)
 
 
 def evaluate(split: str, draws: int, batch: int = 100, m: int | None = None) -> dict[str, object]:
@@ -35,14 +50,10 @@ def evaluate(split: str, draws: int, batch: int = 100, m: int | None = None) -> 
     rejections = []
     for start in range(0, draws, batch):
         seeds = list(range(start, min(draws, start + batch)))
-        sim_holder: dict[str, object] = {}
-
-        def expert(sim, obs, active, holder=sim_holder):
-            holder.setdefault("sim", sim)
-            return sim.expert(obs)
-
-        rec = record_episodes(config, expert, seeds)
-        sim = sim_holder["sim"]
+        holder: dict[str, object] = {}
+        rec = record_episodes(config, Expert(config), seeds,
+                              hook=lambda sim, *_, holder=holder: holder.setdefault("sim", sim))
+        sim = holder["sim"]
         rejections += [p.rejections for p in sim.task_params]
         clear = rec.arrays.get("clearance")
         sep = rec.arrays["separation"] - 2.0 * config.robot_radius

@@ -64,17 +64,26 @@ spread, measurement and actuation noise, a constant drift).
   robot into an obstacle, so the reactive avoidance only has to keep robots off the
   obstacles they pass, never to get them around one that blocks their reference (where
   it can trap a robot, which then races back at full speed, too fast to turn away from
-  the obstacle or its neighbours; measured: 2-4 % of the draws without this rule);
+  the obstacle or its neighbours: without this rule 1.3 % (train) and 2.7 % (test) of
+  150 draws each ended in a collision with radii of at most 0.3 m, and 44 % of 50 test
+  draws with the test split's radii);
 * the path's measured :math:`\kappa_{max}` lies in the split's range.
 
-``benchmarks/procedural_expert.py`` measures the expert on 500 draws per split
-(finish and collision rates); ``tests/test_procedural.py`` checks it.
+Measured with ``benchmarks/procedural_expert.py`` (seeds 0-499 of each split): the
+expert finishes 500 of 500 draws on both splits (the leader reaches the path's end
+before ``max_cycles``) with no collision; the smallest obstacle clearance is 0.17 m
+(train) / 0.15 m (test), the smallest gap between robot bodies 0.30 m / 0.43 m; a
+reset rejects 0.24 (train) / 0.78 (test) draws on average (at most 8).
+``tests/test_procedural.py`` checks 12 draws per split (500 with ``-m slow``).
 
 **Speed.** :class:`ProceduralSim` loops over its envs in Python (one batch-1
-:class:`FormationSim` each), because its envs hold different formations, paths and
-obstacle counts, which the batched simulator's arrays cannot mix. It is therefore much
-slower per env-step than a fixed scenario in large batches; a compiled core that
-batches heterogeneous envs is planned separately.
+:class:`FormationSim`, i.e. one compiled-kernel call, each), because its envs hold
+different formations, paths and obstacle counts, which one batched simulator's tables
+cannot mix; a reset also builds the task's simulator (about 7 ms). Expert + step
+measured about 5-9 thousand env-steps/s at ``B = 1`` and 10-15 thousand at ``B = 64``
+(a fixed scenario: about 15 and 140 thousand, on the same shared 2-core machine under
+load): the per-env Python overhead, not the physics, sets the pace. A core that batches
+heterogeneous envs would remove it.
 """
 
 from __future__ import annotations

@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 
 import formation_envs as fe
 from formation_envs import scenarios
+from formation_envs.actors import ExpertPolicy
 from formation_envs.config import UnknownConfigKeyError, with_overrides
 from formation_envs.envs.vector import FormationVectorEnv
 from formation_envs.procedural import (
@@ -350,9 +351,22 @@ def test_splits_are_disjoint(seed, split):
 # ------------------------------------------------------------------------------------------
 
 
+class _Expert:
+    """Algorithm III.1 for the rollout loop (its ``controls``, or ``fn(sim, obs, active)``)."""
+
+    def __init__(self, config):
+        self._policy = ExpertPolicy(config)
+
+    def controls(self, observations):
+        return self._policy.controls(observations)
+
+    def __call__(self, sim, observations, active):
+        return self.controls(observations)
+
+
 def _expert_outcomes(split, seeds):
     cfg = scenarios.get("procedural", split=split)
-    rec = record_episodes(cfg, lambda sim, obs, active: sim.expert(obs), seeds)
+    rec = record_episodes(cfg, _Expert(cfg), seeds)
     clear = np.nanmin(rec.arrays["clearance"], axis=(1, 2))
     gap = np.nanmin(rec.arrays["separation"], axis=(1, 2)) - 2 * cfg.robot_radius
     return rec, clear, gap
