@@ -20,15 +20,12 @@ from __future__ import annotations
 
 from formation_envs.metrics import METRICS, METRICS_DOC
 
-from .policies import ExpertActor, ModelActor, RandomActor, load_actor
+from .models import load_actor
 from .rollout import Rollout, load_rollout, run_episodes
 
 __all__ = [
     "METRICS",
     "METRICS_DOC",
-    "ExpertActor",
-    "ModelActor",
-    "RandomActor",
     "Rollout",
     "load_actor",
     "load_rollout",

@@ -34,10 +34,10 @@ from typing import Any
 
 import numpy as np
 
+from formation_envs.actors import ExpertPolicy, ModelPolicy
 from formation_envs.config import ScenarioConfig
 from formation_envs.sim import FormationSim
 
-from .policies import Actor, ExpertActor, ModelActor
 from .rollout import run_episodes
 
 #: Offset of the executed-action noise generators' seeds from the episode seeds.
@@ -99,35 +99,33 @@ class Dataset:
                          for k in ("obs", "actions", "returns", "running_returns")))
 
 
-def expert_actions(sim: FormationSim, obs: np.ndarray) -> np.ndarray:
-    """The expert's normalised actions ``(N, m, 2)`` for observations ``(N, m, D)``."""
-    return np.clip(sim.expert(obs) / sim.config.action_scale, -1.0, 1.0)
-
-
-class NoisyExpertActor:
+class NoisyExpertPolicy:
     """The expert with Gaussian noise of std ``sigma`` (normalised units) on its actions.
 
     Each episode draws its noise from ``default_rng(seed + NOISE_SEED_OFFSET)``.
-    With ``sigma = 0`` it is exactly :class:`~baselines.policies.ExpertActor`.
+    With ``sigma = 0`` it acts like :class:`formation_envs.ExpertPolicy` (its normalised
+    actions).
+
+    Args:
+        config: The scenario.
+        sigma: Noise standard deviation, in units of the normalised action.
     """
 
-    def __init__(self, sigma: float) -> None:
+    def __init__(self, config: ScenarioConfig, sigma: float) -> None:
         if not isinstance(sigma, (int, float)) or not math.isfinite(sigma) or sigma < 0:
             raise ValueError(f"bc.dataset.action_noise: expected a number >= 0, got {sigma!r}")
         self.sigma = float(sigma)
-        self._expert = ExpertActor()
+        self.expert = ExpertPolicy(config)
         self._rngs: list[np.random.Generator] = []
 
     def reset(self, seeds: Sequence[int]) -> None:
         self._rngs = [np.random.default_rng(int(s) + NOISE_SEED_OFFSET) for s in seeds]
 
-    def controls(self, sim: FormationSim, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
-        if self.sigma == 0.0:
-            return self._expert.controls(sim, obs, active)
-        a = expert_actions(sim, obs)
-        for i in np.flatnonzero(active):
-            a[i] += self._rngs[i].normal(0.0, self.sigma, size=a.shape[1:])
-        return np.clip(a, -1.0, 1.0) * sim.config.action_scale
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        action = self.expert.predict(np.asarray(observation, dtype=np.float64))[0]
+        for i, rng in enumerate(self._rngs[: action.shape[0]]):
+            action[i] += rng.normal(0.0, self.sigma, size=action.shape[1:])
+        return np.clip(action, -1.0, 1.0), state
 
 
 @dataclass
@@ -139,16 +137,20 @@ class _Recorder:
     index: list[np.ndarray] = field(default_factory=list)  # (rows, 2): episode, sample
     k: int = 0
 
+    expert: ExpertPolicy | None = None
+
     def __call__(self, sim: FormationSim, obs: np.ndarray, controls: np.ndarray,
                  active: np.ndarray) -> None:
         idx = np.flatnonzero(active)
+        if self.expert is None:
+            self.expert = ExpertPolicy(sim.config)
         self.obs.append(obs[idx].astype(np.float32))
-        self.labels.append(expert_actions(sim, obs[idx]).astype(np.float32))
+        self.labels.append(self.expert.predict(obs[idx])[0].astype(np.float32))
         self.index.append(np.column_stack([idx, np.full(idx.size, self.k)]))
         self.k += 1
 
 
-def collect(config: ScenarioConfig, actor: Actor, episodes: int, seed: int, gamma: float,
+def collect(config: ScenarioConfig, actor: Any, episodes: int, seed: int, gamma: float,
             batch_size: int = 64) -> Dataset:
     """Run ``actor`` for ``episodes`` episodes and label every visited state with the expert.
 
@@ -315,7 +317,7 @@ def clone_expert(model: Any, vecnormalize: Any, config: ScenarioConfig,
     ds, tr, dagger = s["dataset"], s["training"], s["dagger"]
     say = log or (lambda message: None)
     gamma = float(tr["gamma"])
-    data = collect(config, NoisyExpertActor(ds["action_noise"]), int(ds["episodes"]),
+    data = collect(config, NoisyExpertPolicy(config, ds["action_noise"]), int(ds["episodes"]),
                    int(ds["seed"]), gamma, int(ds["batch_size"]))
     say(f"bc: {len(data)} rows from {ds['episodes']} expert episodes "
         f"(action noise {ds['action_noise']})")
@@ -326,7 +328,7 @@ def clone_expert(model: Any, vecnormalize: Any, config: ScenarioConfig,
         f"{k} {v:.4g}" for k, v in history[-1].items() if k != "epoch"))
     rounds = []
     for r in range(int(dagger["rounds"])):
-        student = ModelActor(model, vecnormalize, deterministic=True)
+        student = ModelPolicy(model, vecnormalize, deterministic=True)
         seed_r = int(ds["seed"]) + int(ds["episodes"]) + r * int(dagger["episodes"])
         new = collect(config, student, int(dagger["episodes"]), seed_r, gamma,
                       int(ds["batch_size"]))

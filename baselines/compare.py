@@ -121,7 +121,7 @@ def _rerun_spec(result: dict[str, Any]) -> str:
 def overlay_rollouts(entries: Sequence[Entry], seed: int) -> dict[str, Any]:
     """Re-run each entry's policy for one episode of ``seed`` (expert, models; random only
     when nothing else is there) through the rollout loop, in its result's scenario."""
-    from .policies import load_actor
+    from .models import load_actor
     from .rollout import run_episodes
 
     chosen = [e for e in entries if e.result["policy"]["kind"] != "random"]

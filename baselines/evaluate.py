@@ -25,8 +25,8 @@ from typing import Any
 from formation_envs.metrics import METRICS
 
 from .cli import ArgumentParser, nonnegative_int, positive_int, run
+from .models import PolicyInfo, find_model, load_actor, read_run_file
 from .overrides import make_config, parse_overrides, resolve_scenario
-from .policies import PolicyInfo, find_model, load_actor, read_run_file
 from .results import make_result, write_result
 from .rollout import Rollout, run_episodes
 

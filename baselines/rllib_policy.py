@@ -8,12 +8,12 @@ robot) and full Algorithm checkpoints in ``checkpoints/ckpt_<timesteps>/``.
 :func:`load_rllib_actor` wraps the modules in :class:`RLlibPredictor`, an
 object with SB3's ``predict(obs, state=None, episode_start=None,
 deterministic=True)`` signature, inside the same
-:class:`~baselines.policies.ModelActor` that runs SB3 models, so an RLlib
+:class:`~formation_envs.actors.ModelPolicy` that runs SB3 models, so an RLlib
 policy is evaluated by :func:`baselines.rollout.run_episodes` on the same seeds
 as the expert: no second evaluation loop.
 
 Actions are the mean of RLlib's Gaussian head (deterministic) or a sample of it,
-in ``[-1, 1]`` (clipped by :class:`~baselines.policies.ModelActor`, as RLlib's
+in ``[-1, 1]`` (clipped by :class:`~formation_envs.actors.ModelPolicy`, as RLlib's
 env runners clip them while training). ``ray`` is imported only when a module
 is loaded.
 """
@@ -81,7 +81,7 @@ def is_algorithm_checkpoint(path: str) -> bool:
 def _run_dir_of(path: str) -> str | None:
     """The nearest folder at or above ``path`` (up to 5 levels) that holds a ``run.json``
     of an RLlib run."""
-    from .policies import read_run_file
+    from .models import read_run_file
 
     folder = os.path.abspath(path)
     for _ in range(6):
@@ -126,7 +126,7 @@ def find_rllib_model(path: str) -> tuple[str, str | None] | None:
 class RLlibPredictor:
     """RLlib RLModules with SB3's ``predict`` over per-robot observation rows.
 
-    Rows come in the order of :class:`~baselines.policies.ModelActor`:
+    Rows come in the order of :class:`~formation_envs.actors.ModelPolicy`:
     ``(N m, D)``, scenario copy major, robot minor; robot ``i`` is run by module
     ``policy_of[i]``.
 
@@ -253,12 +253,14 @@ def load_rllib_predictor(module_dir: str, config: ScenarioConfig,
 
 def load_rllib_actor(spec: str, module_dir: str, run_dir: str | None, config: ScenarioConfig,
                      algo: str | None = None, deterministic: bool = True):
-    """``(ModelActor, PolicyInfo)`` of an RLlib model (see :func:`baselines.policies.load_actor`).
+    """``(ModelPolicy, PolicyInfo)`` of an RLlib model (see :func:`baselines.models.load_actor`).
 
     Raises:
         ValueError: ``algo`` disagrees with the run, or the model cannot be loaded.
     """
-    from .policies import ModelActor, PolicyInfo, read_run_file
+    from formation_envs.actors import ModelPolicy
+
+    from .models import PolicyInfo, read_run_file
 
     run = read_run_file(run_dir) if run_dir else None
     run_algo = str((run or {}).get("algo") or "ppo").lower()
@@ -267,6 +269,6 @@ def load_rllib_actor(spec: str, module_dir: str, run_dir: str | None, config: Sc
     predictor = load_rllib_predictor(module_dir, config, run)
     info = PolicyInfo(spec=spec, kind="model", algo=run_algo, model_path=module_dir,
                       run_dir=run_dir, framework="rllib")
-    actor = ModelActor(predictor, None, deterministic=deterministic,
+    actor = ModelPolicy(predictor, None, deterministic=deterministic,
                        obs_dtype=predictor.observation_space.dtype)
     return actor, info

@@ -3,7 +3,7 @@
 :func:`run_episodes` runs ``N`` episodes batched in one
 :class:`~formation_envs.sim.FormationSim` (episode ``k`` seeded ``seed + k``,
 exactly like ``formation_envs.simulate(config, seed=seed + k)``), asks an
-:class:`~baselines.policies.Actor` for controls at every step, and records
+:mod:`formation_envs.actors` actor for controls at every step, and records
 every episode with the arrays and conventions of :func:`formation_envs.simulate`:
 sample ``k`` holds the state after ``k`` steps, ``controls[k]`` the saturated
 controls applied from sample ``k`` (the last row: what the policy would apply at
@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from formation_envs.actors import Actor
 from formation_envs.config import ScenarioConfig
 from formation_envs.metrics import episode_metrics
 from formation_envs.rollout import (
@@ -34,7 +35,6 @@ from formation_envs.rollout import (
 )
 
 from .overrides import from_json_safe, json_safe, make_config
-from .policies import Actor
 from .stats import aggregate
 
 
@@ -130,8 +130,7 @@ def load_rollout(path: str | os.PathLike[str]) -> Rollout:
 def _run_batch(config: ScenarioConfig, actor: Actor, seeds: Sequence[int],
                hook: StepHook | None) -> Rollout:
     """One batch of episodes in one simulator, through the package's rollout loop."""
-    actor.reset(seeds)
-    rec = record_episodes(config, actor.controls, [int(s) for s in seeds], hook=hook)
+    rec = record_episodes(config, actor, [int(s) for s in seeds], hook=hook)
     return Rollout(**{**vars(rec), "seeds": np.asarray(rec.seeds, dtype=np.int64)})
 
 
@@ -169,7 +168,7 @@ def run_episodes(
 
     Args:
         config: The scenario.
-        actor: The policy (:mod:`baselines.policies`).
+        actor: The policy (an actor of :mod:`formation_envs.actors`).
         episodes: Number of episodes ``N``.
         seed: Seed of episode 0; episode ``k`` is seeded ``seed + k``.
         batch_size: Episodes simulated together (memory grows with

@@ -47,8 +47,8 @@ from .algos import BC_MODEL_ALGO, ON_POLICY, algo_class, algo_names, sb3_kwargs
 from .atomic import write_json_atomic, write_text_atomic
 from .cli import ArgumentParser, nonnegative_int, positive_float, positive_int, run
 from .hyperparams import apply_dotted, config_path, dump, load_config, read_yaml, validate
+from .models import MODEL_FILE, RUN_FILE, VECNORMALIZE_FILE, read_run_file
 from .overrides import json_safe, make_config, merge_overrides, parse_overrides, resolve_scenario
-from .policies import MODEL_FILE, RUN_FILE, VECNORMALIZE_FILE, read_run_file
 
 #: Training frameworks: stable-baselines3 (default) and RLlib (:mod:`baselines.rllib_train`).
 FRAMEWORKS = ("sb3", "rllib")

@@ -55,7 +55,8 @@ def _finite_scale(config: ScenarioConfig) -> np.ndarray:
 
 def to_controls(actions: np.ndarray, config: ScenarioConfig) -> np.ndarray:
     """Physical controls (v [m/s], omega [rad/s]) ``(..., 2)`` of normalised actions
-    ``(..., 2)``: clipped to ``[-1, 1]``, times ``(v_max, omega_max)``.
+    ``(..., 2)``: clipped to ``[-1, 1]``, times ``(v_max, omega_max)``. Non-finite
+    entries stay non-finite (the simulator refuses them, or zeroes and counts them).
 
     Raises:
         ValueError: non-numeric actions, or unlimited control limits.
@@ -66,7 +67,11 @@ def to_controls(actions: np.ndarray, config: ScenarioConfig) -> np.ndarray:
         raise ValueError(f"action: expected numeric actions, got {actions!r:.80}") from exc
     if a.ndim == 0 or a.shape[-1] != 2:
         raise ValueError(f"action: expected a last axis of 2 (v, omega), got shape {a.shape}")
-    return np.clip(a, -1.0, 1.0) * _finite_scale(config)
+    out = np.clip(a, -1.0, 1.0)
+    bad = ~np.isfinite(a)
+    if bad.any():  # NaN/inf stay non-finite: the simulator refuses them, or zeroes and counts
+        out[bad] = a[bad]
+    return out * _finite_scale(config)
 
 
 def to_actions(controls: np.ndarray, config: ScenarioConfig) -> np.ndarray:
@@ -270,3 +275,49 @@ class ModelPolicy:
         action, state = self.model.predict(rows, state=state, episode_start=episode_start,
                                            deterministic=self.deterministic)
         return np.asarray(action, dtype=np.float64).reshape(*lead, 2), state
+
+
+class FunctionPolicy:
+    """A plain function ``observations (R, D) -> normalised actions (R, 2)`` as an actor."""
+
+    def __init__(self, fn: Any) -> None:
+        self.fn = fn
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.asarray(observation, dtype=np.float64)
+        rows = obs.reshape(-1, obs.shape[-1])
+        action = np.asarray(self.fn(rows), dtype=np.float64)
+        return action.reshape(*obs.shape[:-1], 2), state
+
+
+#: The actors of this module, which take any batch shape ``(..., D)`` as they are.
+_NATIVE = (ExpertPolicy, RandomPolicy, ZeroPolicy, ModelPolicy, FunctionPolicy)
+
+
+def as_actor(policy: Any, config: ScenarioConfig) -> Any:
+    """The actor for a policy given by name or object.
+
+    Args:
+        policy: ``"expert"`` (Algorithm III.1), ``"random"``, ``"zero"``, an actor of
+            this module, any other object with SB3's ``predict`` over per-robot rows
+            ``(R, D)`` (wrapped in :class:`ModelPolicy`, observations in the config's
+            observation dtype), or a callable ``(R, D) -> (R, 2)`` normalised actions.
+        config: The scenario the actor will run in.
+
+    Raises:
+        ValueError: an unknown name or an object that is neither.
+    """
+    if isinstance(policy, str):
+        named = {"expert": lambda: ExpertPolicy(config), "random": RandomPolicy,
+                 "zero": ZeroPolicy}
+        if policy not in named:
+            raise ValueError(f"policy: expected 'expert', 'random', 'zero', an object with "
+                             f"predict() or a callable, got {policy!r}")
+        return named[policy]()
+    if isinstance(policy, _NATIVE):
+        return policy
+    if hasattr(policy, "predict"):
+        return ModelPolicy(policy, obs_dtype=config.observation.dtype)
+    if callable(policy):
+        return FunctionPolicy(policy)
+    raise ValueError(f"policy: unsupported policy {policy!r}")

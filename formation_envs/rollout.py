@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from . import scenarios
+from .actors import actor_controls, as_actor
 from .config import ScenarioConfig, with_overrides
 from .dynamics import saturate
 from .sim import FormationSim, make_sim
@@ -21,8 +22,6 @@ TRAJECTORY_ARRAYS: tuple[str, ...] = (
     "controls", "heading_error", "clearance", "separation", "rewards",
 )
 TRAJECTORY_FORMAT_VERSION = 1
-#: ``simulate(policy="random", seed=s)`` draws its actions from ``default_rng(s + offset)``.
-RANDOM_POLICY_SEED_OFFSET = 1_000_003
 
 
 @dataclass
@@ -141,8 +140,6 @@ def load_trajectory_arrays(path: str | os.PathLike[str]) -> dict[str, np.ndarray
     return arrays
 
 
-#: ``controls_fn(sim, obs, active) -> (B, m, 2)`` physical controls for every env.
-ControlsFn = Callable[[FormationSim, np.ndarray, np.ndarray], np.ndarray]
 #: ``hook(sim, obs, controls, active)``, called before every step (e.g. to collect data).
 StepHook = Callable[[FormationSim, np.ndarray, np.ndarray, np.ndarray], None]
 #: Read-outs of :meth:`FormationSim.metrics` recorded at every sample (when defined).
@@ -192,7 +189,7 @@ class Recording:
 
 def record_episodes(
     config: ScenarioConfig,
-    controls_fn: ControlsFn,
+    actor: Any,
     seeds: list[int | None],
     steps: int | None = None,
     hook: StepHook | None = None,
@@ -206,8 +203,9 @@ def record_episodes(
 
     Args:
         config: The scenario.
-        controls_fn: The policy, ``(sim, obs (B, m, D) float64, active (B,)) -> (B, m, 2)``
-            physical controls.
+        actor: The policy: any actor of :mod:`formation_envs.actors` (``predict``, and
+            ``reset(seeds)`` if it keeps per-episode state); its physical controls come
+            from :func:`~formation_envs.actors.actor_controls` on the float64 observations.
         seeds: One seed (or ``None``: fresh entropy) per episode.
         steps: ``None``: each episode runs until it terminates (leader at the end of
             its path) or truncates (``max_cycles``), and is then frozen until all have
@@ -218,6 +216,8 @@ def record_episodes(
     n, m = len(seeds), config.m
     sim = make_sim(config, num_envs=n)
     sim.reset(seeds=list(seeds))
+    if hasattr(actor, "reset"):
+        actor.reset(list(seeds))  # per-episode state, e.g. a random policy's generators
     limit = config.max_cycles if steps is None else int(steps)
     probe = sim.metrics()
     shapes: dict[str, tuple[int, ...]] = {
@@ -235,7 +235,7 @@ def record_episodes(
     k = 0
     while True:
         obs = sim.observe()
-        controls = sim.check_controls(controls_fn(sim, obs, active))
+        controls = sim.check_controls(actor_controls(actor, obs, config))
         if hook is not None:
             hook(sim, obs, controls, active)
         met = sim.metrics()
@@ -275,45 +275,6 @@ def record_episodes(
                      list(sim.tasks) if hasattr(sim, "tasks") else None)
 
 
-def policy_controls(policy: Any, config: ScenarioConfig, seed: int | None) -> ControlsFn:
-    """Turn a :func:`simulate` policy into a :data:`ControlsFn` (physical controls).
-
-    ``"expert"`` computes Algorithm III.1 from the float64 observations, in physical
-    units (exact even with unlimited controls); ``"zero"``; ``"random"`` draws
-    uniform normalised actions from ``default_rng(seed + RANDOM_POLICY_SEED_OFFSET)``;
-    an object with ``predict(obs, deterministic=True)`` or a callable maps per-robot
-    observations ``(N, D)`` to normalised actions ``(N, 2)``.
-    """
-    if isinstance(policy, str):
-        if policy == "expert":
-            return lambda sim, obs, active: sim.expert(obs)
-        if policy == "zero":
-            return lambda sim, obs, active: np.zeros((*obs.shape[:-1], 2))
-        if policy == "random":
-            rng = np.random.default_rng(None if seed is None else seed + RANDOM_POLICY_SEED_OFFSET)
-            scale = config.action_scale
-            return lambda sim, obs, active: rng.uniform(-1.0, 1.0, (*obs.shape[:-1], 2)) * scale
-        raise ValueError(
-            f"policy: expected 'expert', 'random', 'zero', an object with predict() or a "
-            f"callable, got {policy!r}"
-        )
-    if not (hasattr(policy, "predict") or callable(policy)):
-        raise ValueError(f"policy: unsupported policy {policy!r}")
-    scale = config.action_scale
-    dtype = config.observation.dtype
-
-    def fn(sim: FormationSim, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
-        rows = obs.reshape(-1, obs.shape[-1])
-        if hasattr(policy, "predict"):
-            action = policy.predict(rows.astype(dtype), deterministic=True)[0]
-        else:
-            action = policy(rows)
-        action = np.asarray(action, dtype=np.float64).reshape(*obs.shape[:-1], 2)
-        return np.clip(action, -1.0, 1.0) * scale
-
-    return fn
-
-
 def simulate(
     config: ScenarioConfig | str,
     policy: Any = "expert",
@@ -326,9 +287,12 @@ def simulate(
     Args:
         config: A :class:`ScenarioConfig` or a scenario name.
         policy: ``"expert"`` (Algorithm III.1 in physical units, exact even with
-            unlimited controls), ``"random"`` / ``"zero"``, an object with an SB3
-            ``predict(obs, deterministic=True)`` returning normalised actions
-            ``(m, 2)``, or a callable ``obs (m, D) -> normalised actions (m, 2)``.
+            unlimited controls), ``"random"`` (episode seeded ``s`` draws from
+            ``default_rng(s + actors.RANDOM_SEED_OFFSET)``) / ``"zero"``, an actor of
+            :mod:`formation_envs.actors`, an object with SB3's ``predict`` over
+            per-robot rows ``(m, D)`` returning normalised actions ``(m, 2)``, or a
+            callable ``obs (m, D) -> normalised actions (m, 2)``
+            (:func:`~formation_envs.actors.as_actor`).
         steps: Number of steps. ``None`` runs until the leader reaches the end of
             its path or ``max_cycles`` steps. With a number, exactly that many
             steps are run (the leader waits at the end of its path).
@@ -345,5 +309,4 @@ def simulate(
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer))
                               or steps < 0):
         raise ValueError(f"steps: expected a non-negative integer or None, got {steps!r}")
-    fn = policy_controls(policy, config, seed)
-    return record_episodes(config, fn, [seed], steps=steps).trajectory(0)
+    return record_episodes(config, as_actor(policy, config), [seed], steps=steps).trajectory(0)

@@ -11,8 +11,8 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from baselines import evaluate, train
-from baselines.bc import NoisyExpertActor, clone_expert, collect
-from baselines.policies import ExpertActor, ModelActor, RandomActor
+from baselines.bc import NoisyExpertPolicy, clone_expert, collect
+from formation_envs.actors import ExpertPolicy, ModelPolicy, RandomPolicy
 from baselines.rollout import run_episodes
 from formation_envs import scenarios
 
@@ -40,16 +40,14 @@ def _tracking(config, actor, episodes=2):
 
 def test_dataset_from_batched_expert_rollouts():
     cfg = scenarios.get("triangle")
-    data = collect(cfg, NoisyExpertActor(0.0), 2, seed=0, gamma=0.99)
-    steps = sum(len(run_episodes(cfg, ExpertActor(), 1, seed=s).trajectory(0)) - 1
+    data = collect(cfg, NoisyExpertPolicy(cfg, 0.0), 2, seed=0, gamma=0.99)
+    steps = sum(len(run_episodes(cfg, ExpertPolicy(cfg), 1, seed=s).trajectory(0)) - 1
                 for s in (0, 1))
     assert len(data) == steps * cfg.m  # one row per robot and step
     assert data.obs.dtype == np.float32 and data.obs.shape[1] == 15
     assert np.abs(data.actions).max() <= 1.0
     # labels are the expert's normalised actions, also under executed-action noise
-    noisy = collect(cfg, NoisyExpertActor(0.3), 1, seed=0, gamma=0.99)
-    from formation_envs import ExpertPolicy
-
+    noisy = collect(cfg, NoisyExpertPolicy(cfg, 0.3), 1, seed=0, gamma=0.99)
     np.testing.assert_allclose(ExpertPolicy(cfg).predict(noisy.obs)[0], noisy.actions, atol=1e-4)
 
 
@@ -64,9 +62,9 @@ def test_bc_reduces_the_loss_and_tracks_far_better_than_random():
     assert hist[-1]["holdout_mse"] < 0.01
     # the VecNormalize statistics come from the dataset
     assert venv.obs_rms.count == out["dataset_rows"]
-    bc = _tracking(cfg, ModelActor(model, venv))
-    random = _tracking(cfg, RandomActor())
-    expert = _tracking(cfg, ExpertActor())
+    bc = _tracking(cfg, ModelPolicy(model, venv))
+    random = _tracking(cfg, RandomPolicy())
+    expert = _tracking(cfg, ExpertPolicy(cfg))
     assert bc < 0.3 * random
     assert bc < 1.5 * expert
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baselines.policies import ExpertActor, RandomActor, ZeroActor
+from formation_envs.actors import ExpertPolicy, RandomPolicy, ZeroPolicy
 from baselines.rollout import load_rollout, run_episodes
 from baselines.stats import aggregate
 from formation_envs import scenarios, simulate
@@ -27,7 +27,7 @@ def _assert_same_trajectory(traj, ref):
 @pytest.mark.parametrize("name", ["triangle", "triangle_obstacle"])
 def test_expert_episodes_equal_simulate(name):
     cfg = scenarios.get(name)
-    ro = run_episodes(cfg, ExpertActor(), 4, seed=7, batch_size=3)  # two batches: 3 + 1
+    ro = run_episodes(cfg, ExpertPolicy(cfg), 4, seed=7, batch_size=3)  # two batches: 3 + 1
     assert ro.seeds.tolist() == [7, 8, 9, 10]
     for k in range(4):
         _assert_same_trajectory(ro.trajectory(k), simulate(cfg, seed=7 + k))
@@ -35,14 +35,14 @@ def test_expert_episodes_equal_simulate(name):
 
 def test_random_policy_episodes_equal_simulate():
     cfg = scenarios.get("triangle", max_cycles=80)
-    ro = run_episodes(cfg, RandomActor(), 3, seed=2)
+    ro = run_episodes(cfg, RandomPolicy(), 3, seed=2)
     for k in range(3):
         _assert_same_trajectory(ro.trajectory(k), simulate(cfg, policy="random", seed=2 + k))
 
 
 def test_finished_episodes_are_frozen_and_padded():
     cfg = scenarios.get("triangle")
-    ro = run_episodes(cfg, ExpertActor(), 5, seed=0)
+    ro = run_episodes(cfg, ExpertPolicy(cfg), 5, seed=0)
     lengths = ro.lengths
     assert lengths.min() < lengths.max()  # episodes end at different steps
     for k in range(5):
@@ -56,7 +56,7 @@ def test_finished_episodes_are_frozen_and_padded():
 def test_metrics_reproduce_paper_metrics_on_triangle():
     """The core issue's numbers (python -m formation_envs, seed 0) through the rollout loop."""
     ref = paper_metrics(simulate("triangle", seed=0))
-    met = run_episodes(scenarios.get("triangle"), ExpertActor(), 1, seed=0).metrics()[0]
+    met = run_episodes(scenarios.get("triangle"), ExpertPolicy(scenarios.get("triangle")), 1, seed=0).metrics()[0]
     assert met["steps"] == ref["steps"] == 349
     assert met["time_to_finish"] == pytest.approx(ref["time_to_finish_s"], abs=1e-12)
     assert met["tail_tracking_error"] == pytest.approx(ref["tail_max_rho_m"], rel=1e-12)
@@ -73,7 +73,7 @@ def test_metrics_reproduce_paper_metrics_on_triangle():
 def test_metric_definitions_on_a_recorded_episode():
     cfg = scenarios.get("triangle_obstacle")
     traj = simulate(cfg, seed=3)
-    ep = run_episodes(cfg, ExpertActor(), 1, seed=3).metrics()[0]
+    ep = run_episodes(cfg, ExpertPolicy(cfg), 1, seed=3).metrics()[0]
     assert ep["return"] == pytest.approx(traj.rewards.mean(axis=1).sum(), rel=1e-12)
     assert ep["mean_tracking_error"] == pytest.approx(traj.rho.mean(), rel=1e-12)
     assert ep["mean_robot_formation_error"] == pytest.approx(traj.F_robots.mean(), rel=1e-12)
@@ -86,8 +86,6 @@ def test_metric_definitions_on_a_recorded_episode():
 
     env = gym.make("FormationEnvs/TriangleObstacle-v1", observation={"dtype": "float64"})
     obs, _ = env.reset(seed=3)
-    from formation_envs import ExpertPolicy
-
     policy, total, done = ExpertPolicy(env), 0.0, False
     while not done:
         obs, r, term, trunc, _ = env.step(policy.predict(obs)[0])
@@ -99,7 +97,7 @@ def test_metric_definitions_on_a_recorded_episode():
 def test_collisions_and_unfinished_episodes():
     # robots that stand still never finish
     cfg = scenarios.get("triangle_obstacle", max_cycles=40)
-    ep = run_episodes(cfg, ZeroActor(), 1, seed=0).metrics()[0]
+    ep = run_episodes(cfg, ZeroPolicy(), 1, seed=0).metrics()[0]
     assert ep["time_to_finish"] is None and ep["steps"] == 40 and ep["path_progress"] < 1
     assert ep["control_effort"] == 0.0
     # clearance < 0 after a step counts as a collision (sample 0 is the start)
@@ -117,7 +115,7 @@ def test_collisions_and_unfinished_episodes():
 
 def test_trajectory_file_round_trip(tmp_path):
     cfg = scenarios.get("triangle_obstacle", dt=0.1, max_cycles=60)
-    ro = run_episodes(cfg, ExpertActor(), 3, seed=1)
+    ro = run_episodes(cfg, ExpertPolicy(cfg), 3, seed=1)
     path = tmp_path / "traj.npz"
     ro.save(path, {"dt": 0.1, "max_cycles": 60})
     back = load_rollout(path)
@@ -135,4 +133,4 @@ def test_bad_arguments():
     for kwargs, match in (({"episodes": 0}, "episodes"), ({"episodes": 1, "seed": -1}, "seed"),
                           ({"episodes": 1, "batch_size": 0}, "batch_size")):
         with pytest.raises(ValueError, match=match):
-            run_episodes(cfg, ExpertActor(), **kwargs)
+            run_episodes(cfg, ExpertPolicy(cfg), **kwargs)

@@ -5,16 +5,10 @@ VecEnv) differ only in how they lay out arrays and dicts; everything else —
 config resolution, the action mapping, spaces, the global state and the info
 read-outs — is here, once.
 
-**Action mapping.** Each robot's action :math:`a \\in [-1, 1]^2` (``float32``)
-maps linearly onto the control limits,
-
-.. math::
-
-    v = a_0\\, v_{max}, \\qquad \\omega = a_1\\, \\omega_{max},
-
-after clipping ``a`` to ``[-1, 1]``. Non-finite actions raise ``ValueError``
-(or, with ``invalid_actions="zero"``, are replaced by 0 and counted in
-``info["invalid_actions"]``).
+**Action mapping.** Each robot's action :math:`a \\in [-1, 1]^2` (``float32``) maps
+onto the control limits by :func:`formation_envs.actors.to_controls`, the one place
+that mapping is written. Non-finite actions raise ``ValueError`` (or, with
+``invalid_actions="zero"``, are replaced by 0 and counted in ``info["invalid_actions"]``).
 """
 
 from __future__ import annotations
@@ -28,6 +22,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .. import scenarios
+from ..actors import to_controls
 from ..config import ScenarioConfig, with_overrides
 from ..observations import ObservationLayout
 from ..render import Renderer
@@ -105,17 +100,14 @@ def action_box(copies: int = 1) -> spaces.Box:
 
 
 def decode_actions(sim: FormationSim, actions: np.ndarray) -> np.ndarray:
-    """Normalised actions ``(B, m, 2)`` to physical controls (v [m/s], omega [rad/s]).
+    """Normalised actions ``(B, m, 2)`` to physical controls (v [m/s], omega [rad/s]),
+    with :func:`formation_envs.actors.to_controls`. Shape and finiteness are checked once,
+    by ``sim.step`` (non-finite entries stay non-finite here).
 
     Raises:
-        ValueError: wrong shape, non-numeric, or (``invalid_actions="raise"``) non-finite.
+        ValueError: non-numeric actions, or a last axis other than 2.
     """
-    try:
-        a = np.asarray(actions, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"action: expected numeric actions, got {actions!r:.80}") from exc
-    a = sim.check_controls(a)
-    return np.clip(a, -1.0, 1.0) * sim.config.action_scale
+    return to_controls(actions, sim.config)
 
 
 def world_bound(config: ScenarioConfig) -> float:

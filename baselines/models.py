@@ -1,137 +1,33 @@
-"""Actors: every policy the rollout loop can run, behind one interface.
+"""Saved models: finding them, loading them, and the actor for a command-line policy spec.
 
-An actor maps the batched float64 observations ``(N, m, D)`` of a
-:class:`~formation_envs.sim.FormationSim` to physical controls ``(N, m, 2)``
-(v [m/s], omega [rad/s]):
-
-* :class:`ExpertActor` — Algorithm III.1 on the float64 observations, returning
-  the controller's physical controls directly (so its rollouts equal
-  :func:`formation_envs.simulate` bit for bit, even for control limits that are
-  not powers of two or are infinite);
-* :class:`RandomActor` — uniform normalised actions, one generator per episode,
-  seeded like :func:`formation_envs.simulate`'s random policy;
-* :class:`ModelActor` — anything with SB3's ``predict``: per-robot rows
-  ``(N m, D)`` as float32, normalised with saved ``VecNormalize`` statistics when
-  given, actions in ``[-1, 1]`` scaled by ``config.action_scale``.
-
-:func:`load_actor` builds one from a command-line spec: ``expert``, ``random``,
-``zero`` or the path of a saved model (a ``.zip``, or a run directory).
+:func:`load_actor` turns a spec — ``expert``, ``random``, ``zero`` or the path of a
+saved model (a ``.zip``, a checkpoint, an SB3 or RLlib run directory) — into an actor
+of :mod:`formation_envs.actors` (every policy meets the envs through SB3's ``predict``)
+and a :class:`PolicyInfo` that result files record. A saved SB3 model runs as a
+:class:`formation_envs.actors.ModelPolicy`: per-robot rows as float32, normalised with
+the ``VecNormalize`` statistics saved beside it.
 """
 
 from __future__ import annotations
 
 import json
 import os
-from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
+from formation_envs.actors import ExpertPolicy, ModelPolicy, RandomPolicy, ZeroPolicy
 from formation_envs.config import ScenarioConfig
-from formation_envs.rollout import RANDOM_POLICY_SEED_OFFSET
-from formation_envs.sim import FormationSim
 
 from .algos import BC_MODEL_ALGO, algo_class, check_algo
 
-#: simulate()'s random policy draws from ``default_rng(seed + RANDOM_SEED_OFFSET)``.
-RANDOM_SEED_OFFSET = RANDOM_POLICY_SEED_OFFSET
 #: Name of the file beside a model that describes its training run.
 RUN_FILE = "run.json"
 #: Name of the VecNormalize statistics beside a model.
 VECNORMALIZE_FILE = "vecnormalize.pkl"
 #: Name of the final model in a run directory.
 MODEL_FILE = "model.zip"
-
-
-class Actor(Protocol):
-    """What the rollout loop calls."""
-
-    def reset(self, seeds: Sequence[int]) -> None:
-        """Start one episode per seed (one per batch row)."""
-
-    def controls(self, sim: FormationSim, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
-        """Physical controls ``(N, m, 2)`` for observations ``(N, m, D)`` float64.
-
-        ``active (N,)`` marks episodes still running; rows of finished episodes
-        are ignored (a stochastic actor must not draw for them).
-        """
-
-
-class ExpertActor:
-    """Algorithm III.1 (with obstacle avoidance), computed by the simulator from observations."""
-
-    def reset(self, seeds: Sequence[int]) -> None:
-        """Stateless."""
-
-    def controls(self, sim: FormationSim, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
-        return sim.expert(obs)
-
-
-class ZeroActor:
-    """Robots that stand still (v = omega = 0)."""
-
-    def reset(self, seeds: Sequence[int]) -> None:
-        """Stateless."""
-
-    def controls(self, sim: FormationSim, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
-        return np.zeros((*obs.shape[:-1], 2))
-
-
-class RandomActor:
-    """Uniform normalised actions in ``[-1, 1]^2`` per robot, one generator per episode.
-
-    Episode seeded ``s`` draws from ``default_rng(s + RANDOM_SEED_OFFSET)``, as
-    ``simulate(config, policy="random", seed=s)`` does, so its episodes match.
-    """
-
-    def __init__(self) -> None:
-        self._rngs: list[np.random.Generator] = []
-
-    def reset(self, seeds: Sequence[int]) -> None:
-        self._rngs = [np.random.default_rng(int(s) + RANDOM_SEED_OFFSET) for s in seeds]
-
-    def controls(self, sim: FormationSim, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
-        scale = sim.config.action_scale
-        out = np.zeros((*obs.shape[:-1], 2))
-        for i in np.flatnonzero(active):
-            out[i] = self._rngs[i].uniform(-1.0, 1.0, size=(*obs.shape[1:-1], 2)) * scale
-        return out
-
-
-class ModelActor:
-    """A policy with SB3's ``predict(obs, deterministic=...)`` over per-robot rows.
-
-    Args:
-        model: An SB3 model or policy (or :class:`formation_envs.ExpertPolicy`).
-        vecnormalize: ``VecNormalize`` whose observation statistics normalise
-            the observations first (``None``: raw observations).
-        deterministic: Use the mean action.
-        obs_dtype: dtype the model sees (float32 for SB3 models).
-    """
-
-    def __init__(self, model: Any, vecnormalize: Any = None, deterministic: bool = True,
-                 obs_dtype: Any = np.float32) -> None:
-        self.model = model
-        self.vecnormalize = vecnormalize
-        self.deterministic = deterministic
-        self.obs_dtype = np.dtype(obs_dtype)
-
-    def reset(self, seeds: Sequence[int]) -> None:
-        """Stateless (SB3 models here are feed-forward)."""
-
-    def actions(self, rows: np.ndarray) -> np.ndarray:
-        """Normalised actions ``(R, 2)`` for observation rows ``(R, D)`` float64."""
-        obs = rows.astype(self.obs_dtype)
-        if self.vecnormalize is not None:
-            obs = self.vecnormalize.normalize_obs(obs).astype(self.obs_dtype)
-        action, _ = self.model.predict(obs, deterministic=self.deterministic)
-        return np.asarray(action, dtype=np.float64).reshape(rows.shape[0], 2)
-
-    def controls(self, sim: FormationSim, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
-        n, m, d = obs.shape
-        a = self.actions(obs.reshape(n * m, d)).reshape(n, m, 2)
-        return np.clip(a, -1.0, 1.0) * sim.config.action_scale
 
 
 @dataclass
@@ -287,7 +183,7 @@ def load_model(path: str, algo: str, config: ScenarioConfig | None = None) -> An
 
 
 def load_actor(spec: str, config: ScenarioConfig, algo: str | None = None,
-               deterministic: bool = True) -> tuple[Actor, PolicyInfo]:
+               deterministic: bool = True) -> tuple[Any, PolicyInfo]:
     """The actor and its description for a command-line policy spec.
 
     Args:
@@ -300,7 +196,8 @@ def load_actor(spec: str, config: ScenarioConfig, algo: str | None = None,
     Raises:
         ValueError: unknown spec, missing or corrupt model, unknown algorithm.
     """
-    simple = {"expert": ExpertActor, "random": RandomActor, "zero": ZeroActor}
+    simple = {"expert": lambda: ExpertPolicy(config), "random": RandomPolicy,
+              "zero": ZeroPolicy}
     if spec in simple:
         return simple[spec](), PolicyInfo(spec=spec, kind=spec)
     model_path, run_dir = find_model(spec)
@@ -324,4 +221,4 @@ def load_actor(spec: str, config: ScenarioConfig, algo: str | None = None,
     dtype = getattr(model.observation_space, "dtype", np.float32)
     info = PolicyInfo(spec=spec, kind="model", algo=algo, model_path=model_path,
                       vecnormalize_path=vn_path, run_dir=run_dir)
-    return ModelActor(model, vn, deterministic=deterministic, obs_dtype=dtype), info
+    return ModelPolicy(model, vn, deterministic=deterministic, obs_dtype=dtype), info
