@@ -85,7 +85,7 @@ def truncate_curve(path: str, timesteps: int) -> None:
     kept = [r for r in rows if int(float(r["timesteps"])) <= timesteps]
     if len(kept) == len(rows):
         return
-    from .atomic import atomic_path
+    from formation_envs.atomic import atomic_path
 
     with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         writer = csv.DictWriter(fh, fieldnames=CURVE_COLUMNS)

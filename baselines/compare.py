@@ -27,7 +27,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .atomic import write_json_atomic, write_text_atomic
+from formation_envs.atomic import write_json_atomic, write_text_atomic
+
 from .cli import ArgumentParser, nonnegative_int, positive_int, run
 from .overrides import from_json_safe, make_config, parse_overrides, resolve_scenario
 from .results import load_result, write_result

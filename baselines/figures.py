@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 
+from formation_envs.atomic import atomic_path
 from formation_envs.figures import plot_trajectory
 from formation_envs.metrics import LOWER_IS_BETTER
 from formation_envs.render import Renderer, save_video
 
-from .atomic import atomic_path
 from .rollout import Rollout
 
 

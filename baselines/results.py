@@ -34,9 +34,9 @@ from typing import Any
 import numpy as np
 
 import formation_envs
+from formation_envs.atomic import write_json_atomic
 from formation_envs.metrics import METRICS, METRICS_DOC
 
-from .atomic import write_json_atomic
 from .models import PolicyInfo
 from .overrides import json_safe
 from .rollout import Rollout

@@ -55,7 +55,8 @@ import time
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
-from .atomic import write_text_atomic
+from formation_envs.atomic import write_text_atomic
+
 from .callbacks import CURVE_COLUMNS, truncate_curve
 from .hyperparams import CONFIG_DIR, CONFIG_VERSION, apply_dotted, dump, read_yaml
 from .overrides import json_safe, make_config, merge_overrides, parse_overrides, resolve_scenario

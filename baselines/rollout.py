@@ -23,15 +23,14 @@ from typing import Any
 import numpy as np
 
 from formation_envs.actors import Actor
+from formation_envs.atomic import ROLLOUT_FORMAT, load_npz, save_npz_atomic
 from formation_envs.config import ScenarioConfig
 from formation_envs.metrics import episode_metrics
 from formation_envs.rollout import (
     TRAJECTORY_ARRAYS,
-    TRAJECTORY_FORMAT_VERSION,
     Recording,
     StepHook,
     record_episodes,
-    save_npz_atomic,
 )
 
 from .overrides import from_json_safe, json_safe, make_config
@@ -83,7 +82,8 @@ class Rollout(Recording):
         The file holds the :data:`TRAJECTORY_ARRAYS` with a leading episode axis
         ``(N, T_max, ...)``, NaN-padded after each episode's end, plus
         ``lengths``, ``seeds``, ``terminated_at`` (-1: not terminated),
-        ``obstacles``, ``format_version``, ``scenario`` and ``overrides`` (JSON),
+        ``obstacles``, ``scenario`` and ``overrides`` (JSON), tagged
+        :data:`formation_envs.atomic.ROLLOUT_FORMAT`,
         so :func:`load_rollout` can rebuild it.
         """
         save_npz_atomic(path, {
@@ -93,11 +93,10 @@ class Rollout(Recording):
             "terminated_at": self.terminated_at,
             "refinements": self.refinements,
             "obstacles": self.obstacles,
-            "format_version": np.array(TRAJECTORY_FORMAT_VERSION),
             "scenario": np.array(self.config.name),
             "overrides": np.array(json.dumps(json_safe(dict(overrides or {})))),
             "metadata": np.array(json.dumps(json_safe(dict(extra or {})))),
-        })
+        }, ROLLOUT_FORMAT)
 
 
 def load_rollout(path: str | os.PathLike[str]) -> Rollout:
@@ -107,11 +106,7 @@ def load_rollout(path: str | os.PathLike[str]) -> Rollout:
     Raises:
         ValueError: not such a file.
     """
-    try:
-        with np.load(os.fspath(path), allow_pickle=False) as data:
-            files = {k: data[k] for k in data.files}
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"trajectories: cannot read {os.fspath(path)!r} ({exc})") from exc
+    files = load_npz(path, ROLLOUT_FORMAT, "trajectories")
     if "lengths" not in files or "scenario" not in files:
         raise ValueError(f"trajectories: {os.fspath(path)!r} is not a baselines trajectory file")
     overrides = from_json_safe(json.loads(str(files["overrides"])))

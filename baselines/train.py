@@ -43,8 +43,9 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from formation_envs.atomic import write_json_atomic, write_text_atomic
+
 from .algos import BC_MODEL_ALGO, ON_POLICY, algo_class, algo_names, sb3_kwargs
-from .atomic import write_json_atomic, write_text_atomic
 from .cli import ArgumentParser, nonnegative_int, positive_float, positive_int, run
 from .hyperparams import apply_dotted, config_path, dump, load_config, read_yaml, validate
 from .models import MODEL_FILE, RUN_FILE, VECNORMALIZE_FILE, read_run_file

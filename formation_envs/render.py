@@ -18,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 from gymnasium.error import DependencyNotInstalled
 
+from .atomic import atomic_path
 from .config import ScenarioConfig
 
 #: One distinct colour per robot (cycled).
@@ -230,10 +231,7 @@ def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: 
         raise ValueError(f"video: expected a .gif or .mp4 path, got {path!r}")
     if not frames:
         raise ValueError("video: no frames to write")
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.tmp{ext}")
-    try:
+    with atomic_path(path) as tmp:
         if ext == ".gif":
             imageio.mimsave(tmp, list(frames), duration=1000.0 / fps, loop=0)
         else:
@@ -244,8 +242,4 @@ def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: 
                     "writing MP4 needs imageio-ffmpeg: pip install 'formation-envs[render]'"
                 ) from exc
             imageio.mimsave(tmp, list(frames), fps=fps, macro_block_size=2)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path

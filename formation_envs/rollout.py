@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -12,6 +11,7 @@ import numpy as np
 
 from . import scenarios
 from .actors import actor_controls, as_actor
+from .atomic import TRAJECTORY_FORMAT, load_npz, save_npz_atomic
 from .config import ScenarioConfig, with_overrides
 from .dynamics import saturate
 from .sim import FormationSim, make_sim
@@ -21,7 +21,6 @@ TRAJECTORY_ARRAYS: tuple[str, ...] = (
     "t", "poses", "refs", "leader", "leader_s", "rho", "F_refs", "F_robots", "grad_norm",
     "controls", "heading_error", "clearance", "separation", "rewards",
 )
-TRAJECTORY_FORMAT_VERSION = 1
 
 
 @dataclass
@@ -86,58 +85,18 @@ class Trajectory:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the arrays to a ``.npz`` file atomically (temp file, then rename)."""
-        save_npz_atomic(path, {
-            **self.arrays(),
-            "format_version": np.array(TRAJECTORY_FORMAT_VERSION),
-            "scenario": np.array(self.config.name),
-        })
-
-
-def save_npz_atomic(path: str | os.PathLike[str], arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez_compressed`` into a temp file beside ``path``, then ``os.replace``."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp.npz")
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)  # mkstemp makes 0600; give the file normal permissions
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        save_npz_atomic(path, {**self.arrays(), "scenario": np.array(self.config.name)},
+                        TRAJECTORY_FORMAT)
 
 
 def load_trajectory_arrays(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
-    """Read a trajectory file written by :meth:`Trajectory.save` (or ``--save-trajectories``).
+    """Read a trajectory file written by :meth:`Trajectory.save`.
 
     Raises:
         ValueError: the file is missing, corrupt, truncated, not a trajectory file, or
             from an incompatible format version (the message says which).
     """
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise ValueError(f"trajectory file {path!r}: no such file")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except Exception as exc:  # zipfile.BadZipFile, EOFError, OSError, ValueError, ...
-        raise ValueError(
-            f"trajectory file {path!r}: corrupt or truncated ({type(exc).__name__}: {exc})"
-        ) from exc
-    version = arrays.get("format_version")
-    if version is None:
-        raise ValueError(f"trajectory file {path!r}: not a formation-envs trajectory file")
-    if int(version) != TRAJECTORY_FORMAT_VERSION:
-        raise ValueError(
-            f"trajectory file {path!r}: format version {int(version)} is not supported "
-            f"(this formation-envs reads version {TRAJECTORY_FORMAT_VERSION})"
-        )
-    return arrays
+    return load_npz(path, TRAJECTORY_FORMAT, "trajectory")
 
 
 #: ``hook(sim, obs, controls, active)``, called before every step (e.g. to collect data).

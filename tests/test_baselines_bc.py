@@ -12,9 +12,9 @@ pytest.importorskip("stable_baselines3")
 
 from baselines import evaluate, train
 from baselines.bc import NoisyExpertPolicy, clone_expert, collect
-from formation_envs.actors import ExpertPolicy, ModelPolicy, RandomPolicy
 from baselines.rollout import run_episodes
 from formation_envs import scenarios
+from formation_envs.actors import ExpertPolicy, ModelPolicy, RandomPolicy
 
 SMALL = {"dataset": {"episodes": 6, "seed": 500, "action_noise": 0.1},
          "training": {"epochs": 8, "batch_size": 256}}

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from formation_envs.actors import ExpertPolicy, RandomPolicy, ZeroPolicy
 from baselines.rollout import load_rollout, run_episodes
 from baselines.stats import aggregate
 from formation_envs import scenarios, simulate
+from formation_envs.actors import ExpertPolicy, RandomPolicy, ZeroPolicy
 from formation_envs.metrics import METRICS, episode_metrics, paper_metrics
 from formation_envs.rollout import TRAJECTORY_ARRAYS
 
@@ -56,7 +56,8 @@ def test_finished_episodes_are_frozen_and_padded():
 def test_metrics_reproduce_paper_metrics_on_triangle():
     """The core issue's numbers (python -m formation_envs, seed 0) through the rollout loop."""
     ref = paper_metrics(simulate("triangle", seed=0))
-    met = run_episodes(scenarios.get("triangle"), ExpertPolicy(scenarios.get("triangle")), 1, seed=0).metrics()[0]
+    cfg = scenarios.get("triangle")
+    met = run_episodes(cfg, ExpertPolicy(cfg), 1, seed=0).metrics()[0]
     assert met["steps"] == ref["steps"] == 349
     assert met["time_to_finish"] == pytest.approx(ref["time_to_finish_s"], abs=1e-12)
     assert met["tail_tracking_error"] == pytest.approx(ref["tail_max_rho_m"], rel=1e-12)

@@ -184,14 +184,12 @@ def _episodes(view: str, cfg_name: str, seed: int, acts: np.ndarray, **overrides
         flat = (lambda o: np.asarray(o)) if view == "gym" else (
             lambda o: np.concatenate([o[a] for a in env.possible_agents]))
         episodes[-1].append(flat(obs))
-        t = 0
         for a in acts:
             act = a.reshape(-1) if view == "gym" else dict(zip(env.possible_agents, a,
                                                                strict=True))
             obs, _, term, trunc, _ = env.step(act)
             episodes[-1].append(flat(obs))
             done = (term or trunc) if view == "gym" else all(trunc.values()) or all(term.values())
-            t += 1
             if done:
                 obs, _ = env.reset()
                 episodes.append([flat(obs)])
