@@ -194,6 +194,28 @@ def test_same_seed_same_task_and_episode_in_every_view(split):
         np.testing.assert_array_equal(obs_v[1], joint)
 
 
+def test_vector_env_autoreset_matches_sync_vector_env():
+    # new tasks at every autoreset, with the test split's noise: as SyncVectorEnv over
+    # single envs (Gymnasium's reference implementation of NEXT_STEP autoreset)
+    from formation_envs.envs.gym_env import FormationGymEnv
+
+    kw = {"split": "test", "max_cycles": 5}
+    venv = FormationVectorEnv("procedural", num_envs=2, **kw)
+    sync = gym.vector.SyncVectorEnv([lambda: FormationGymEnv("procedural", **kw)] * 2)
+    obs_v, _ = venv.reset(seed=3)
+    obs_s, _ = sync.reset(seed=3)
+    np.testing.assert_array_equal(obs_v, obs_s)
+    first = list(venv.sim.tasks)
+    for a in np.random.default_rng(0).uniform(-1, 1, (14, *venv.action_space.shape)):
+        obs_v, rew_v, _, trunc_v, _ = venv.step(a.astype(np.float32))
+        obs_s, rew_s, _, trunc_s, _ = sync.step(a.astype(np.float32))
+        np.testing.assert_array_equal(obs_v, obs_s)
+        np.testing.assert_allclose(rew_v, rew_s, rtol=1e-6)
+        np.testing.assert_array_equal(trunc_v, trunc_s)
+    assert venv.sim.tasks[0] != first[0]  # episodes ended and new tasks were drawn
+    assert [e.unwrapped.sim.tasks[0] for e in sync.envs] == venv.sim.tasks
+
+
 def test_sb3_vecenv_draws_the_same_tasks():
     pytest.importorskip("stable_baselines3")
     from formation_envs.envs.sb3 import FormationSB3VecEnv
