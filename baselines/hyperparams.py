@@ -29,6 +29,8 @@ from typing import Any
 
 import yaml
 
+from formation_envs.validation import integer
+
 from .algos import check_algo
 from .overrides import merge_dotted, parse_value
 
@@ -91,9 +93,7 @@ def read_yaml(path: str) -> dict[str, Any]:
 
 
 def _int(name: str, value: Any, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"{name}: expected an integer >= {low}, got {value!r}")
-    return value
+    return integer(name, value, low=low)
 
 
 def validate(raw: Mapping[str, Any], source: str = "config") -> dict[str, Any]:

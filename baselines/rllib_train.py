@@ -56,6 +56,7 @@ from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 from formation_envs.atomic import write_text_atomic
+from formation_envs.validation import integer
 
 from .callbacks import CURVE_COLUMNS, truncate_curve
 from .hyperparams import CONFIG_DIR, CONFIG_VERSION, apply_dotted, dump, read_yaml
@@ -134,9 +135,7 @@ def check_rllib_algo(name: Any) -> str:
 
 
 def _int(name: str, value: Any, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"{name}: expected an integer >= {low}, got {value!r}")
-    return value
+    return integer(name, value, low=low)
 
 
 def validate(raw: Mapping[str, Any], source: str = "config") -> dict[str, Any]:

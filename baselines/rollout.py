@@ -32,6 +32,7 @@ from formation_envs.rollout import (
     StepHook,
     record_episodes,
 )
+from formation_envs.validation import integer
 
 from .overrides import from_json_safe, json_safe, make_config
 from .stats import aggregate
@@ -174,13 +175,9 @@ def run_episodes(
     Returns:
         The recorded episodes.
     """
-    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
-        raise ValueError(f"episodes: expected an integer >= 1, got {episodes!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
-    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) \
-            or batch_size < 1:
-        raise ValueError(f"batch_size: expected an integer >= 1, got {batch_size!r}")
+    episodes = integer("episodes", episodes, low=1)
+    seed = integer("seed", seed, low=0)
+    batch_size = integer("batch_size", batch_size, low=1)
     parts = []
     for start in range(0, int(episodes), int(batch_size)):
         seeds = list(range(seed + start, seed + min(int(episodes), start + int(batch_size))))

@@ -15,6 +15,7 @@ from .atomic import TRAJECTORY_FORMAT, load_npz, save_npz_atomic
 from .config import ScenarioConfig, with_overrides
 from .dynamics import saturate
 from .sim import FormationSim, make_sim
+from .validation import integer
 
 #: Array names shared by trajectories, ``--save-trajectories`` files and docs.
 TRAJECTORY_ARRAYS: tuple[str, ...] = (
@@ -265,7 +266,6 @@ def simulate(
         config = scenarios.get(config, **overrides)
     elif overrides:
         config = with_overrides(config, **overrides)
-    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer))
-                              or steps < 0):
-        raise ValueError(f"steps: expected a non-negative integer or None, got {steps!r}")
+    if steps is not None:
+        steps = integer("steps", steps, low=0)
     return record_episodes(config, as_actor(policy, config), [seed], steps=steps).trajectory(0)

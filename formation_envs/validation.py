@@ -67,14 +67,20 @@ def nonnegative(name: str, value: Any) -> float:
 
 
 def integer(name: str, value: Any, *, low: int | None = None, high: int | None = None) -> int:
-    """An integer (bools refused) within ``[low, high]``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name}: expected an integer, got {_describe(value)}")
+    """An integer (bools refused; numpy integers accepted) within ``[low, high]``.
+
+    The one integer check of the package and of ``baselines``: the message names the field
+    and the allowed range (``expected an integer >= 1, got 0``).
+    """
+    if high is None:
+        want = "an integer" if low is None else f"an integer >= {low}"
+    else:
+        want = f"an integer in [{'-inf' if low is None else low}, {high}]"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name}: expected {want}, got {_describe(value)}")
     n = int(value)
     if (low is not None and n < low) or (high is not None and n > high):
-        lo = "-inf" if low is None else str(low)
-        hi = "inf" if high is None else str(high)
-        raise ValueError(f"{name}: must be an integer in [{lo}, {hi}], got {n}")
+        raise ValueError(f"{name}: expected {want}, got {n}")
     return n
 
 

@@ -37,9 +37,9 @@ ID = "FormationEnvs/Procedural-v1"
 
 
 @pytest.mark.parametrize(("procedural", "match"), [
-    ({"m": 1}, r"procedural\.m: must be an integer in \[2, inf\], got 1"),
+    ({"m": 1}, r"procedural\.m: expected an integer >= 2, got 1"),
     ({"m": 2.5}, r"procedural\.m: expected an integer"),
-    ({"max_obstacles": 4}, r"procedural\.max_obstacles: must be an integer in \[0, 3\]"),
+    ({"max_obstacles": 4}, r"procedural\.max_obstacles: expected an integer in \[0, 3\]"),
     ({"max_obstacles": -1}, r"procedural\.max_obstacles"),
     ({"path_length": (7.0, 4.0)}, r"procedural\.path_length: expected \(low, high\)"),
     ({"path_length": (0.1, 4.0)}, r"procedural\.path_length: .*1 <= low"),
