@@ -68,7 +68,8 @@ class Rollout(Recording):
         out = []
         for k in range(len(self)):
             term = int(self.terminated_at[k])
-            met = episode_metrics(self.episode(k), self.config, None if term < 0 else term)
+            config = self.config if self.tasks is None else self.tasks[k]  # procedural: its task
+            met = episode_metrics(self.episode(k), config, None if term < 0 else term)
             out.append({"seed": int(self.seeds[k]), **met})
         return out
 
@@ -144,9 +145,15 @@ def concatenate(parts: Sequence[Rollout]) -> Rollout:
             padded.append(np.concatenate([a, pad], axis=1))
         arrays[key] = np.concatenate(padded, axis=0)
     cat = np.concatenate
+    drawn = parts[0].tasks is not None  # procedural: one task (and obstacle set) per episode
+    k_max = max(p.obstacles.shape[-2] for p in parts)
+    obstacles = (cat([np.pad(p.obstacles, ((0, 0), (0, k_max - p.obstacles.shape[1]), (0, 0)),
+                             constant_values=0.0) for p in parts]) if drawn
+                 else parts[0].obstacles)
     return Rollout(parts[0].config, cat([p.seeds for p in parts]), arrays,
                    cat([p.lengths for p in parts]), cat([p.terminated_at for p in parts]),
-                   cat([p.refinements for p in parts]), parts[0].obstacles)
+                   cat([p.refinements for p in parts]), obstacles,
+                   [t for p in parts for t in p.tasks] if drawn else None)
 
 
 def run_episodes(

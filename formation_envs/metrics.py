@@ -70,6 +70,8 @@ def episode_metrics(
     finished = terminated_at is not None and arrays["leader_s"][-1] >= config.path.length
     u = arrays["controls"][: t - 1] / effort_scale(config)
     clearance = arrays.get("clearance")
+    if clearance is not None and not np.isfinite(clearance).any():
+        clearance = None  # a drawn task without obstacles (procedural)
     separation = arrays.get("separation")
     return {
         "return": float(arrays["rewards"].mean(axis=1).sum()),

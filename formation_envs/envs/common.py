@@ -153,6 +153,8 @@ def global_state(sim: FormationSim, box: spaces.Box) -> np.ndarray:
 
 #: Per-robot info keys (each a float), besides the reward terms.
 AGENT_INFO_KEYS = ("rho", "clearance", "separation")
+#: ``clearance`` reported in a drawn task without obstacles (procedural) [m]: infos stay finite.
+NO_OBSTACLE_CLEARANCE = 1e3
 #: Per-env info keys shared by all robots (floats).
 ENV_INFO_KEYS = ("F_refs", "F_robots", "leader_s", "path_progress")
 #: Per-env counters (ints): non-finite action entries replaced this episode, and the
@@ -176,13 +178,16 @@ def info_arrays(sim: FormationSim, result: StepResult | None) -> dict[str, Any]:
     """Batched read-outs for infos: ``(B, m)`` or ``(B,)`` arrays and reward terms.
 
     Internal to the views (the infos themselves are flat, see :func:`agent_info`).
-    Keys: ``rho``, ``clearance`` (if obstacles), ``separation`` (if m > 1),
+    Keys: ``rho``, ``clearance`` (if obstacles; :data:`NO_OBSTACLE_CLEARANCE` in a drawn
+    task without any), ``separation`` (if m > 1),
     ``F_refs``, ``F_robots``, ``leader_s``, ``path_progress`` (s0 / L),
     ``invalid_actions``, ``refinements`` and ``rewards`` (dict term -> ``(B, m)``
     array; zeros after a reset).
     """
     met = sim.metrics(full=False)
     out: dict[str, Any] = {k: met[k] for k in AGENT_INFO_KEYS if k in met}
+    if "clearance" in out:
+        out["clearance"] = np.minimum(out["clearance"], NO_OBSTACLE_CLEARANCE)
     out["F_refs"], out["F_robots"], out["leader_s"] = met["F_refs"], met["F_robots"], sim.s0
     out["path_progress"] = np.minimum(sim.s0 / sim.coordination.length, 1.0)
     out["invalid_actions"] = sim.invalid_actions
