@@ -40,7 +40,7 @@ def _controls(policy: str, sim, step: int, rng: np.random.Generator) -> np.ndarr
 
 
 @pytest.mark.parametrize("split", ["train", "test"])
-@pytest.mark.parametrize("name", [n for n in scenarios.names() if n != "procedural"])
+@pytest.mark.parametrize("name", scenarios.names())
 def test_every_term_stays_in_its_range_for_any_policy(name, split):
     cfg = scenarios.get(name, split=split)
     low, high = cfg.rewards.bounds()
@@ -169,7 +169,7 @@ def _returns(name: str, seed: int = 0) -> dict[str, tuple[float, int]]:
     return {p: (float(total[k]), int(length[k])) for k, p in enumerate(policies)}
 
 
-@pytest.mark.parametrize("name", [n for n in scenarios.names() if n != "procedural"])
+@pytest.mark.parametrize("name", scenarios.names())
 def test_expert_scores_far_above_random_zero_and_lagging(name):
     ret = _returns(name)
     expert, steps = ret["expert"]
