@@ -13,16 +13,9 @@ import gymnasium as gym
 import numpy as np
 
 from ..config import ScenarioConfig
-from .common import (
-    RENDER_FPS,
-    RENDER_MODES,
-    SimView,
-    action_box,
-    decode_actions,
-    info_arrays,
-    joint_info,
-    observation_box,
-)
+from .infos import info_arrays, joint_info
+from .spaces import action_box, decode_actions, observation_box
+from .view import RENDER_FPS, RENDER_MODES, SimView
 
 #: The keys ``reset(options=...)`` accepts (the vector env also takes ``reset_mask``).
 RESET_OPTIONS = ("initial_poses",)

@@ -9,19 +9,9 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
 from ..config import ScenarioConfig
-from .common import (
-    RENDER_FPS,
-    RENDER_MODES,
-    SimView,
-    action_box,
-    agent_info,
-    agent_names,
-    decode_actions,
-    global_state,
-    info_arrays,
-    observation_box,
-    state_box,
-)
+from .infos import agent_info, info_arrays
+from .spaces import action_box, decode_actions, global_state, observation_box, state_box
+from .view import RENDER_FPS, RENDER_MODES, SimView, agent_names
 
 
 class FormationParallelEnv(SimView, ParallelEnv):

@@ -24,8 +24,9 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
 from .. import validation as val
 from ..config import ScenarioConfig
 from ..render import Renderer
-from .common import RENDER_FPS, SimView, action_box, agent_names, decode_actions, observation_box
 from .gym_env import initial_poses_option, place_robots
+from .spaces import action_box, decode_actions, observation_box
+from .view import RENDER_FPS, SimView, agent_names
 
 #: Attributes every row has, the same for all rows and fixed when the VecEnv is built.
 ROW_CONSTANTS = ("config", "layout", "render_mode", "observation_space", "action_space",

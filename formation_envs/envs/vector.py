@@ -11,20 +11,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..config import ScenarioConfig
-from .common import (
-    AGENT_INFO_KEYS,
-    COUNTER_KEYS,
-    ENV_INFO_KEYS,
-    RENDER_FPS,
-    RENDER_MODES,
-    SimView,
-    action_box,
-    decode_actions,
-    info_arrays,
-    observation_box,
-    reward_info_key,
-)
 from .gym_env import NO_TIME_LIMIT, initial_poses_option, place_robots, sets_max_cycles
+from .infos import AGENT_INFO_KEYS, COUNTER_KEYS, ENV_INFO_KEYS, info_arrays, reward_info_key
+from .spaces import action_box, decode_actions, observation_box
+from .view import RENDER_FPS, RENDER_MODES, SimView
 
 
 def seed_list(seed: int | list[int | None] | None, n: int) -> list[int | None]:
