@@ -29,11 +29,12 @@ With the shipped scenarios no step is ever refined (a tested property), so the
 safeguard only guards odd user settings.
 
 Everything here is a compiled per-env kernel. ``p`` is the scenario's packed
-parameter record (:data:`formation_envs.sim.MODEL`), ``path`` and ``form`` the
-``(kind, floats, ints)`` descriptions of the path and the formation
-(:attr:`~formation_envs.paths.Path.kernel_args`,
+parameter record (:data:`formation_envs.sim.MODEL`, with the path's and the
+formation's kinds), ``pf, pi`` and ``ff, fi`` the packed parameters of the path
+and the formation (:attr:`~formation_envs.paths.Path.kernel_args`,
 :attr:`~formation_envs.formations.Formation.kernel_args`); planar arrays are
-``(m, 2)`` float64.
+``(m, 2)`` float64. Scratch arrays are passed in (the kernels allocate nothing,
+:mod:`formation_envs.jit`).
 """
 
 from __future__ import annotations
@@ -84,17 +85,18 @@ class Coordination:
 def robot_positions(pose: np.ndarray, u: np.ndarray, drift_x: float, drift_y: float, t: float,
                     xy: np.ndarray) -> None:
     """Robot positions ``xy (m, 2)`` at time ``t`` into the step: exact arcs of the applied
-    controls ``u (m, 2)`` from ``pose (m, 3)``, shifted by the drift ``d t``."""
+    controls ``u (m, 2)`` from ``pose (m, 4)`` (x, y, cos phi, sin phi at the step's start),
+    shifted by the drift ``d t``."""
     for i in range(pose.shape[0]):
-        x, y = arc_position(pose[i, 0], pose[i, 1], pose[i, 2], u[i, 0], u[i, 1], t)
+        x, y = arc_position(pose[i, 0], pose[i, 1], pose[i, 2], pose[i, 3], u[i, 0], u[i, 1], t)
         xy[i, 0] = x + drift_x * t
         xy[i, 1] = y + drift_y * t
 
 
 @kernel
-def rates(p, path: tuple, form: tuple, s0: float, xt: np.ndarray, xy: np.ndarray,
-          rho: np.ndarray, wait: np.ndarray, grad: np.ndarray, xt_dot: np.ndarray,
-          hold_refs: bool) -> tuple:
+def rates(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, s0: float,
+          xt: np.ndarray, xy: np.ndarray, rho: np.ndarray, wait: np.ndarray, grad: np.ndarray,
+          xt_dot: np.ndarray, hold_refs: bool, buf: np.ndarray) -> tuple:
     r"""The right-hand side of Section II at one state.
 
     .. math::
@@ -104,35 +106,33 @@ def rates(p, path: tuple, form: tuple, s0: float, xt: np.ndarray, xy: np.ndarray
         \quad \dot{\tilde x}_{id} = -c\,e^{-\alpha\rho_i}\,\nabla_i F(\tilde x_d)
 
     Args:
-        p: Scenario parameters (``c, alpha, c0, alpha0, length``).
-        path, form: Kernel descriptions of the path and the formation.
+        p: Scenario parameters (``c, alpha, c0, alpha0, length``, the kinds).
+        pf, pi, ff, fi: The path's and the formation's packed parameters.
         s0: Leader path parameter.
         xt: References in the leader frame ``(m, 2)`` [m].
         xy: Robot positions ``(m, 2)`` [m].
         rho, wait: Out ``(m,)``: :math:`\rho_i` [m] and :math:`c\,e^{-\alpha\rho_i}`.
         grad, xt_dot: Out ``(m, 2)``: :math:`\nabla F` and :math:`\dot{\tilde x}_{id}` [m/s].
         hold_refs: References held (:math:`\dot{\tilde x}_{id} = 0`, ``F`` not evaluated).
+        buf: Scratch ``(6,)`` for :func:`~formation_envs.paths.path_at`.
 
     Returns:
         ``(s0_dot, arc_dot, F, p0x, p0y, dp0x, dp0y, ddp0x, ddp0y)``.
     """
-    px, py, dpx, dpy, ddpx, ddpy = path_at(path[0], path[1], path[2], s0)
+    px, py, dpx, dpy, ddpx, ddpy = path_at(p.path_kind, pf, pi, s0, buf)
+    m = xt.shape[0]
     rho0 = 0.0
-    for i in range(xt.shape[0]):
-        rho[i] = math.hypot((xt[i, 0] - xy[i, 0]) + px, (xt[i, 1] - xy[i, 1]) + py)
+    for i in range(m):
+        dx, dy = (xt[i, 0] - xy[i, 0]) + px, (xt[i, 1] - xy[i, 1]) + py
+        rho[i] = math.sqrt(dx * dx + dy * dy)
         rho0 += rho[i]
     arc_dot = p.c0 * math.exp(-p.alpha0 * rho0) if s0 < p.length else 0.0
-    s0_dot = arc_dot / max(math.hypot(dpx, dpy), MIN_PATH_SPEED)
-    value = 0.0
-    if hold_refs:
-        xt_dot[:, :] = 0.0
-    else:
-        value = value_gradient(form[0], form[1], form[2], xt, grad)
-    for i in range(xt.shape[0]):
+    s0_dot = arc_dot / max(math.sqrt(dpx * dpx + dpy * dpy), MIN_PATH_SPEED)
+    value = 0.0 if hold_refs else value_gradient(p.form_kind, ff, fi, xt, grad)
+    for i in range(m):
         wait[i] = p.c * math.exp(-p.alpha * rho[i])
-        if not hold_refs:
-            xt_dot[i, 0] = grad[i, 0] * -wait[i]
-            xt_dot[i, 1] = grad[i, 1] * -wait[i]
+        xt_dot[i, 0] = 0.0 if hold_refs else grad[i, 0] * -wait[i]
+        xt_dot[i, 1] = 0.0 if hold_refs else grad[i, 1] * -wait[i]
     return s0_dot, arc_dot, value, px, py, dpx, dpy, ddpx, ddpy
 
 
@@ -145,9 +145,11 @@ def _axpy(out: np.ndarray, x: np.ndarray, a: float, y: np.ndarray) -> None:
 
 
 @kernel
-def rk4(p, path: tuple, form: tuple, pose: np.ndarray, u: np.ndarray, s0: float, arc: float,
-        xt: np.ndarray, k1: tuple, k1_xt_dot: np.ndarray, substeps: int, hold_refs: bool,
-        out_xt: np.ndarray, work: np.ndarray, vec: np.ndarray) -> tuple:
+def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose: np.ndarray,
+        u: np.ndarray, s0: float, arc: float, xt: np.ndarray, sd1: float, ad1: float,
+        k1_xt_dot: np.ndarray, substeps: int, hold_refs: bool, out_xt: np.ndarray,
+        xy: np.ndarray, stage: np.ndarray, k: np.ndarray, acc1: np.ndarray, acc23: np.ndarray,
+        grad: np.ndarray, rho: np.ndarray, wait: np.ndarray, buf: np.ndarray) -> tuple:
     r"""Classical RK4 of the leader and the references over one step of ``p.dt``.
 
     With :math:`h = dt/n`, per substep :math:`j` (robot positions exact at
@@ -162,62 +164,58 @@ def rk4(p, path: tuple, form: tuple, pose: np.ndarray, u: np.ndarray, s0: float,
     for :math:`y = (s_0, \ell_0, \tilde x_d)`; :math:`s_0` is capped at :math:`L` after the step.
 
     Args:
-        pose, u: Robot poses at the step's start ``(m, 3)``, applied controls ``(m, 2)``.
+        pose, u: Robot poses at the step's start ``(m, 4)`` (x, y, cos phi, sin phi), applied
+            controls ``(m, 2)``.
         s0, arc, xt: Leader parameter, its travelled distance [m], references ``(m, 2)``.
-        k1, k1_xt_dot: ``(s0_dot, arc_dot)`` and :math:`\dot{\tilde x}_d` at the start.
+        sd1, ad1, k1_xt_dot: :math:`\dot s_0`, :math:`\dot\ell_0` and
+            :math:`\dot{\tilde x}_d` at the start.
         substeps: Number of substeps :math:`n`.
         hold_refs: Keep the references where they are (the leader still moves).
         out_xt: Out ``(m, 2)``: references after the step.
-        work, vec: Scratch ``(>= 7, m, 2)`` and ``(>= 2, m)``.
+        xy, stage, k, acc1, acc23, grad, rho, wait, buf: Scratch ``(m, 2)``, ``(m,)``, ``(6,)``.
 
     Returns:
         ``(s0, arc)`` after the step.
     """
     h = p.dt / substeps
     tau = p.dt / (2 * substeps)
-    xy, stage, k, acc1, acc23, grad = work[0], work[1], work[2], work[3], work[4], work[5]
-    rho, wait = vec[0], vec[1]
-    out_xt[:, :] = xt
+    m = xt.shape[0]
+    for i in range(m):
+        for c in range(2):
+            out_xt[i, c] = xt[i, c]
+            acc1[i, c] = 0.0 if hold_refs else k1_xt_dot[i, c]
     s, a = s0, arc
-    sd1, ad1 = k1[0], k1[1]
     for j in range(substeps):
-        if j == 0 and hold_refs:
-            acc1[:, :] = 0.0
-        elif j == 0:
-            acc1[:, :] = k1_xt_dot
-        else:
+        if j > 0:
             robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j) * tau, xy)
-            sd1, ad1 = rates(p, path, form, s, out_xt, xy, rho, wait, grad, acc1, hold_refs)[:2]
+            sd1, ad1 = rates(p, pf, pi, ff, fi, s, out_xt, xy, rho, wait, grad, acc1, hold_refs, buf)[:2]
         robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j + 1) * tau, xy)
         _axpy(stage, out_xt, 0.5 * h, acc1)
-        sd2, ad2 = rates(p, path, form, s + 0.5 * h * sd1, stage, xy, rho, wait, grad, acc23,
-                         hold_refs)[:2]
+        sd2, ad2 = rates(p, pf, pi, ff, fi, s + 0.5 * h * sd1, stage, xy, rho, wait, grad, acc23,
+                         hold_refs, buf)[:2]
         _axpy(stage, out_xt, 0.5 * h, acc23)
-        sd3, ad3 = rates(p, path, form, s + 0.5 * h * sd2, stage, xy, rho, wait, grad, k,
-                         hold_refs)[:2]
+        sd3, ad3 = rates(p, pf, pi, ff, fi, s + 0.5 * h * sd2, stage, xy, rho, wait, grad, k,
+                         hold_refs, buf)[:2]
         _axpy(acc23, acc23, 1.0, k)  # k2 + k3
         robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j + 2) * tau, xy)
         _axpy(stage, out_xt, h, k)
-        sd4, ad4 = rates(p, path, form, s + h * sd3, stage, xy, rho, wait, grad, k, hold_refs)[:2]
+        sd4, ad4 = rates(p, pf, pi, ff, fi, s + h * sd3, stage, xy, rho, wait, grad, k,
+                         hold_refs, buf)[:2]
         w = h / 6.0
         s = s + w * (sd1 + 2.0 * (sd2 + sd3) + sd4)
         a = a + w * (ad1 + 2.0 * (ad2 + ad3) + ad4)
-        for i in range(xt.shape[0]):
+        for i in range(m):
             for c in range(2):
                 out_xt[i, c] = out_xt[i, c] + w * (acc1[i, c] + 2.0 * acc23[i, c] + k[i, c])
     return min(s, p.length), a
 
 
 @kernel
-def formation_value(form: tuple, x: np.ndarray, grad: np.ndarray) -> float:
-    """:math:`F(x)` (``grad``: scratch ``(m, 2)``)."""
-    return value_gradient(form[0], form[1], form[2], x, grad)
-
-
-@kernel
-def advance(p, path: tuple, form: tuple, pose: np.ndarray, u: np.ndarray, s0: float,
-            arc: float, xt: np.ndarray, k1: tuple, k1_xt_dot: np.ndarray, f_old: float,
-            out_xt: np.ndarray, work: np.ndarray, vec: np.ndarray) -> tuple:
+def advance(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray,
+            pose: np.ndarray, u: np.ndarray, s0: float, arc: float, xt: np.ndarray, sd1: float,
+            ad1: float, k1_xt_dot: np.ndarray, f_old: float, out_xt: np.ndarray, xy: np.ndarray,
+            stage: np.ndarray, k: np.ndarray, acc1: np.ndarray, acc23: np.ndarray,
+            grad: np.ndarray, rho: np.ndarray, wait: np.ndarray, buf: np.ndarray) -> tuple:
     r"""One step of the leader and the references with the descent safeguard.
 
     The step is accepted when :math:`F(\tilde x_d^{new}) \le F_{old} + r(1 + F_{old})`
@@ -227,29 +225,31 @@ def advance(p, path: tuple, form: tuple, pose: np.ndarray, u: np.ndarray, s0: fl
     and only the leader is integrated, with ``p.substeps`` substeps.
 
     Args:
-        f_old: :math:`F` of the references at the step's start.
-        work, vec: Scratch ``(>= 7, m, 2)`` and ``(>= 2, m)``; see :func:`rk4` for the rest.
+        f_old: :math:`F` of the references at the step's start; see :func:`rk4` for the rest.
 
     Returns:
         ``(s0, arc, refinements)``: the leader after the step and the number of
-        doublings used (``-1``: references held).
+        doublings used (``-1``: references held); ``xy`` holds the robots' positions at
+        the step's end.
     """
     tol = f_old + p.rtol * (1.0 + f_old)
     for level in range(MAX_REFINEMENTS + 1):
-        s, a = rk4(p, path, form, pose, u, s0, arc, xt, k1, k1_xt_dot, p.substeps << level,
-                   False, out_xt, work, vec)
-        if tol >= formation_value(form, out_xt, work[5]):
+        s, a = rk4(p, pf, pi, ff, fi, pose, u, s0, arc, xt, sd1, ad1, k1_xt_dot,
+                   p.substeps << level, False, out_xt, xy, stage, k, acc1, acc23, grad, rho, wait,
+                   buf)
+        if tol >= value_gradient(p.form_kind, ff, fi, out_xt, grad):
             return s, a, level
-    s, a = rk4(p, path, form, pose, u, s0, arc, xt, k1, k1_xt_dot, p.substeps, True, out_xt,
-               work, vec)
+    s, a = rk4(p, pf, pi, ff, fi, pose, u, s0, arc, xt, sd1, ad1, k1_xt_dot, p.substeps, True,
+               out_xt, xy, stage, k, acc1, acc23, grad, rho, wait, buf)
     return s, a, -1
 
 
 @kernel
-def reference_kinematics(p, form: tuple, lead: tuple, xt: np.ndarray, xy: np.ndarray,
-                         rho: np.ndarray, wait: np.ndarray, grad: np.ndarray,
+def reference_kinematics(p, ff: np.ndarray, fi: np.ndarray, lead: tuple, xt: np.ndarray,
+                         xy: np.ndarray, rho: np.ndarray, wait: np.ndarray, grad: np.ndarray,
                          robot_vel: np.ndarray, vel: np.ndarray, acc: np.ndarray,
-                         work: np.ndarray, rho_dot: np.ndarray) -> None:
+                         xt_dot: np.ndarray, hv: np.ndarray, rho_dot: np.ndarray,
+                         shifted: np.ndarray, g_plus: np.ndarray) -> None:
     r"""World-frame velocity and acceleration of every reference.
 
     .. math::
@@ -272,11 +272,11 @@ def reference_kinematics(p, form: tuple, lead: tuple, xt: np.ndarray, xy: np.nda
         rho, wait, grad: :func:`rates`' outputs at this state.
         robot_vel: ``(m, 2)`` robot velocities [m/s].
         vel, acc: Out ``(m, 2)``: reference velocity [m/s] and acceleration [m/s²].
-        work, rho_dot: Scratch ``(>= 2, m, 2)`` and ``(m,)``.
+        xt_dot, hv, rho_dot, shifted, g_plus: Scratch ``(m, 2)``, ``(m, 2)``, ``(m,)``,
+            ``(m, 2)``, ``(m, 2)``.
     """
     sd = lead[0]
     px, py, dpx, dpy, ddpx, ddpy = lead[3], lead[4], lead[5], lead[6], lead[7], lead[8]
-    xt_dot, hv = work[0], work[1]
     rho_dot_sum = 0.0
     m = xt.shape[0]
     for i in range(m):
@@ -288,11 +288,11 @@ def reference_kinematics(p, form: tuple, lead: tuple, xt: np.ndarray, xy: np.nda
         num = dx * (vel[i, 0] - robot_vel[i, 0]) + dy * (vel[i, 1] - robot_vel[i, 1])
         rho_dot[i] = num / rho[i] if rho[i] > 0.0 else 0.0
         rho_dot_sum += rho_dot[i]
-    speed2 = max(math.hypot(dpx, dpy) ** 2, MIN_PATH_SPEED**2)
+    speed2 = max(dpx * dpx + dpy * dpy, MIN_PATH_SPEED**2)
     curv = dpx * ddpx + dpy * ddpy
     s0_ddot = sd * (-p.alpha0 * rho_dot_sum - curv * sd / speed2)
     lead_ax, lead_ay = ddpx * (sd * sd) + dpx * s0_ddot, ddpy * (sd * sd) + dpy * s0_ddot
-    hvp(form[0], form[1], form[2], xt, xt_dot, hv)
+    hvp(p.form_kind, ff, fi, xt, xt_dot, hv, shifted, g_plus)
     for i in range(m):
         f = wait[i] * rho_dot[i] * p.alpha
         acc[i, 0] = grad[i, 0] * f - hv[i, 0] * wait[i] + lead_ax

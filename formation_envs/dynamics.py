@@ -40,32 +40,29 @@ from .validation import as_float
 TWO_PI = 2.0 * math.pi
 
 
-@kernel
+@kernel(inline=True)
 def wrap(angle: float) -> float:
     """An angle [rad] wrapped to ``[-pi, pi)``."""
     return angle - TWO_PI * math.floor((angle + math.pi) * (1.0 / TWO_PI))
 
 
-@kernel
+@kernel(inline=True)
 def clip(u: float, limit: float) -> float:
     """``u`` clipped to ``[-limit, limit]`` (``limit = inf``: unchanged)."""
     return max(min(u, limit), -limit)
 
 
-@kernel
-def sinc(h: float) -> float:
-    r""":math:`\sin h / h`, 1 at :math:`h = 0`."""
-    return 1.0 if h == 0.0 else math.sin(h) / h
-
-
-@kernel
-def arc_position(x: float, y: float, phi: float, v: float, omega: float, t: float) -> tuple:
+@kernel(inline=True)
+def arc_position(x: float, y: float, cos_phi: float, sin_phi: float, v: float, omega: float,
+                 t: float) -> tuple:
     r"""Position after ``t`` [s] of the controls ``(v, omega)`` held from the pose
-    ``(x, y, phi)``: the chord :math:`v t\,\operatorname{sinc}(h)` along
-    :math:`\varphi + h`, :math:`h = \omega t / 2`."""
+    ``(x, y, phi)`` (given by :math:`\cos\varphi, \sin\varphi`): the chord
+    :math:`v t\,\operatorname{sinc}(h)` along :math:`\varphi + h`, :math:`h = \omega t / 2`."""
     h = 0.5 * omega * t
-    chord = v * t * sinc(h)
-    return x + chord * math.cos(phi + h), y + chord * math.sin(phi + h)
+    sin_h, cos_h = math.sin(h), math.cos(h)
+    chord = v * t * (1.0 if h == 0.0 else sin_h / h)  # v t sinc(h)
+    return (x + chord * (cos_phi * cos_h - sin_phi * sin_h),  # cos(phi + h)
+            y + chord * (sin_phi * cos_h + cos_phi * sin_h))  # sin(phi + h)
 
 
 @kernel
@@ -86,7 +83,7 @@ def _step_all(pose: np.ndarray, controls: np.ndarray, dt: float, out: np.ndarray
     for k in range(pose.shape[0]):
         x, y, phi = pose[k, 0], pose[k, 1], pose[k, 2]
         v, omega = controls[k, 0], controls[k, 1]
-        out[k, 0], out[k, 1] = arc_position(x, y, phi, v, omega, dt)
+        out[k, 0], out[k, 1] = arc_position(x, y, math.cos(phi), math.sin(phi), v, omega, dt)
         out[k, 2] = wrap(phi + omega * dt)
 
 

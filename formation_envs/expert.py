@@ -182,15 +182,16 @@ def _rows(a: np.ndarray, n: int, tail: tuple[int, ...]) -> np.ndarray:
 def smoothstep(x: np.ndarray) -> np.ndarray:
     """:math:`S(x) = 3x^2 - 2x^3` on [0, 1], 1 beyond (:func:`smoothstep_at`, elementwise)."""
     x = np.asarray(x, dtype=np.float64)
-    return _smoothstep_all(np.ascontiguousarray(x).reshape(-1)).reshape(x.shape)
+    flat = np.ascontiguousarray(x).reshape(-1)
+    out = np.empty_like(flat)
+    _smoothstep_all(flat, out)
+    return out.reshape(x.shape)
 
 
 @kernel
-def _smoothstep_all(x: np.ndarray) -> np.ndarray:
-    out = np.empty_like(x)
+def _smoothstep_all(x: np.ndarray, out: np.ndarray) -> None:
     for n in range(x.shape[0]):
         out[n] = smoothstep_at(x[n])
-    return out
 
 
 def blended_bearing_rate(

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import weakref
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -47,31 +46,24 @@ import numpy as np
 from numba.extending import is_jitted
 
 from . import validation as val
-from .jit import HVP_SIGNATURE, VALUE_GRADIENT_SIGNATURE, call_hvp, call_value_gradient, kernel
+from .jit import (
+    HVP_PROTOTYPE,
+    HVP_SIGNATURE,
+    VALUE_GRADIENT_PROTOTYPE,
+    VALUE_GRADIENT_SIGNATURE,
+    as_array,
+    call_hvp,
+    call_value_gradient,
+    kernel,
+    python_callback,
+    raise_callback_error,
+    record_callback_error,
+)
 
 # Kinds of :func:`value_gradient` / :func:`hvp` (``Formation.kernel_args[0]``).
 RIGID, OFFSET, NUMBA_CALLABLE, PYTHON_CALLABLE = range(4)
 #: Relative step of the central difference that stands in for a missing ``hvp_fn``.
 HVP_STEP = 1e-6
-
-#: Python formations evaluated from inside the kernels (objmode), by handle.
-_PYTHON_FORMATIONS: weakref.WeakValueDictionary[int, Formation] = weakref.WeakValueDictionary()
-_HANDLES = itertools.count()
-
-
-def _python_value_gradient(handle: int, x: np.ndarray, grad: np.ndarray) -> float:
-    """objmode callback: a Python formation's F at ``x (m, 2)``, its gradient into ``grad``."""
-    f = _PYTHON_FORMATIONS[handle]
-    value = np.asarray(f.value_fn(x[None]), dtype=np.float64).reshape(1)
-    grad[...] = np.asarray(f.gradient_fn(x[None]), dtype=np.float64).reshape(grad.shape)
-    return float(value[0])
-
-
-def _python_hvp(handle: int, x: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
-    """objmode callback: a Python formation's ``hvp_fn`` at one configuration."""
-    f = _PYTHON_FORMATIONS[handle]
-    out[...] = np.asarray(f.hvp_fn(x[None], v[None]), dtype=np.float64).reshape(out.shape)
-
 
 @kernel
 def value_gradient(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray,
@@ -115,17 +107,13 @@ def value_gradient(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray,
             grad[i, 0] = 2.0 * w * rx
             grad[i, 1] = 2.0 * w * ry
         return value
-    if kind == NUMBA_CALLABLE:  # fi = (address of value_gradient, address of hvp or 0)
-        return call_value_gradient(fi[0], m, x, grad)
-    handle = fi[0]  # PYTHON_CALLABLE, fi = (handle, has hvp_fn)
-    with numba.objmode(value="float64"):
-        value = _python_value_gradient(handle, x, grad)
-    return value
+    # NUMBA_CALLABLE or PYTHON_CALLABLE: fi = (address of value_gradient, address of hvp or 0)
+    return call_value_gradient(fi[0], m, x, grad)
 
 
 @kernel
 def hvp(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray, v: np.ndarray,
-        out: np.ndarray) -> None:
+        out: np.ndarray, shifted: np.ndarray, g_plus: np.ndarray) -> None:
     r"""Hessian-vector product :math:`(\nabla^2F(\tilde x))\,v` into ``out (m, 2)``.
 
     Rigid: the directional derivative of the gradient,
@@ -133,7 +121,8 @@ def hvp(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray, v: np.ndarray,
     :math:`\delta_e = v_i - v_j`, :math:`\dot\epsilon_e = 2\,r_e\cdot\delta_e`.
     Offsets: :math:`2 w_i v_i`. User formations without an ``hvp_fn``: the central
     difference :math:`(\nabla F(\tilde x + h\hat v) - \nabla F(\tilde x - h\hat v))
-    \lVert v\rVert / 2h`, :math:`h = 10^{-6}(1 + \max|\tilde x|)`.
+    \lVert v\rVert / 2h`, :math:`h = 10^{-6}(1 + \max|\tilde x|)` (``shifted``,
+    ``g_plus``: scratch ``(m, 2)``).
     """
     m = x.shape[0]
     if kind == RIGID:
@@ -160,25 +149,27 @@ def hvp(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray, v: np.ndarray,
             out[i, 0] = 2.0 * ff[2 * m + i] * v[i, 0]
             out[i, 1] = 2.0 * ff[2 * m + i] * v[i, 1]
         return
-    if kind == NUMBA_CALLABLE and fi[1] != 0:
+    if fi[1] != 0:  # the user's hvp_fn, through its C callback
         call_hvp(fi[1], m, x, v, out)
         return
-    if kind == PYTHON_CALLABLE and fi[1] != 0:
-        handle = fi[0]
-        with numba.objmode():
-            _python_hvp(handle, x, v, out)
-        return
-    vnorm = math.sqrt(np.sum(v * v))
-    if vnorm == 0.0:
-        out[:, :] = 0.0
-        return
-    step = HVP_STEP * (1.0 + np.abs(x).max()) / vnorm
-    shifted, g_plus = np.empty_like(x), np.empty_like(x)
-    shifted[:, :] = x + step * v
-    value_gradient(kind, ff, fi, shifted, g_plus)
-    shifted[:, :] = x - step * v
-    value_gradient(kind, ff, fi, shifted, out)
-    out[:, :] = (g_plus - out) * (1.0 / (2.0 * step))
+    vnorm, size = 0.0, 0.0
+    for i in range(m):
+        vnorm += v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+        size = max(size, abs(x[i, 0]), abs(x[i, 1]))
+    vnorm = math.sqrt(vnorm)
+    step = HVP_STEP * (1.0 + size) / vnorm if vnorm > 0.0 else 0.0
+    for i in range(m):
+        for c in range(2):
+            shifted[i, c] = x[i, c] + step * v[i, c]
+    call_value_gradient(fi[0], m, shifted, g_plus)
+    for i in range(m):
+        for c in range(2):
+            shifted[i, c] = x[i, c] - step * v[i, c]
+    call_value_gradient(fi[0], m, shifted, out)
+    inv = 1.0 / (2.0 * step) if step > 0.0 else 0.0
+    for i in range(m):
+        for c in range(2):
+            out[i, c] = (g_plus[i, c] - out[i, c]) * inv
 
 
 @kernel
@@ -190,9 +181,9 @@ def _value_gradient_batch(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarr
 
 @kernel
 def _hvp_batch(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray, v: np.ndarray,
-               out: np.ndarray) -> None:
+               out: np.ndarray, scratch: np.ndarray) -> None:
     for b in range(x.shape[0]):
-        hvp(kind, ff, fi, x[b], v[b], out[b])
+        hvp(kind, ff, fi, x[b], v[b], out[b], scratch[0], scratch[1])
 
 
 def _as_batch(x: np.ndarray, m: int, name: str = "x") -> np.ndarray:
@@ -227,6 +218,7 @@ class Formation(ABC):
         x = _as_batch(x, self.m)
         value, grad = np.empty(x.shape[0]), np.empty_like(x)
         _value_gradient_batch(*self.kernel_args, x, value, grad)
+        raise_callback_error()
         return value.astype(dtype, copy=False), grad.astype(dtype, copy=False)
 
     def hvp(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -236,7 +228,8 @@ class Formation(ABC):
         if v.shape != x.shape:
             raise ValueError(f"v: expected shape {x.shape}, got {v.shape}")
         out = np.empty_like(x)
-        _hvp_batch(*self.kernel_args, x, v, out)
+        _hvp_batch(*self.kernel_args, x, v, out, np.empty((2, self.m, 2)))
+        raise_callback_error()
         return out.astype(dtype, copy=False)
 
     def value(self, x: np.ndarray) -> np.ndarray:
@@ -553,8 +546,9 @@ class CallableFormation(Formation):
       callbacks at full speed (compiled once per process, about 0.5 s);
     * **plain Python** *vectorised* functions: ``value_fn(x (B, m, 2)) -> (B,)``,
       ``gradient_fn(x) -> (B, m, 2)``, ``hvp_fn(x, v) -> (B, m, 2)``. The kernels call
-      them through ``numba.objmode`` with ``B = 1`` (about 5 µs per call, several per
-      step: fine for experiments, slow for large batches).
+      them through ``ctypes`` callbacks with ``B = 1`` (a few µs per call, about seven
+      per env and step: fine for experiments, slow for large batches; the simulator
+      then uses one thread).
 
     Args:
         m: Number of robots.
@@ -660,11 +654,35 @@ class CallableFormation(Formation):
                 addresses = [0 if c is None else c.address for c in callbacks]
                 cache["args"] = (NUMBA_CALLABLE, np.zeros(1), np.array(addresses, dtype=np.int64))
             else:
-                handle = next(_HANDLES)
-                _PYTHON_FORMATIONS[handle] = self
+                vg, vg_address = python_callback(VALUE_GRADIENT_PROTOTYPE, self._value_gradient_cb)
+                hv, hv_address = (None, 0) if self.hvp_fn is None else python_callback(
+                    HVP_PROTOTYPE, self._hvp_cb)
+                cache["callbacks"] = (vg, hv)  # keeps the C functions alive
                 cache["args"] = (PYTHON_CALLABLE, np.zeros(1),
-                                 np.array([handle, self.hvp_fn is not None], dtype=np.int64))
+                                 np.array([vg_address, hv_address], dtype=np.int64))
         return cache["args"]
+
+    def _value_gradient_cb(self, m: int, x_ptr: Any, grad_ptr: Any) -> float:
+        """C callback of Python functions (:data:`~formation_envs.jit.VALUE_GRADIENT_PROTOTYPE`)."""
+        grad = as_array(grad_ptr, (m, 2))
+        try:
+            x = as_array(x_ptr, (m, 2))[None]
+            grad[...] = np.asarray(self.gradient_fn(x), dtype=np.float64).reshape(m, 2)
+            return float(np.asarray(self.value_fn(x), dtype=np.float64).reshape(1)[0])
+        except BaseException as exc:  # re-raised once the kernel returns
+            record_callback_error(exc)
+            grad[...] = np.nan
+            return math.nan
+
+    def _hvp_cb(self, m: int, x_ptr: Any, v_ptr: Any, out_ptr: Any) -> None:
+        """C callback of a Python ``hvp_fn`` (:data:`~formation_envs.jit.HVP_PROTOTYPE`)."""
+        out = as_array(out_ptr, (m, 2))
+        try:
+            x, v = as_array(x_ptr, (m, 2))[None], as_array(v_ptr, (m, 2))[None]
+            out[...] = np.asarray(self.hvp_fn(x, v), dtype=np.float64).reshape(m, 2)
+        except BaseException as exc:  # re-raised once the kernel returns
+            record_callback_error(exc)
+            out[...] = np.nan
 
     def scaled_value(self, s: float) -> float:
         if self.error_unit is not None:
@@ -685,7 +703,7 @@ class CallableFormation(Formation):
         return super().hvp(x, v)
 
     def __getstate__(self) -> dict[str, Any]:
-        # the compiled callbacks and the objmode handle belong to this process
+        # the C callbacks belong to this process
         return {k: v for k, v in self.__dict__.items() if k != "_kernel_cache"}
 
 

@@ -6,6 +6,13 @@ float64 arithmetic without ``fastmath``, numpy's floating-point error model:
 ``x / 0`` gives ``inf``/``nan`` instead of raising). Kernels read like the paper:
 explicit loops over envs and robots, one line per formula.
 
+**No allocation, no reference counting.** The kernels are compiled without
+numba's runtime (``_nrt=False``): they allocate nothing (outputs and scratch
+arrays are passed in; Python allocates them once) and so do not count references
+to arrays. With the runtime, every array argument of every call and every array
+view was counted in and out with atomic operations, which cost most of a step's
+time and serialised the threads.
+
 **Threads.** The batched kernels exist in a serial and a parallel (``prange``)
 version; :class:`~formation_envs.sim.FormationSim` uses the parallel one from
 :data:`PARALLEL_MIN_ENVS` envs on. The parallel kernels use numba's thread pool:
@@ -20,16 +27,21 @@ simulator uses (CI runs it once before the parallel test workers start, so that
 they only read the cache). A first use that compiles for longer than
 :data:`NOTICE_AFTER_S` prints one line to stderr.
 
-**User functions.** Numba-compiled path and formation functions are wrapped into
-C callbacks (``numba.cfunc``) whose addresses the kernels call through
-:func:`call_path`, :func:`call_value_gradient` and :func:`call_hvp`, so the cached
-kernels serve every user function without recompiling. Plain Python functions are
-called from inside the kernels through ``numba.objmode`` (about 5 µs per call).
+**User functions.** User path and formation functions reach the kernels as C
+function pointers, called through :func:`call_path`, :func:`call_value_gradient`
+and :func:`call_hvp`, so the cached kernels serve every user function without
+recompiling: numba-compiled functions are wrapped into ``numba.cfunc`` callbacks
+(full speed), plain Python functions into ``ctypes`` callbacks (:func:`python_callback`;
+a few µs per call, and only the serial kernels, since a callback needs the
+interpreter). An exception raised in a Python callback cannot cross the compiled
+code: it is recorded, the callback returns NaN, and :func:`raise_callback_error`
+re-raises it once the kernel has returned.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import sys
 import threading
 import time
@@ -37,12 +49,14 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import numba
+import numpy as np
 from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
 #: Options of every kernel: cached, IEEE arithmetic (no fastmath), numpy's error model.
-JIT_OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": "numpy"}
+JIT_OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": "numpy",
+                               "_nrt": False}
 #: Batch size from which the parallel (``prange``) kernels are used (measured on a 2-core
 #: machine: below it thread start-up costs more than the loop; see docs/performance.md).
 PARALLEL_MIN_ENVS = 256
@@ -50,9 +64,12 @@ PARALLEL_MIN_ENVS = 256
 NOTICE_AFTER_S = 2.0
 
 
-def kernel(fn: Callable | None = None, *, parallel: bool = False) -> Any:
-    """``numba.njit`` with :data:`JIT_OPTIONS` (``parallel=True`` enables ``prange``)."""
+def kernel(fn: Callable | None = None, *, parallel: bool = False, inline: bool = False) -> Any:
+    """``numba.njit`` with :data:`JIT_OPTIONS` (``parallel=True`` enables ``prange``;
+    ``inline=True`` inlines a small scalar helper into its callers at numba's level)."""
     options = dict(JIT_OPTIONS, parallel=parallel)
+    if inline:
+        options["inline"] = "always"
     if fn is None:
         return lambda f: numba.njit(**options)(f)
     return numba.njit(**options)(fn)
@@ -130,6 +147,43 @@ VALUE_GRADIENT_SIGNATURE = types.float64(types.int64, types.CPointer(types.float
 #: ``void hvp(int64 m, double *x, double *v, double *out)``: writes (∇²F) v.
 HVP_SIGNATURE = types.void(types.int64, types.CPointer(types.float64),
                            types.CPointer(types.float64), types.CPointer(types.float64))
+
+_ERRORS: list[BaseException] = []
+
+
+def python_callback(prototype: Any, fn: Callable[..., Any]) -> tuple[Any, int]:
+    """A ``ctypes`` C callback of type ``prototype`` calling the Python ``fn``: returns
+    ``(callback, address)`` (keep the callback alive). ``fn`` must not raise: it catches
+    its exceptions, hands them to :func:`record_callback_error` and writes NaN."""
+    callback = prototype(fn)
+    return callback, ctypes.cast(callback, ctypes.c_void_p).value
+
+
+def record_callback_error(exc: BaseException) -> None:
+    """Keep an exception raised inside a Python callback for :func:`raise_callback_error`."""
+    _ERRORS.append(exc)
+
+
+def raise_callback_error() -> None:
+    """Re-raise the first exception a Python callback recorded (and forget the others)."""
+    if _ERRORS:
+        exc = _ERRORS[0]
+        _ERRORS.clear()
+        raise exc
+
+
+def as_array(pointer: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """A float64 array of ``shape`` over the C ``double *`` a callback received."""
+    return np.ctypeslib.as_array(pointer, shape)
+
+
+#: ``ctypes`` prototypes of the three callback signatures (for Python functions).
+PATH_PROTOTYPE = ctypes.CFUNCTYPE(None, ctypes.c_double, ctypes.POINTER(ctypes.c_double))
+VALUE_GRADIENT_PROTOTYPE = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_int64,
+                                            ctypes.POINTER(ctypes.c_double),
+                                            ctypes.POINTER(ctypes.c_double))
+HVP_PROTOTYPE = ctypes.CFUNCTYPE(None, ctypes.c_int64, ctypes.POINTER(ctypes.c_double),
+                                 ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double))
 
 _DOUBLE = ir.DoubleType()
 _DOUBLE_PTR = _DOUBLE.as_pointer()

@@ -228,86 +228,87 @@ def pairwise_geometry(xy: np.ndarray, obstacles: np.ndarray, robot_radius: float
 
 
 @kernel
-def _put_vector(out: np.ndarray, at: int, x: float, y: float, c: float, s: float,
+def _put_vector(out: np.ndarray, b: int, i: int, at: int, x: float, y: float, c: float, s: float,
                 bound: float) -> None:
     """Write the world vector ``(x, y)`` rotated into the body frame of heading
-    ``(cos, sin) = (c, s)``, each component clipped to ``±bound``, at ``out[at:at + 2]``."""
-    out[at] = max(min(x * c + y * s, bound), -bound)
-    out[at + 1] = max(min(y * c - x * s, bound), -bound)
+    ``(cos, sin) = (c, s)``, each component clipped to ``±bound``, at ``out[b, i, at:at + 2]``."""
+    out[b, i, at] = max(min(x * c + y * s, bound), -bound)
+    out[b, i, at + 1] = max(min(y * c - x * s, bound), -bound)
 
 
 @kernel
-def observe_robot(p, obstacles: np.ndarray, i: int, xy: np.ndarray, phi: float, s0: float,
-                  p0x: float, p0y: float, ref_x: float, ref_y: float, vel: np.ndarray,
-                  acc: np.ndarray, controls: np.ndarray, out: np.ndarray,
+def observe_robot(p, obstacles: np.ndarray, xy: np.ndarray, i: int, phi: float, s0: float,
+                  p0x: float, p0y: float, ref_x: float, ref_y: float, vel_x: float, vel_y: float,
+                  acc_x: float, acc_y: float, v: float, omega: float, out: np.ndarray, b: int,
                   keys: np.ndarray, order: np.ndarray) -> None:
-    """Robot ``i``'s observation (the module's table) into ``out (D,)``.
+    """Robot ``i``'s observation (the module's table) into ``out[b, i]``.
 
     Args:
         p: Scenario parameters (layout offsets ``o_*``, slot counts, clips, bounds).
         obstacles: ``(K, 3)`` obstacles (x, y, radius) [m].
-        i: The robot.
         xy: ``(m, 2)`` robot positions as measured [m].
-        phi: Robot ``i``'s heading as measured [rad].
+        i: The robot.
+        phi: Its heading as measured [rad].
         s0: Leader path parameter.
         p0x, p0y: Leader position [m].
         ref_x, ref_y: Its reference relative to it (world frame) [m].
-        vel, acc: ``(2,)`` the reference's velocity [m/s] and acceleration [m/s²] (world frame).
-        controls: ``(2,)`` its last commanded controls (v, omega).
-        out: Out ``(D,)``.
+        vel_x, vel_y, acc_x, acc_y: The reference's velocity [m/s] and acceleration [m/s²]
+            (world frame).
+        v, omega: Its last commanded controls.
+        out: Out ``(B, m, D)``; ``b``: the env.
         keys, order: Scratch ``(max(m, K),)`` float and int.
     """
     c, s = math.cos(phi), math.sin(phi)
     pc = p.position_clip
-    _put_vector(out, p.o_ref, ref_x, ref_y, c, s, pc)
-    _put_vector(out, p.o_vel, vel[0], vel[1], c, s, p.velocity_clip)
-    _put_vector(out, p.o_acc, acc[0], acc[1], c, s, p.acceleration_clip)
-    _put_vector(out, p.o_lead, p0x - xy[i, 0], p0y - xy[i, 1], c, s, pc)
+    _put_vector(out, b, i, p.o_ref, ref_x, ref_y, c, s, pc)
+    _put_vector(out, b, i, p.o_vel, vel_x, vel_y, c, s, p.velocity_clip)
+    _put_vector(out, b, i, p.o_acc, acc_x, acc_y, c, s, p.acceleration_clip)
+    _put_vector(out, b, i, p.o_lead, p0x - xy[i, 0], p0y - xy[i, 1], c, s, pc)
     m, n_nb = xy.shape[0], p.n_nb
     if n_nb == m - 1:  # every other robot, ring order
         for k in range(n_nb):
             dx, dy, _ = neighbor(xy, i, k)
-            _put_vector(out, p.o_nb + 2 * k, dx, dy, c, s, pc)
+            _put_vector(out, b, i, p.o_nb + 2 * k, dx, dy, c, s, pc)
     elif n_nb > 0:  # the n_nb nearest, nearest first (ties: ring order)
         for k in range(m - 1):
             keys[k] = neighbor(xy, i, k)[2]
-        _select_smallest(keys[: m - 1], n_nb, order)
+        _select_smallest(keys, m - 1, n_nb, order)
         for k in range(n_nb):
             dx, dy, _ = neighbor(xy, i, order[k])
-            _put_vector(out, p.o_nb + 2 * k, dx, dy, c, s, pc)
+            _put_vector(out, b, i, p.o_nb + 2 * k, dx, dy, c, s, pc)
     n_ob, n_k = p.n_ob, obstacles.shape[0]
     if n_ob > 0:
         take = min(n_k, n_ob)
         if n_k > n_ob:  # the n_ob nearest by clearance, nearest first (ties: scenario order)
             for k in range(n_k):
                 keys[k] = obstacle_offset(xy, i, obstacles, k, p.robot_radius)[2]
-            _select_smallest(keys[:n_k], n_ob, order)
+            _select_smallest(keys, n_k, n_ob, order)
         else:
             for k in range(take):
                 order[k] = k
         for k in range(n_ob):
             if k < take:
                 dx, dy, _ = obstacle_offset(xy, i, obstacles, order[k], p.robot_radius)
-                _put_vector(out, p.o_ob + 2 * k, dx, dy, c, s, pc)
-                out[p.o_rad + k] = obstacles[order[k], 2]
-                out[p.o_pres + k] = 1.0
+                _put_vector(out, b, i, p.o_ob + 2 * k, dx, dy, c, s, pc)
+                out[b, i, p.o_rad + k] = obstacles[order[k], 2]
+                out[b, i, p.o_pres + k] = 1.0
             else:
-                out[p.o_ob + 2 * k] = 0.0
-                out[p.o_ob + 2 * k + 1] = 0.0
-                out[p.o_rad + k] = 0.0
-                out[p.o_pres + k] = 0.0
-    out[p.o_act] = max(min(controls[0], p.v_bound), -p.v_bound)
-    out[p.o_act + 1] = max(min(controls[1], p.omega_bound), -p.omega_bound)
-    out[p.o_prog] = min(s0 * (1.0 / p.length), 1.0)
+                out[b, i, p.o_ob + 2 * k] = 0.0
+                out[b, i, p.o_ob + 2 * k + 1] = 0.0
+                out[b, i, p.o_rad + k] = 0.0
+                out[b, i, p.o_pres + k] = 0.0
+    out[b, i, p.o_act] = max(min(v, p.v_bound), -p.v_bound)
+    out[b, i, p.o_act + 1] = max(min(omega, p.omega_bound), -p.omega_bound)
+    out[b, i, p.o_prog] = min(s0 * (1.0 / p.length), 1.0)
 
 
 @kernel
-def _select_smallest(keys: np.ndarray, n: int, order: np.ndarray) -> None:
-    """``order[:n]``: indices of the ``n`` smallest ``keys``, ascending, ties by index
-    (what a stable argsort gives)."""
+def _select_smallest(keys: np.ndarray, n_keys: int, n: int, order: np.ndarray) -> None:
+    """``order[:n]``: indices of the ``n`` smallest of ``keys[:n_keys]``, ascending, ties by
+    index (what a stable argsort gives)."""
     for k in range(n):
         best = -1
-        for j in range(keys.shape[0]):
+        for j in range(n_keys):
             taken = False
             for q in range(k):
                 if order[q] == j:

@@ -19,16 +19,14 @@ to it by a kind number and a packed parameter array (:attr:`Path.kernel_args`).
 
 User paths (:class:`CallablePath`) come in two speeds: numba-compiled scalar
 functions are called from the kernels through a C function pointer (full
-speed), plain Python vectorised functions through ``numba.objmode`` (about 5 µs
-per evaluation, several per step).
+speed), plain Python vectorised functions through a ``ctypes`` callback (a few
+µs per evaluation, five per env and step).
 """
 
 from __future__ import annotations
 
 import functools
-import itertools
 import math
-import weakref
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -39,7 +37,15 @@ import numpy as np
 from numba.extending import is_jitted
 
 from . import validation as val
-from .jit import PATH_SIGNATURE, call_path, kernel
+from .jit import (
+    PATH_PROTOTYPE,
+    PATH_SIGNATURE,
+    as_array,
+    call_path,
+    kernel,
+    python_callback,
+    record_callback_error,
+)
 
 #: Smallest admissible path speed ``||p0'(s)||``; below it the leader's speed law is singular.
 MIN_PATH_SPEED = 1e-9
@@ -47,17 +53,8 @@ MIN_PATH_SPEED = 1e-9
 # Kinds of :func:`path_at` (``Path.kernel_args[0]``).
 STRAIGHT, SINE, CIRCLE, LEMNISCATE, WAYPOINTS, NUMBA_CALLABLE, PYTHON_CALLABLE = range(7)
 
-#: Python paths evaluated from inside the kernels (objmode), by handle.
-_PYTHON_PATHS: weakref.WeakValueDictionary[int, Path] = weakref.WeakValueDictionary()
 
-
-def _python_path_at(handle: int, s: float, out: np.ndarray) -> None:
-    """objmode callback: a Python path's point and derivatives at ``s`` into ``out (6,)``."""
-    p, dp, ddp = _PYTHON_PATHS[handle].evaluate(np.array([s]))
-    out[0:2], out[2:4], out[4:6] = p[0], dp[0], ddp[0]
-
-
-@kernel
+@kernel(inline=True)
 def _placed(c: float, sn: float, x0: float, y0: float, px: float, py: float, dpx: float,
             dpy: float, ddpx: float, ddpy: float) -> tuple:
     """A path given in its own frame rotated by ``(cos, sin) = (c, sn)`` and moved to ``(x0, y0)``."""
@@ -67,14 +64,15 @@ def _placed(c: float, sn: float, x0: float, y0: float, px: float, py: float, dpx
 
 
 @kernel
-def path_at(kind: int, pf: np.ndarray, pi: np.ndarray, s: float) -> tuple:
+def path_at(kind: int, pf: np.ndarray, pi: np.ndarray, s: float, buf: np.ndarray) -> tuple:
     r""":math:`p_0(s)`, :math:`p_0'(s)`, :math:`p_0''(s)` as ``(x, y, x', y', x'', y'')``.
 
     Args:
         kind: The path's kind (module constants ``STRAIGHT`` ...).
         pf: Its float parameters (:attr:`Path.kernel_args`).
-        pi: Its integer parameters.
+        pi: Its integer parameters (user paths: the callback's address).
         s: Path parameter.
+        buf: Scratch ``(6,)`` (the callback of a user path writes there).
     """
     if kind == STRAIGHT:  # pf = (x0, y0, cos, sin)
         c, sn = pf[2], pf[3]
@@ -97,31 +95,32 @@ def path_at(kind: int, pf: np.ndarray, pi: np.ndarray, s: float) -> tuple:
                        a * (cos * cos - sin * sin), -a * sin, -4.0 * a * (sin * cos))
     if kind == WAYPOINTS:  # pi = (n,), pf = knots (n), coefficients (n - 1, 4, 2)
         n = pi[0]
-        seg = np.searchsorted(pf[:n], s, side="right") - 1
-        seg = min(max(seg, 0), n - 2)
+        seg = 0  # the last knot <= s (binary search), clamped to a segment
+        hi = n - 1
+        while hi - seg > 1:
+            mid = (seg + hi) // 2
+            if pf[mid] <= s:
+                seg = mid
+            else:
+                hi = mid
         u = s - pf[seg]
-        c = pf[n + 8 * seg: n + 8 * seg + 8]  # c0x c0y c1x c1y c2x c2y c3x c3y
-        return (c[0] + u * (c[2] + u * (c[4] + u * c[6])),
-                c[1] + u * (c[3] + u * (c[5] + u * c[7])),
-                c[2] + u * (2.0 * c[4] + 3.0 * u * c[6]),
-                c[3] + u * (2.0 * c[5] + 3.0 * u * c[7]),
-                2.0 * c[4] + 6.0 * u * c[6],
-                2.0 * c[5] + 6.0 * u * c[7])
-    out = np.empty(6)
-    if kind == NUMBA_CALLABLE:  # pi = (address of the C callback,)
-        call_path(pi[0], s, out)
-    else:  # PYTHON_CALLABLE, pi = (handle,)
-        handle = pi[0]
-        with numba.objmode():
-            _python_path_at(handle, s, out)
-    return out[0], out[1], out[2], out[3], out[4], out[5]
+        o = n + 8 * seg  # c0x c0y c1x c1y c2x c2y c3x c3y of the segment
+        return (pf[o] + u * (pf[o + 2] + u * (pf[o + 4] + u * pf[o + 6])),
+                pf[o + 1] + u * (pf[o + 3] + u * (pf[o + 5] + u * pf[o + 7])),
+                pf[o + 2] + u * (2.0 * pf[o + 4] + 3.0 * u * pf[o + 6]),
+                pf[o + 3] + u * (2.0 * pf[o + 5] + 3.0 * u * pf[o + 7]),
+                2.0 * pf[o + 4] + 6.0 * u * pf[o + 6],
+                2.0 * pf[o + 5] + 6.0 * u * pf[o + 7])
+    call_path(pi[0], s, buf)  # NUMBA_CALLABLE or PYTHON_CALLABLE: a C callback
+    return buf[0], buf[1], buf[2], buf[3], buf[4], buf[5]
 
 
 @kernel
-def _evaluate(kind: int, pf: np.ndarray, pi: np.ndarray, s: np.ndarray, out: np.ndarray) -> None:
+def _evaluate(kind: int, pf: np.ndarray, pi: np.ndarray, s: np.ndarray, out: np.ndarray,
+              buf: np.ndarray) -> None:
     """:func:`path_at` at every ``s[b]`` into ``out (3, B, 2)`` (value, first, second derivative)."""
     for b in range(s.shape[0]):
-        px, py, dpx, dpy, ddpx, ddpy = path_at(kind, pf, pi, s[b])
+        px, py, dpx, dpy, ddpx, ddpy = path_at(kind, pf, pi, s[b], buf)
         out[0, b, 0], out[0, b, 1] = px, py
         out[1, b, 0], out[1, b, 1] = dpx, dpy
         out[2, b, 0], out[2, b, 1] = ddpx, ddpy
@@ -157,7 +156,7 @@ class Path(ABC):
         s = np.ascontiguousarray(val.as_float(s))
         out = np.empty((3, s.shape[0], 2), dtype=s.dtype)
         kind, pf, pi = self.kernel_args
-        _evaluate(kind, pf, pi, s, out)
+        _evaluate(kind, pf, pi, s, out, np.empty(6))
         return tuple(out[: order + 1])
 
     def sample(self, n: int = 256) -> np.ndarray:
@@ -382,9 +381,6 @@ class WaypointPath(Path):
 
 PathFunction = Callable[[np.ndarray], np.ndarray]
 
-_HANDLES = itertools.count()
-
-
 def _compile_path(position: Callable, velocity: Callable, acceleration: Callable) -> Any:
     """The C callback (:data:`~formation_envs.jit.PATH_SIGNATURE`) of three numba-compiled
     scalar functions ``s -> (x, y)``."""
@@ -409,9 +405,10 @@ class CallablePath(Path):
       simulator's kernels call them through a C callback at full speed (they are
       compiled into the callback once per process, about 0.2 s);
     * **plain Python** *vectorised* functions mapping parameters ``s`` of shape
-      ``(B,)`` to an array ``(B, 2)``: the kernels call them through
-      ``numba.objmode``, one parameter at a time (several calls per step, about
-      5 µs each: fine for experiments, slow for large batches).
+      ``(B,)`` to an array ``(B, 2)``: the kernels call them through a ``ctypes``
+      callback, one parameter at a time (five calls per env and step, a few µs
+      each: fine for experiments, slow for large batches; the simulator then uses
+      one thread).
 
     The path is checked on a dense sample at construction: shapes, finiteness,
     and a non-vanishing first derivative.
@@ -461,10 +458,20 @@ class CallablePath(Path):
                 cache["args"] = (NUMBA_CALLABLE, np.zeros(1),
                                  np.array([callback.address], dtype=np.int64))
             else:
-                handle = next(_HANDLES)
-                _PYTHON_PATHS[handle] = self
-                cache["args"] = (PYTHON_CALLABLE, np.zeros(1), np.array([handle], dtype=np.int64))
+                callback, address = python_callback(PATH_PROTOTYPE, self._callback)
+                cache["callback"] = callback  # keeps the C function alive
+                cache["args"] = (PYTHON_CALLABLE, np.zeros(1), np.array([address], dtype=np.int64))
         return cache["args"]
+
+    def _callback(self, s: float, out_ptr: Any) -> None:
+        """The C callback of Python callables (:data:`~formation_envs.jit.PATH_PROTOTYPE`)."""
+        out = as_array(out_ptr, (6,))
+        try:
+            p, dp, ddp = self.evaluate(np.array([s]))
+            out[0:2], out[2:4], out[4:6] = p[0], dp[0], ddp[0]
+        except BaseException as exc:  # re-raised once the kernel returns
+            record_callback_error(exc)
+            out[:] = np.nan
 
     def evaluate(self, s: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
         if self.compiled:
@@ -474,7 +481,7 @@ class CallablePath(Path):
         return tuple(np.asarray(f(s), dtype=s.dtype).reshape(s.shape[0], 2) for f in funcs)
 
     def __getstate__(self) -> dict[str, Any]:
-        # the compiled callback and the objmode handle belong to this process
+        # the C callbacks belong to this process
         return {k: v for k, v in self.__dict__.items() if k != "_kernel_cache"}
 
 

@@ -48,13 +48,13 @@ def packed_weights(weights: RewardWeights) -> np.ndarray:
                                                     weights.safety_distance])
 
 
-@kernel
+@kernel(inline=True)
 def saturate(x: float) -> float:
     r""":math:`x/(1+x)` for :math:`x \ge 0`: 0 at 0, slope 1 there, below 1 everywhere."""
     return x / (1.0 + x)
 
 
-@kernel
+@kernel(inline=True)
 def margin_violation(gap: float, safety_distance: float) -> float:
     r""":math:`\min(1, \max(0, 1 - g/d_s))`: 0 beyond the safety distance, 1 at contact."""
     return min(max(1.0 - gap * (1.0 / safety_distance), 0.0), 1.0)

@@ -29,16 +29,18 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
 
 from . import jit
 from .config import ScenarioConfig
-from .coordination import Coordination, advance, formation_value, rates, reference_kinematics, robot_positions
+from .coordination import Coordination, advance, rates, reference_kinematics
 from .dynamics import clip, wrap, wrap_angle
 from .expert import ExpertParams, expert_controls
 from .formations import PYTHON_CALLABLE as PYTHON_FORMATION
+from .formations import value_gradient
 from .jit import kernel
 from .observations import Geometry, ObservationLayout, nearest_gaps, observe_robot, pairwise_geometry
 from .paths import PYTHON_CALLABLE as PYTHON_PATH
@@ -130,235 +132,234 @@ def pack(config: ScenarioConfig, layout: ObservationLayout,
 
 @kernel
 def _scenario(p, tab_f: np.ndarray, tab_i: np.ndarray) -> tuple:
-    """``(path, form, obstacles (K, 3), reward weights)`` views of the packed tables."""
-    path = (p.path_kind, tab_f[p.path_f0:p.path_f1], tab_i[p.path_i0:p.path_i1])
-    form = (p.form_kind, tab_f[p.form_f0:p.form_f1], tab_i[p.form_i0:p.form_i1])
+    """Views of the packed tables: path and formation parameters (``pf, pi, ff, fi``),
+    obstacles ``(K, 3)`` and reward weights."""
     obstacles = tab_f[p.obst_f0:p.obst_f1].reshape(((p.obst_f1 - p.obst_f0) // 3, 3))
-    return path, form, obstacles, tab_f[p.reward_f0:p.reward_f0 + N_TERMS + 2]
+    return (tab_f[p.path_f0:p.path_f1], tab_i[p.path_i0:p.path_i1], tab_f[p.form_f0:p.form_f1],
+            tab_i[p.form_i0:p.form_i1], obstacles, tab_f[p.reward_f0:p.reward_f0 + N_TERMS + 2])
+
+
+def workspace_size(m: int) -> int:
+    """Floats of scratch one chunk of envs needs (:func:`_workspace`)."""
+    return 18 * 2 * m + 6 * m + 4 * m + 6
 
 
 @kernel
-def _scratch(m: int, k: int) -> tuple:
-    """Per-thread work arrays: ``(work (18, m, 2), vec (8, m), pose (m, 3), keys, order)``."""
-    n = max(m, k, 1)
-    return (np.empty((18, m, 2)), np.empty((8, m)), np.empty((m, 3)), np.empty(n),
-            np.empty(n, dtype=np.int64))
+def _workspace(row: np.ndarray, m: int) -> tuple:
+    """One chunk's scratch as views of ``row``: 18 planar arrays ``(m, 2)``, 6 per-robot
+    ``(m,)``, a pose ``(m, 4)`` (x, y, cos phi, sin phi) and a ``(6,)`` buffer."""
+    return (row[:36 * m].reshape((18, m, 2)), row[36 * m:42 * m].reshape((6, m)),
+            row[42 * m:46 * m].reshape((m, 4)), row[46 * m:46 * m + 6])
 
 
 @kernel
-def _derive_env(p, path: tuple, form: tuple, obstacles: np.ndarray, pose: np.ndarray,
-                xt: np.ndarray, s0: float, applied: np.ndarray, robot_d: np.ndarray,
-                env_d: np.ndarray, work: np.ndarray, vec: np.ndarray) -> None:
-    """Everything the next step and the observations need at one env's current state
-    (``pose``: a float64 copy): the coordination rates, the references' velocity and
-    acceleration under the last applied controls, F of the robots, and each robot's
-    nearest gaps."""
-    m = pose.shape[0]
-    x, xy, grad, xt_dot = work[6], work[10], work[14], work[8]
-    robot_vel, vel, acc, rel = work[11], work[12], work[13], work[15]
-    rho, wait, rho_dot, clearance, separation = vec[2], vec[3], vec[4], vec[5], vec[6]
+def _derive_env(p, pf, pi, ff, fi, obstacles, b: int, pose_w, xt, s0, applied, robot_d, env_d,
+                x, xy, grad, xt_dot, robot_vel, vel, acc, rel, hv, shifted, g_plus, rho, wait,
+                rho_dot, clearance, separation, buf) -> None:
+    """Everything the next step and the observations need at env ``b``'s current state
+    (``pose_w``: its poses as x, y, cos phi, sin phi): the coordination rates, the
+    references' velocity and acceleration under the last applied controls, F of the robots,
+    and each robot's nearest gaps; into ``robot_d[b]``, ``env_d[b]``. The rest is scratch."""
+    m = pose_w.shape[0]
     for i in range(m):
-        x[i, 0], x[i, 1] = xt[i, 0], xt[i, 1]
-        xy[i, 0], xy[i, 1] = pose[i, 0], pose[i, 1]
-        phi = pose[i, 2]
-        robot_vel[i, 0] = applied[i, 0] * math.cos(phi) + p.drift_x
-        robot_vel[i, 1] = applied[i, 0] * math.sin(phi) + p.drift_y
-    lead = rates(p, path, form, s0, x, xy, rho, wait, grad, xt_dot, False)
-    reference_kinematics(p, form, lead, x, xy, rho, wait, grad, robot_vel, vel, acc, work[16:18],
-                         rho_dot)
+        x[i, 0], x[i, 1] = xt[b, i, 0], xt[b, i, 1]
+        xy[i, 0], xy[i, 1] = pose_w[i, 0], pose_w[i, 1]
+        robot_vel[i, 0] = applied[b, i, 0] * pose_w[i, 2] + p.drift_x
+        robot_vel[i, 1] = applied[b, i, 0] * pose_w[i, 3] + p.drift_y
+    lead = rates(p, pf, pi, ff, fi, s0[b], x, xy, rho, wait, grad, xt_dot, False, buf)
+    reference_kinematics(p, ff, fi, lead, x, xy, rho, wait, grad, robot_vel, vel, acc, xt_dot, hv,
+                         rho_dot, shifted, g_plus)
     for i in range(m):
         rel[i, 0], rel[i, 1] = xy[i, 0] - lead[3], xy[i, 1] - lead[4]
-    env_d[E_FROBOTS] = formation_value(form, rel, work[5])
+    env_d[b, E_FROBOTS] = value_gradient(p.form_kind, ff, fi, rel, hv)
     nearest_gaps(xy, obstacles, p.robot_radius, clearance, separation)
-    env_d[E_S0DOT], env_d[E_ARCDOT], env_d[E_FREFS] = lead[0], lead[1], lead[2]
+    env_d[b, E_S0DOT], env_d[b, E_ARCDOT], env_d[b, E_FREFS] = lead[0], lead[1], lead[2]
     for k in range(6):
-        env_d[E_P0 + k] = lead[3 + k]
+        env_d[b, E_P0 + k] = lead[3 + k]
     for i in range(m):
-        robot_d[i, R_RHO], robot_d[i, R_WAIT] = rho[i], wait[i]
+        robot_d[b, i, R_RHO], robot_d[b, i, R_WAIT] = rho[i], wait[i]
         for c in range(2):
-            robot_d[i, R_GRAD + c] = grad[i, c]
-            robot_d[i, R_VEL + c] = vel[i, c]
-            robot_d[i, R_ACC + c] = acc[i, c]
-        robot_d[i, R_CLEAR], robot_d[i, R_SEP] = clearance[i], separation[i]
-
-
-@kernel
-def _step_env(p, path: tuple, form: tuple, obstacles: np.ndarray, weights: np.ndarray,
-              b: int, pose: np.ndarray, xt: np.ndarray, s0: np.ndarray, arc: np.ndarray,
-              controls: np.ndarray, applied: np.ndarray, previous: np.ndarray,
-              steps: np.ndarray, u_in: np.ndarray, act_noise: np.ndarray, robot_d: np.ndarray,
-              env_d: np.ndarray, out: np.ndarray, done: np.ndarray, refinements: np.ndarray,
-              max_cycles: int, scratch: tuple) -> bool:
-    """One step of env ``b`` (see the module docstring); returns whether its new state and
-    rewards are finite."""
-    work, vec, pose_w = scratch[0], scratch[1], scratch[2]
-    m = pose.shape[1]
-    x0, x_new, k1_xt_dot, u = work[6], work[7], work[8], work[9]
-    for i in range(m):
-        for c in range(3):
-            pose_w[i, c] = pose[b, i, c]
-        x0[i, 0], x0[i, 1] = xt[b, i, 0], xt[b, i, 1]
-        # saturated commanded controls; the applied ones carry the actuation noise
-        previous[b, i, 0], previous[b, i, 1] = controls[b, i, 0], controls[b, i, 1]
-        controls[b, i, 0] = clip(u_in[b, i, 0], p.v_max)
-        controls[b, i, 1] = clip(u_in[b, i, 1], p.omega_max)
-        applied[b, i, 0] = controls[b, i, 0] + act_noise[b, i, 0]
-        applied[b, i, 1] = controls[b, i, 1] + act_noise[b, i, 1]
-        u[i, 0], u[i, 1] = applied[b, i, 0], applied[b, i, 1]
-        k1_xt_dot[i, 0] = robot_d[b, i, R_GRAD] * -robot_d[b, i, R_WAIT]
-        k1_xt_dot[i, 1] = robot_d[b, i, R_GRAD + 1] * -robot_d[b, i, R_WAIT]
-    arc_before = arc[b]
-    k1 = (env_d[b, E_S0DOT], env_d[b, E_ARCDOT])
-    s_new, a_new, level = advance(p, path, form, pose_w, u, s0[b], arc_before, x0, k1, k1_xt_dot,
-                                  env_d[b, E_FREFS], x_new, work, vec)
-    xy = work[10]
-    robot_positions(pose_w, u, p.drift_x, p.drift_y, p.dt, xy)
-    for i in range(m):
-        pose[b, i, 0], pose[b, i, 1] = xy[i, 0], xy[i, 1]
-        pose[b, i, 2] = wrap(pose_w[i, 2] + u[i, 1] * p.dt)
-        xt[b, i, 0], xt[b, i, 1] = x_new[i, 0], x_new[i, 1]
-    s0[b], arc[b] = s_new, a_new
-    steps[b] += 1
-    refinements[b] = level
-    for i in range(m):
-        for c in range(3):
-            pose_w[i, c] = pose[b, i, c]
-    _derive_env(p, path, form, obstacles, pose_w, xt[b], s0[b], applied[b], robot_d[b], env_d[b],
-                work, vec)
-    # rewards and episode flags
-    formation_error = math.sqrt(max(env_d[b, E_FROBOTS], 0.0) * (1.0 / p.formation_unit))
-    progress = (arc[b] - arc_before) / (p.c0 * p.dt)
-    collided = False
-    finite = True
-    for i in range(m):
-        obstacle_gap = robot_d[b, i, R_CLEAR] if obstacles.shape[0] > 0 else np.nan
-        robot_gap = robot_d[b, i, R_SEP] - 2.0 * p.robot_radius if m > 1 else np.nan
-        collided = collided or obstacle_gap < 0.0 or robot_gap < 0.0
-        terms = robot_terms(weights, robot_d[b, i, R_RHO], formation_error, progress,
-                            controls[b, i, 0] / p.effort_v, controls[b, i, 1] / p.effort_w,
-                            previous[b, i, 0] / p.effort_v, previous[b, i, 1] / p.effort_w,
-                            obstacle_gap, robot_gap)
-        total = 0.0
-        for k in range(N_TERMS):
-            out[k, b, i] = terms[k]
-            total += out[k, b, i]
-        out[N_TERMS, b, i] = total
-        finite = (finite and math.isfinite(total) and math.isfinite(pose[b, i, 0])
-                  and math.isfinite(pose[b, i, 1]) and math.isfinite(xt[b, i, 0])
-                  and math.isfinite(xt[b, i, 1]))
-    terminated = s0[b] >= p.length or (p.terminate_on_collision != 0 and collided)
-    done[0, b] = terminated
-    done[1, b] = steps[b] >= max_cycles and not terminated
-    return finite
-
-
-@kernel
-def _observe_env(p, obstacles: np.ndarray, b: int, pose: np.ndarray, xt: np.ndarray,
-                 s0: np.ndarray, controls: np.ndarray, noise: np.ndarray, robot_d: np.ndarray,
-                 env_d: np.ndarray, out: np.ndarray, scratch: tuple) -> None:
-    """Every robot's observation of env ``b``, from measured positions and headings
-    (true ones plus ``noise``, zero without measurement noise)."""
-    work, keys, order = scratch[0], scratch[3], scratch[4]
-    m = pose.shape[1]
-    xy = work[0]
-    p0x, p0y = env_d[b, E_P0], env_d[b, E_P0 + 1]
-    for i in range(m):
-        xy[i, 0] = pose[b, i, 0] + noise[b, i, 0]
-        xy[i, 1] = pose[b, i, 1] + noise[b, i, 1]
-    for i in range(m):
-        ref_x = (xt[b, i, 0] - pose[b, i, 0]) + p0x - noise[b, i, 0]
-        ref_y = (xt[b, i, 1] - pose[b, i, 1]) + p0y - noise[b, i, 1]
-        observe_robot(p, obstacles, i, xy, pose[b, i, 2] + noise[b, i, 2], s0[b], p0x, p0y,
-                      ref_x, ref_y, robot_d[b, i, R_VEL:R_VEL + 2], robot_d[b, i, R_ACC:R_ACC + 2],
-                      controls[b, i], out[b, i], keys, order)
-
-
-# ----------------------------------------------------------------------------------------------
-# Kernels: the batch (serial and parallel drivers of the same per-env kernels)
-# ----------------------------------------------------------------------------------------------
+            robot_d[b, i, R_GRAD + c] = grad[i, c]
+            robot_d[b, i, R_VEL + c] = vel[i, c]
+            robot_d[b, i, R_ACC + c] = acc[i, c]
+        robot_d[b, i, R_CLEAR], robot_d[b, i, R_SEP] = clearance[i], separation[i]
 
 
 @kernel
 def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: np.ndarray,
                 pose, xt, s0, arc, controls, applied, previous, steps, u_in, act_noise, robot_d,
-                env_d, out, done, refinements, max_cycles) -> int:
+                env_d, out, done, refinements, max_cycles, scratch) -> int:
+    """Step the envs ``lo .. hi - 1`` (see the module docstring; ``scratch``: this chunk's
+    :func:`workspace_size` floats); returns how many of them have a state or a reward
+    that is not finite."""
     p = model[0]
-    path, form, obstacles, weights = _scenario(p, tab_f, tab_i)
-    scratch = _scratch(pose.shape[1], obstacles.shape[0])
+    pf, pi, ff, fi, obstacles, weights = _scenario(p, tab_f, tab_i)
+    m = pose.shape[1]
+    planar, per_robot, pose_w, buf = _workspace(scratch, m)
+    x0, x_new, k1_xt_dot, u, xy, stage = planar[0], planar[1], planar[2], planar[3], planar[4], planar[5]
+    k, acc1, acc23, grad, robot_vel, vel = planar[6], planar[7], planar[8], planar[9], planar[10], planar[11]
+    acc, rel, xt_dot, hv, shifted, g_plus = (planar[12], planar[13], planar[14], planar[15],
+                                             planar[16], planar[17])
+    rho, wait, rho_dot, clearance, separation = (per_robot[0], per_robot[1], per_robot[2],
+                                                 per_robot[3], per_robot[4])
     bad = 0
     for b in range(lo, hi):
-        if not _step_env(p, path, form, obstacles, weights, b, pose, xt, s0, arc, controls,
-                         applied, previous, steps, u_in, act_noise, robot_d, env_d, out, done,
-                         refinements, max_cycles, scratch):
+        for i in range(m):
+            pose_w[i, 0], pose_w[i, 1] = pose[b, i, 0], pose[b, i, 1]
+            pose_w[i, 2], pose_w[i, 3] = math.cos(pose[b, i, 2]), math.sin(pose[b, i, 2])
+            x0[i, 0], x0[i, 1] = xt[b, i, 0], xt[b, i, 1]
+            # saturated commanded controls; the applied ones carry the actuation noise
+            previous[b, i, 0], previous[b, i, 1] = controls[b, i, 0], controls[b, i, 1]
+            controls[b, i, 0] = clip(u_in[b, i, 0], p.v_max)
+            controls[b, i, 1] = clip(u_in[b, i, 1], p.omega_max)
+            applied[b, i, 0] = controls[b, i, 0] + act_noise[b, i, 0]
+            applied[b, i, 1] = controls[b, i, 1] + act_noise[b, i, 1]
+            u[i, 0], u[i, 1] = applied[b, i, 0], applied[b, i, 1]
+            k1_xt_dot[i, 0] = robot_d[b, i, R_GRAD] * -robot_d[b, i, R_WAIT]
+            k1_xt_dot[i, 1] = robot_d[b, i, R_GRAD + 1] * -robot_d[b, i, R_WAIT]
+        arc_before = arc[b]
+        s_new, a_new, level = advance(p, pf, pi, ff, fi, pose_w, u, s0[b], arc_before, x0,
+                                      env_d[b, E_S0DOT], env_d[b, E_ARCDOT], k1_xt_dot,
+                                      env_d[b, E_FREFS], x_new, xy, stage, k, acc1, acc23, grad,
+                                      rho, wait, buf)
+        for i in range(m):  # xy: the robots at the step's end (advance)
+            pose[b, i, 0], pose[b, i, 1] = xy[i, 0], xy[i, 1]
+            pose[b, i, 2] = wrap(pose[b, i, 2] + u[i, 1] * p.dt)
+            xt[b, i, 0], xt[b, i, 1] = x_new[i, 0], x_new[i, 1]
+            pose_w[i, 0], pose_w[i, 1] = pose[b, i, 0], pose[b, i, 1]
+            pose_w[i, 2], pose_w[i, 3] = math.cos(pose[b, i, 2]), math.sin(pose[b, i, 2])
+        s0[b], arc[b] = s_new, a_new
+        steps[b] += 1
+        refinements[b] = level
+        _derive_env(p, pf, pi, ff, fi, obstacles, b, pose_w, xt, s0, applied, robot_d, env_d,
+                    x0, xy, grad, xt_dot, robot_vel, vel, acc, rel, hv, shifted, g_plus, rho, wait,
+                    rho_dot, clearance, separation, buf)
+        # rewards and episode flags
+        formation_error = math.sqrt(max(env_d[b, E_FROBOTS], 0.0) * (1.0 / p.formation_unit))
+        progress = (arc[b] - arc_before) / (p.c0 * p.dt)
+        collided = False
+        finite = True
+        for i in range(m):
+            obstacle_gap = robot_d[b, i, R_CLEAR] if obstacles.shape[0] > 0 else np.nan
+            robot_gap = robot_d[b, i, R_SEP] - 2.0 * p.robot_radius if m > 1 else np.nan
+            collided = collided or obstacle_gap < 0.0 or robot_gap < 0.0
+            terms = robot_terms(weights, robot_d[b, i, R_RHO], formation_error, progress,
+                                controls[b, i, 0] / p.effort_v, controls[b, i, 1] / p.effort_w,
+                                previous[b, i, 0] / p.effort_v, previous[b, i, 1] / p.effort_w,
+                                obstacle_gap, robot_gap)
+            total = 0.0
+            for t in range(N_TERMS):
+                out[t, b, i] = terms[t]
+                total += out[t, b, i]
+            out[N_TERMS, b, i] = total
+            finite = (finite and math.isfinite(total) and math.isfinite(pose[b, i, 0])
+                      and math.isfinite(pose[b, i, 1]) and math.isfinite(xt[b, i, 0])
+                      and math.isfinite(xt[b, i, 1]))
+        terminated = s0[b] >= p.length or (p.terminate_on_collision != 0 and collided)
+        done[0, b] = terminated
+        done[1, b] = steps[b] >= max_cycles and not terminated
+        if not finite:
             bad += 1
     return bad
 
 
 @kernel
 def step_serial(model, tab_f, tab_i, pose, xt, s0, arc, controls, applied, previous, steps, u_in,
-                act_noise, robot_d, env_d, out, done, refinements, max_cycles, chunks) -> int:
+                act_noise, robot_d, env_d, out, done, refinements, max_cycles, chunks, scratch,
+                scratch_i) -> int:
     """Step every env (one thread; ``chunks`` is ignored); returns the number of envs whose
-    state is not finite."""
+    state is not finite. ``scratch (chunks, workspace_size(m))``; ``scratch_i`` unused."""
     return _step_chunk(0, pose.shape[0], model, tab_f, tab_i, pose, xt, s0, arc, controls,
                        applied, previous, steps, u_in, act_noise, robot_d, env_d, out, done,
-                       refinements, max_cycles)
+                       refinements, max_cycles, scratch[0])
 
 
 @kernel(parallel=True)
-def step_parallel(model, tab_f, tab_i, pose, xt, s0, arc, controls, applied, previous, steps,
-                  u_in, act_noise, robot_d, env_d, out, done, refinements, max_cycles,
-                  chunks) -> int:
-    """:func:`step_serial` with the envs split into ``chunks`` over numba's threads."""
+def _step_parallel(model, tab_f, tab_i, pose, xt, s0, arc, controls, applied, previous, steps,
+                   u_in, act_noise, robot_d, env_d, out, done, refinements, max_cycles,
+                   chunks, scratch, scratch_i) -> None:
     n = pose.shape[0]
-    bad = 0
-    for c in numba.prange(chunks):
-        bad += _step_chunk(c * n // chunks, (c + 1) * n // chunks, model, tab_f, tab_i, pose, xt,
-                           s0, arc, controls, applied, previous, steps, u_in, act_noise, robot_d,
-                           env_d, out, done, refinements, max_cycles)
-    return bad
+    for c in numba.prange(chunks):  # per chunk: its count of non-finite envs in scratch_i[c, 0]
+        scratch_i[c, 0] = _step_chunk(c * n // chunks, (c + 1) * n // chunks, model, tab_f, tab_i,
+                                      pose, xt, s0, arc, controls, applied, previous, steps, u_in,
+                                      act_noise, robot_d, env_d, out, done, refinements,
+                                      max_cycles, scratch[c])
+
+
+def step_parallel(*args: Any) -> int:
+    """:func:`step_serial` with the envs split into ``chunks`` over numba's threads."""
+    _step_parallel(*args)
+    return int(args[-1][: args[-3], 0].sum())
 
 
 @kernel
 def _observe_chunk(lo: int, hi: int, model, tab_f, tab_i, pose, xt, s0, controls, noise,
-                   robot_d, env_d, out) -> None:
+                   robot_d, env_d, out, scratch, scratch_i) -> None:
+    """Every robot's observation of the envs ``lo .. hi - 1``, from measured positions and
+    headings (true ones plus ``noise``, zero without measurement noise). ``scratch``,
+    ``scratch_i``: this chunk's float and int scratch (``>= max(m, K)`` each beyond ``2 m``)."""
     p = model[0]
-    obstacles = _scenario(p, tab_f, tab_i)[2]
-    scratch = _scratch(pose.shape[1], obstacles.shape[0])
+    obstacles = _scenario(p, tab_f, tab_i)[4]
+    m = pose.shape[1]
+    xy, keys, order = scratch[:2 * m].reshape((m, 2)), scratch[2 * m:], scratch_i
     for b in range(lo, hi):
-        _observe_env(p, obstacles, b, pose, xt, s0, controls, noise, robot_d, env_d, out, scratch)
+        p0x, p0y = env_d[b, E_P0], env_d[b, E_P0 + 1]
+        for i in range(m):
+            xy[i, 0] = pose[b, i, 0] + noise[b, i, 0]
+            xy[i, 1] = pose[b, i, 1] + noise[b, i, 1]
+        for i in range(m):
+            ref_x = (xt[b, i, 0] - pose[b, i, 0]) + p0x - noise[b, i, 0]
+            ref_y = (xt[b, i, 1] - pose[b, i, 1]) + p0y - noise[b, i, 1]
+            observe_robot(p, obstacles, xy, i, pose[b, i, 2] + noise[b, i, 2], s0[b], p0x, p0y,
+                          ref_x, ref_y, robot_d[b, i, R_VEL], robot_d[b, i, R_VEL + 1],
+                          robot_d[b, i, R_ACC], robot_d[b, i, R_ACC + 1], controls[b, i, 0],
+                          controls[b, i, 1], out, b, keys, order)
 
 
 @kernel
 def observe_serial(model, tab_f, tab_i, pose, xt, s0, controls, noise, robot_d, env_d, out,
-                   chunks) -> None:
+                   chunks, scratch, scratch_i) -> None:
     """Every env's observations into ``out (B, m, D)`` (one thread; ``chunks`` is ignored)."""
     _observe_chunk(0, pose.shape[0], model, tab_f, tab_i, pose, xt, s0, controls, noise, robot_d,
-                   env_d, out)
+                   env_d, out, scratch[0], scratch_i[0])
 
 
 @kernel(parallel=True)
 def observe_parallel(model, tab_f, tab_i, pose, xt, s0, controls, noise, robot_d, env_d, out,
-                     chunks) -> None:
+                     chunks, scratch, scratch_i) -> None:
     """:func:`observe_serial` with the envs split into ``chunks`` over numba's threads."""
     n = pose.shape[0]
     for c in numba.prange(chunks):
         _observe_chunk(c * n // chunks, (c + 1) * n // chunks, model, tab_f, tab_i, pose, xt, s0,
-                       controls, noise, robot_d, env_d, out)
+                       controls, noise, robot_d, env_d, out, scratch[c], scratch_i[c])
 
 
 @kernel
-def derive(model, tab_f, tab_i, pose, xt, s0, applied, mask, robot_d, env_d) -> None:
+def derive(model, tab_f, tab_i, pose, xt, s0, applied, mask, robot_d, env_d, scratch) -> None:
     """Recompute the derived quantities of the envs selected by ``mask`` (reset, set_state)."""
     p = model[0]
-    path, form, obstacles, _ = _scenario(p, tab_f, tab_i)
-    work, vec, pose_w, _, _ = _scratch(pose.shape[1], obstacles.shape[0])
+    pf, pi, ff, fi, obstacles, _ = _scenario(p, tab_f, tab_i)
+    m = pose.shape[1]
+    planar, per_robot, pose_w, buf = _workspace(scratch[0], m)
     for b in range(pose.shape[0]):
         if mask[b]:
-            for i in range(pose.shape[1]):
-                for c in range(3):
-                    pose_w[i, c] = pose[b, i, c]
-            _derive_env(p, path, form, obstacles, pose_w, xt[b], s0[b], applied[b], robot_d[b],
-                        env_d[b], work, vec)
+            for i in range(m):
+                pose_w[i, 0], pose_w[i, 1] = pose[b, i, 0], pose[b, i, 1]
+                pose_w[i, 2], pose_w[i, 3] = math.cos(pose[b, i, 2]), math.sin(pose[b, i, 2])
+            _derive_env(p, pf, pi, ff, fi, obstacles, b, pose_w, xt, s0, applied, robot_d, env_d,
+                        planar[0], planar[1], planar[2], planar[3], planar[4], planar[5],
+                        planar[6], planar[7], planar[8], planar[9], planar[10], per_robot[0],
+                        per_robot[1], per_robot[2], per_robot[3], per_robot[4], buf)
+
+
+@kernel
+def _count_nonfinite(x: np.ndarray) -> int:
+    """Number of NaN/inf entries of ``x``."""
+    n = 0
+    for k in range(x.shape[0]):
+        if not math.isfinite(x[k]):
+            n += 1
+    return n
 
 
 # ----------------------------------------------------------------------------------------------
@@ -480,6 +481,11 @@ class FormationSim:
         self._robot_d = np.zeros((b, m, ROBOT_FIELDS))
         self._env_d = np.zeros((b, ENV_FIELDS))
         self._act_noise = np.zeros((b, m, 2), dtype=dt)
+        # per-chunk scratch of the kernels (they allocate nothing)
+        self._max_chunks = min(b, 4 * numba.config.NUMBA_NUM_THREADS)
+        n_keys = max(m, self.obstacles.shape[0], 1)
+        self._scratch = np.zeros((self._max_chunks, max(workspace_size(m), 2 * m + n_keys)))
+        self._scratch_i = np.zeros((self._max_chunks, n_keys), dtype=np.int64)
         nc = config.noise
         #: Per-robot noise standard deviations: measured x, y, heading; applied v, omega.
         self._noise_sigma = np.array([nc.position, nc.position, nc.heading, nc.speed,
@@ -493,19 +499,21 @@ class FormationSim:
         parallel = b >= jit.PARALLEL_MIN_ENVS and not python_callable
         self._parallel = parallel
         self._step_kernel = step_parallel if parallel else step_serial
+        self._step_dispatcher = _step_parallel if parallel else step_serial
         self._observe_kernel = observe_parallel if parallel else observe_serial
         self._observe_ready: set[np.dtype] = set()
         self._derived: Derived | None = None
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(b)]
         jit.ensure_compiled(derive, self._derive_args(np.ones(b, dtype=bool)))
-        jit.ensure_compiled(self._step_kernel, self._step_args(self.controls, self._new_outputs()))
+        jit.ensure_compiled(self._step_dispatcher, self._step_args(self.controls,
+                                                                  self._new_outputs()))
         self.reset(seeds=None if seed is None else [seed + i for i in range(b)])
 
     # -- kernel arguments ------------------------------------------------------------------
 
     def _derive_args(self, mask: np.ndarray) -> tuple:
         return (*self._model, self.pose, self.xt, self.s0, self.applied, mask, self._robot_d,
-                self._env_d)
+                self._env_d, self._scratch)
 
     def _new_outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         b = self.num_envs
@@ -515,14 +523,16 @@ class FormationSim:
     def _step_args(self, u: np.ndarray, outputs: tuple) -> tuple:
         return (*self._model, self.pose, self.xt, self.s0, self.arc, self.controls, self.applied,
                 self.previous_controls, self.steps, u, self._act_noise, self._robot_d,
-                self._env_d, *outputs, int(self.max_cycles), self._chunks())
+                self._env_d, *outputs, int(self.max_cycles), self._chunks(), self._scratch,
+                self._scratch_i)
 
     def _chunks(self) -> int:
         """Pieces the parallel kernels split the batch into (4 per numba thread)."""
-        return min(self.num_envs, 4 * numba.get_num_threads()) if self._parallel else 1
+        return min(self._max_chunks, 4 * numba.get_num_threads()) if self._parallel else 1
 
     def _refresh(self, mask: np.ndarray) -> None:
         derive(*self._derive_args(mask))
+        jit.raise_callback_error()
         self._derived = None
 
     # -- reset -----------------------------------------------------------------------------
@@ -642,7 +652,7 @@ class FormationSim:
         want = (self.num_envs, self.m, 2)
         if u.shape != want:
             raise ValueError(f"controls: expected shape {want}, got {u.shape}")
-        if not np.isfinite(u.sum()):  # fast path; the exact check below (sums can overflow)
+        if _count_nonfinite(u.reshape(-1)):
             finite = np.isfinite(u)
             if not finite.all():
                 if self.config.invalid_actions == "raise":
@@ -688,6 +698,7 @@ class FormationSim:
         outputs = self._new_outputs()
         bad = self._step_kernel(*self._step_args(u, outputs))
         self._derived = None
+        jit.raise_callback_error()
         out, done, refinements = outputs
         if bad:
             self._refuse_nonfinite(out[N_TERMS])
@@ -716,11 +727,12 @@ class FormationSim:
         """
         out = np.empty((self.num_envs, self.m, self.layout.size), dtype=dtype)
         args = (*self._model, self.pose, self.xt, self.s0, self.controls, self.measurement_noise,
-                self._robot_d, self._env_d, out, self._chunks())
+                self._robot_d, self._env_d, out, self._chunks(), self._scratch, self._scratch_i)
         if out.dtype not in self._observe_ready:
             jit.ensure_compiled(self._observe_kernel, args)
             self._observe_ready.add(out.dtype)
         self._observe_kernel(*args)
+        jit.raise_callback_error()
         return out
 
     def expert(self, observations: np.ndarray | None = None) -> np.ndarray:
