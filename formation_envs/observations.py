@@ -237,7 +237,7 @@ def _put_vector(out: np.ndarray, b: int, i: int, at: int, x: float, y: float, c:
 
 
 @kernel
-def observe_robot(p, obstacles: np.ndarray, xy: np.ndarray, i: int, phi: float, s0: float,
+def observe_robot(p, obstacles: np.ndarray, xy: np.ndarray, i: int, c: float, s: float, s0: float,
                   p0x: float, p0y: float, ref_x: float, ref_y: float, vel_x: float, vel_y: float,
                   acc_x: float, acc_y: float, v: float, omega: float, out: np.ndarray, b: int,
                   keys: np.ndarray, order: np.ndarray) -> None:
@@ -248,7 +248,7 @@ def observe_robot(p, obstacles: np.ndarray, xy: np.ndarray, i: int, phi: float, 
         obstacles: ``(K, 3)`` obstacles (x, y, radius) [m].
         xy: ``(m, 2)`` robot positions as measured [m].
         i: The robot.
-        phi: Its heading as measured [rad].
+        c, s: Cosine and sine of its heading as measured.
         s0: Leader path parameter.
         p0x, p0y: Leader position [m].
         ref_x, ref_y: Its reference relative to it (world frame) [m].
@@ -258,7 +258,6 @@ def observe_robot(p, obstacles: np.ndarray, xy: np.ndarray, i: int, phi: float, 
         out: Out ``(B, m, D)``; ``b``: the env.
         keys, order: Scratch ``(max(m, K),)`` float and int.
     """
-    c, s = math.cos(phi), math.sin(phi)
     pc = p.position_clip
     _put_vector(out, b, i, p.o_ref, ref_x, ref_y, c, s, pc)
     _put_vector(out, b, i, p.o_vel, vel_x, vel_y, c, s, p.velocity_clip)

@@ -437,6 +437,13 @@ class CallablePath(Path):
                              "numba-compiled or all three plain Python callables")
         object.__setattr__(self, "length", val.positive("path.length", self.length))
         try:
+            if all(jitted):  # called from Python first: errors inside a C callback are lost
+                for f in funcs:
+                    for s in np.linspace(0.0, self.length, 5):
+                        point = f(float(s))
+                        if np.shape(point) != (2,):
+                            raise ValueError(f"path: a numba-compiled path function returns "
+                                             f"(x, y), got shape {np.shape(point)}")
             self._check_regular()
         except ValueError:
             raise

@@ -72,7 +72,8 @@ MODEL = np.dtype([
 
 # Per-env derived quantities (``env_d[b, E_*]``) and per-robot ones (``robot_d[b, i, R_*]``).
 E_P0, E_DP0, E_DDP0, E_S0DOT, E_ARCDOT, E_FREFS, E_FROBOTS, ENV_FIELDS = 0, 2, 4, 6, 7, 8, 9, 10
-R_RHO, R_WAIT, R_GRAD, R_VEL, R_ACC, R_CLEAR, R_SEP, ROBOT_FIELDS = 0, 1, 2, 4, 6, 8, 9, 10
+R_RHO, R_WAIT, R_GRAD, R_VEL, R_ACC, R_CLEAR, R_SEP, R_COS, R_SIN, ROBOT_FIELDS = (
+    0, 1, 2, 4, 6, 8, 9, 10, 11, 12)
 #: Rows of the step's output: the reward terms (REWARD_TERMS order), then their sum.
 N_TERMS = len(REWARD_TERMS)
 
@@ -183,6 +184,7 @@ def _derive_env(p, pf, pi, ff, fi, obstacles, b: int, pose_w, xt, s0, applied, r
             robot_d[b, i, R_VEL + c] = vel[i, c]
             robot_d[b, i, R_ACC + c] = acc[i, c]
         robot_d[b, i, R_CLEAR], robot_d[b, i, R_SEP] = clearance[i], separation[i]
+        robot_d[b, i, R_COS], robot_d[b, i, R_SIN] = pose_w[i, 2], pose_w[i, 3]
 
 
 @kernel
@@ -206,7 +208,7 @@ def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: n
     for b in range(lo, hi):
         for i in range(m):
             pose_w[i, 0], pose_w[i, 1] = pose[b, i, 0], pose[b, i, 1]
-            pose_w[i, 2], pose_w[i, 3] = math.cos(pose[b, i, 2]), math.sin(pose[b, i, 2])
+            pose_w[i, 2], pose_w[i, 3] = robot_d[b, i, R_COS], robot_d[b, i, R_SIN]
             x0[i, 0], x0[i, 1] = xt[b, i, 0], xt[b, i, 1]
             # saturated commanded controls; the applied ones carry the actuation noise
             previous[b, i, 0], previous[b, i, 1] = controls[b, i, 0], controls[b, i, 1]
@@ -310,7 +312,11 @@ def _observe_chunk(lo: int, hi: int, model, tab_f, tab_i, pose, xt, s0, controls
         for i in range(m):
             ref_x = (xt[b, i, 0] - pose[b, i, 0]) + p0x - noise[b, i, 0]
             ref_y = (xt[b, i, 1] - pose[b, i, 1]) + p0y - noise[b, i, 1]
-            observe_robot(p, obstacles, xy, i, pose[b, i, 2] + noise[b, i, 2], s0[b], p0x, p0y,
+            if noise[b, i, 2] == 0.0:
+                c, sn = robot_d[b, i, R_COS], robot_d[b, i, R_SIN]
+            else:
+                c, sn = math.cos(pose[b, i, 2] + noise[b, i, 2]), math.sin(pose[b, i, 2] + noise[b, i, 2])
+            observe_robot(p, obstacles, xy, i, c, sn, s0[b], p0x, p0y,
                           ref_x, ref_y, robot_d[b, i, R_VEL], robot_d[b, i, R_VEL + 1],
                           robot_d[b, i, R_ACC], robot_d[b, i, R_ACC + 1], controls[b, i, 0],
                           controls[b, i, 1], out, b, keys, order)
