@@ -82,10 +82,10 @@ def speed(batch: int, steps: int = 200, split: str = "train") -> float:
     sim = make_sim(scenarios.get("procedural", split=split), num_envs=batch, seed=0)
     sim.max_cycles = 10**9
     for _ in range(5):
-        sim.step(sim.expert())
+        sim.step(ExpertPolicy(sim).controls(sim.observe()))
     t = time.perf_counter()
     for _ in range(steps):
-        sim.step(sim.expert())
+        sim.step(ExpertPolicy(sim).controls(sim.observe()))
     return batch * steps / (time.perf_counter() - t)
 
 

@@ -38,6 +38,7 @@ import numpy as np
 import pytest
 
 from formation_envs import scenarios
+from formation_envs.actors import ExpertPolicy
 from formation_envs.config import ScenarioConfig
 from formation_envs.expert import OBSTACLE_D_MIN, REF_SPEED_EPS
 from formation_envs.sim import FormationSim
@@ -368,7 +369,7 @@ def package_controls(cfg, pose, xt, s0, controls):
         return np.stack([c * body[..., 0] - s * body[..., 1], s * body[..., 0] + c * body[..., 1]],
                         -1)
 
-    return sim.expert(), to_world(feats["ref_vel"]), to_world(feats["ref_acc"])
+    return ExpertPolicy(sim).controls(sim.observe()), to_world(feats["ref_vel"]), to_world(feats["ref_acc"])
 
 
 # ------------------------------------------------------------------------------------------

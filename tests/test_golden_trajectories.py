@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 
 from formation_envs import scenarios
+from formation_envs.actors import ExpertPolicy
 from formation_envs.sim import FormationSim
 
 GOLDEN_DIR = pathlib.Path(__file__).parent / "data"
@@ -112,7 +113,7 @@ def test_golden_trajectory_replays(name, policy):
         _check(f"{label}: references xt", k, sim.xt[0], g["xt"][k])
         _check(f"{label}: s0", k, sim.s0[0], g["s0"][k])
         if policy == "expert":
-            u = sim.expert()
+            u = ExpertPolicy(sim).controls(sim.observe())
             _check(f"{label}: expert controls", k, u[0], g["controls"][k], scaled=True)
         else:
             u = (g["actions"][k] * scale)[None]

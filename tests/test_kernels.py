@@ -17,6 +17,7 @@ import pytest
 
 from formation_envs import formations as fm
 from formation_envs import jit, paths, scenarios
+from formation_envs.actors import ExpertPolicy
 from formation_envs.sim import FormationSim
 
 # -- the triangle scenario's path and formation, written again by hand -------------------------
@@ -126,7 +127,7 @@ def _run(cfg, steps=120, policy="expert", seed=3):
     rng = np.random.default_rng(0)
     out = []
     for _ in range(steps):
-        u = (sim.expert() if policy == "expert"
+        u = (ExpertPolicy(sim).controls(sim.observe()) if policy == "expert"
              else rng.uniform(-1, 1, (2, cfg.m, 2)) * cfg.action_scale)
         sim.step(u)
         out.append(np.concatenate([sim.pose.reshape(2, -1), sim.xt.reshape(2, -1),
@@ -252,7 +253,8 @@ def test_parallel_kernels_equal_the_serial_ones(monkeypatch):
         rng = np.random.default_rng(2)
         trace = []
         for k in range(40):
-            u = sim.expert() if k % 2 else rng.uniform(-1, 1, (37, cfg.m, 2)) * cfg.action_scale
+            u = (ExpertPolicy(sim).controls(sim.observe()) if k % 2
+                 else rng.uniform(-1, 1, (37, cfg.m, 2)) * cfg.action_scale)
             result = sim.step(u)
             if k == 20:
                 sim.reset(mask=np.arange(37) % 3 == 0)
@@ -265,12 +267,12 @@ def test_parallel_kernels_equal_the_serial_ones(monkeypatch):
 def test_float32_state_and_observations():
     sim = FormationSim(scenarios.get("triangle", precision="float32"), num_envs=3, seed=0)
     for _ in range(50):
-        result = sim.step(sim.expert())
+        result = sim.step(ExpertPolicy(sim).controls(sim.observe()))
     assert sim.pose.dtype == sim.xt.dtype == result.reward.dtype == np.float32
     assert sim.observe(np.float32).dtype == np.float32
     ref = FormationSim(scenarios.get("triangle"), num_envs=3, seed=0)
     for _ in range(50):
-        ref.step(ref.expert())
+        ref.step(ExpertPolicy(ref).controls(ref.observe()))
     np.testing.assert_allclose(sim.pose, ref.pose, atol=1e-4)
 
 

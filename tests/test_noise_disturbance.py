@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 import formation_envs as fe
 from formation_envs import formations as fm
 from formation_envs import paths, scenarios, simulate
+from formation_envs.actors import ExpertPolicy
 from formation_envs.config import Gains, ScenarioConfig
 from formation_envs.sim import make_sim
 
@@ -28,7 +29,7 @@ def test_defaults_have_no_noise_and_no_drift():
         assert cfg.disturbance == (0.0, 0.0) and not cfg.noise.measurement
         assert not cfg.noise.actuation
     sim = make_sim(scenarios.get("triangle"), num_envs=2, seed=0)
-    sim.step(sim.expert())
+    sim.step(ExpertPolicy(sim).controls(sim.observe()))
     np.testing.assert_array_equal(sim.applied, sim.controls)
     assert not sim.measurement_noise.any()
 
@@ -132,7 +133,7 @@ def test_the_expert_runs_on_noisy_observations():
     cfg = scenarios.get("triangle", noise={"position": 0.02, "heading": 0.05})
     a = make_sim(cfg, num_envs=1, seed=0)
     b = make_sim(scenarios.get("triangle"), num_envs=1, seed=0)
-    assert not np.allclose(a.expert(), b.expert())
+    assert not np.allclose(ExpertPolicy(a).controls(a.observe()), ExpertPolicy(b).controls(b.observe()))
     traj = simulate(cfg, seed=0)
     assert traj.leader_s[-1] >= cfg.path.length  # still finishes
 

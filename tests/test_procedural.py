@@ -146,7 +146,7 @@ def test_any_number_of_robots(m):
     assert env.layout.unpack(obs["robot_0"])["neighbors"].shape == (m - 1, 2)
     sim = make_sim(cfg, num_envs=3, seed=0)
     assert all(t.m == m for t in sim.tasks)
-    sim.step(sim.expert())
+    sim.step(ExpertPolicy(sim).controls(sim.observe()))
     assert sim.pose.shape == (3, m, 3)
 
 
@@ -251,7 +251,7 @@ def test_a_batch_equals_single_simulators_seeded_alike():
     batch = make_sim(cfg, num_envs=3, seed=5)
     singles = [make_sim(cfg, num_envs=1, seed=5 + i) for i in range(3)]
     for _ in range(30):
-        u = batch.expert()
+        u = ExpertPolicy(batch).controls(batch.observe())
         batch.step(u)
         for i, s in enumerate(singles):
             s.step(u[i:i + 1])
@@ -264,7 +264,7 @@ def test_a_batch_equals_single_simulators_seeded_alike():
 def test_reset_by_mask_draws_only_those_envs():
     sim = make_sim(scenarios.get("procedural"), num_envs=4, seed=0)
     for _ in range(5):
-        sim.step(sim.expert())
+        sim.step(ExpertPolicy(sim).controls(sim.observe()))
     before = list(sim.tasks)
     pose = sim.pose.copy()
     steps = sim.steps.copy()
@@ -276,7 +276,7 @@ def test_reset_by_mask_draws_only_those_envs():
     # the redrawn env continues its generator: what a single sim draws at its second reset
     single = make_sim(scenarios.get("procedural"), num_envs=1, seed=1)
     for _ in range(5):
-        single.step(single.expert())
+        single.step(ExpertPolicy(single).controls(single.observe()))
     single.reset()
     assert single.tasks[0] == sim.tasks[1]
 
@@ -293,8 +293,8 @@ def test_state_arrays_are_shared_with_the_tasks_simulators():
     with pytest.raises(ValueError, match=r"pose: expected a finite array of shape \(2, 4, 3\)"):
         sim.set_state(pose[:1], pose[:1, :, :2], np.zeros(1))
     twin = copy.deepcopy(sim)  # copies keep the sharing (e.g. PettingZoo's seed test)
-    twin.step(twin.expert())
-    sim.step(sim.expert())
+    twin.step(ExpertPolicy(twin).controls(twin.observe()))
+    sim.step(ExpertPolicy(sim).controls(sim.observe()))
     np.testing.assert_array_equal(twin.pose, sim.pose)
     assert np.shares_memory(twin._children[0].pose, twin.pose)
     assert not np.shares_memory(twin.pose, sim.pose)

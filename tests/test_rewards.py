@@ -11,6 +11,7 @@ import pytest
 
 from formation_envs import formations as fm
 from formation_envs import paths, scenarios
+from formation_envs.actors import ExpertPolicy
 from formation_envs.config import Gains, RewardWeights, ScenarioConfig
 from formation_envs.rewards import REWARD_TERMS, reward_terms
 from formation_envs.sim import make_sim
@@ -31,7 +32,7 @@ def _controls(policy: str, sim, step: int, rng: np.random.Generator) -> np.ndarr
     scale = sim.config.action_scale
     b, m = sim.num_envs, sim.m
     if policy == "expert":
-        return sim.expert()
+        return ExpertPolicy(sim).controls(sim.observe())
     if policy == "random":
         return rng.uniform(-1, 1, (b, m, 2)) * scale
     # adversarial: saturated bang-bang, flipping every step (worst smoothness and effort)
@@ -140,7 +141,7 @@ def test_bang_bang_pays_the_full_smoothness_weight_and_the_expert_almost_nothing
              for k in range(10)]
     np.testing.assert_allclose(costs[1:], -cfg.rewards.smoothness)  # |Δa|² / 8 = 8 / 8
     sim = make_sim(cfg, num_envs=1, seed=0)
-    expert = [sim.step(sim.expert()).terms for _ in range(300)]
+    expert = [sim.step(ExpertPolicy(sim).controls(sim.observe())).terms for _ in range(300)]
     smooth = np.mean([t["smoothness"] for t in expert])
     control = np.mean([t["control"] for t in expert])
     assert -0.01 * cfg.rewards.smoothness < smooth <= 0.0
@@ -158,7 +159,8 @@ def _returns(name: str, seed: int = 0) -> dict[str, tuple[float, int]]:
     length = np.zeros(len(policies), dtype=int)
     live = np.ones(len(policies), dtype=bool)
     while live.any():
-        u = sim.expert()  # Algorithm III.1 for every env, then overwritten per policy
+        # Algorithm III.1 for every env, then overwritten per policy
+        u = ExpertPolicy(sim).controls(sim.observe())
         u[1, :, 0] *= 0.5  # lagging: the expert at half its speed command
         u[2] = 0.0
         u[3] = rng.uniform(-1, 1, (cfg.m, 2)) * cfg.action_scale

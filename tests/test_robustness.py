@@ -12,6 +12,7 @@ import pytest
 
 import formation_envs as fe
 from formation_envs import scenarios, simulate
+from formation_envs.actors import ExpertPolicy
 from formation_envs.expert import ExpertParams, expert_controls
 from formation_envs.rollout import load_trajectory_arrays
 from formation_envs.sim import FormationSim
@@ -28,7 +29,7 @@ def test_robot_exactly_on_its_reference_and_at_rest():
     # at reset rho = 0 exactly and the reference may be at rest (c0 tiny): defined, finite
     sim = FormationSim(scenarios.get("triangle", gains={"c0": 1e-12}), seed=0)
     assert np.all(sim.metrics()["rho"] == 0.0)
-    u = sim.expert()
+    u = ExpertPolicy(sim).controls(sim.observe())
     assert np.all(np.isfinite(u))
     sim.step(u)
     assert np.all(np.isfinite(sim.observe()))
@@ -61,7 +62,7 @@ def test_robot_on_an_obstacle_centre():
     sim.pose[0, 0, :2] = sim.obstacles[0, :2]
     sim.set_state(sim.pose, sim.xt, sim.s0, sim.controls)  # recompute what depends on it
     obs = sim.observe()
-    u = sim.expert(obs)
+    u = ExpertPolicy(sim).controls(obs)
     assert np.all(np.isfinite(u)) and np.all(np.abs(u[..., 1]) <= sim.config.omega_max)
     feats = sim.layout.unpack(obs)
     assert feats["obstacle_present"][0, 0, 0] == 1.0

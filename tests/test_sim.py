@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from formation_envs import scenarios, simulate
+from formation_envs.actors import ExpertPolicy
 from formation_envs.rewards import REWARD_TERMS
 from formation_envs.sim import FormationSim
 
@@ -15,7 +16,7 @@ def _rollout(sim: FormationSim, steps: int, policy: str = "expert", seed: int = 
     poses, obs = [], []
     for _ in range(steps):
         if policy == "expert":
-            u = sim.expert()
+            u = ExpertPolicy(sim).controls(sim.observe())
         else:
             u = rng.uniform(-1, 1, size=(sim.num_envs, sim.m, 2)) * sim.config.action_scale
         sim.step(u)
@@ -53,7 +54,7 @@ def test_masked_reset_touches_only_the_masked_envs():
     cfg = scenarios.get("triangle")
     sim = FormationSim(cfg, num_envs=4, seed=0)
     for _ in range(20):
-        sim.step(sim.expert())
+        sim.step(ExpertPolicy(sim).controls(sim.observe()))
     before = sim.pose.copy(), sim.s0.copy(), sim.observe()
     mask = np.array([False, True, False, True])
     sim.reset(mask=mask, seeds=[100, None])
@@ -63,7 +64,7 @@ def test_masked_reset_touches_only_the_masked_envs():
     fresh = FormationSim(cfg, num_envs=1, seed=100)
     np.testing.assert_array_equal(sim.pose[1], fresh.pose[0])
     # a reset env then evolves exactly like a fresh one
-    u = sim.expert()
+    u = ExpertPolicy(sim).controls(sim.observe())
     sim.step(u)
     fresh.step(u[1:2])
     np.testing.assert_allclose(sim.pose[1], fresh.pose[0], atol=1e-12, rtol=0)
@@ -73,7 +74,7 @@ def test_references_start_on_the_robots_and_step_counts():
     sim = FormationSim(scenarios.get("line_sine"), num_envs=2, seed=0)
     np.testing.assert_allclose(sim.metrics()["rho"], 0.0, atol=1e-15)
     np.testing.assert_allclose(sim.refs_world, sim.pose[..., :2], atol=1e-15)
-    result = sim.step(sim.expert())
+    result = sim.step(ExpertPolicy(sim).controls(sim.observe()))
     assert np.all(sim.steps == 1)
     assert result.reward.shape == (2, 4)
     assert tuple(result.terms) == REWARD_TERMS
@@ -83,7 +84,7 @@ def test_references_start_on_the_robots_and_step_counts():
 
 def test_truncation_at_max_cycles_and_termination_at_path_end():
     sim = FormationSim(scenarios.get("triangle", max_cycles=5), num_envs=1, seed=0)
-    flags = [sim.step(sim.expert()) for _ in range(5)]
+    flags = [sim.step(ExpertPolicy(sim).controls(sim.observe())) for _ in range(5)]
     assert not any(f.truncated[0] for f in flags[:4]) and flags[-1].truncated[0]
     traj = simulate("triangle", steps=None)
     assert traj.terminated_at is not None

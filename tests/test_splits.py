@@ -12,6 +12,7 @@ import pytest
 
 import formation_envs as fe
 from formation_envs import scenarios
+from formation_envs.actors import ExpertPolicy
 from formation_envs.config import with_overrides
 from formation_envs.sim import make_sim
 
@@ -87,7 +88,7 @@ def test_expert_finishes_the_test_split_without_collisions(name):
     done = np.zeros(3, dtype=bool)
     finished = np.zeros(3, dtype=bool)
     for _ in range(cfg.max_cycles):
-        result = sim.step(sim.expert())
+        result = sim.step(ExpertPolicy(sim).controls(sim.observe()))
         assert np.all(result.terms["obstacle_collision"][~done] == 0.0)
         finished |= result.terminated & ~done
         done |= result.terminated | result.truncated

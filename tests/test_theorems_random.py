@@ -28,6 +28,7 @@ from hypothesis import strategies as st
 
 from formation_envs import formations as fm
 from formation_envs import paths
+from formation_envs.actors import ExpertPolicy
 from formation_envs.config import Gains, ScenarioConfig
 from formation_envs.coordination import DESCENT_RTOL
 from formation_envs.sim import FormationSim
@@ -269,7 +270,7 @@ def _tail_ratio(cfg: ScenarioConfig, transient: float) -> np.ndarray:
     steps = round((transient + TAIL) / cfg.dt)
     poses, xt, s0 = [sim.pose[0].copy()], [sim.xt[0].copy()], [sim.s0[0]]
     for _ in range(steps):
-        sim.step(sim.expert())
+        sim.step(ExpertPolicy(sim).controls(sim.observe()))
         poses.append(sim.pose[0].copy())
         xt.append(sim.xt[0].copy())
         s0.append(sim.s0[0])

@@ -13,7 +13,7 @@ under one policy, in float64 (``precision="float64"``, ``observation.dtype =
 "float64"``), started by ``FormationSim(config, num_envs=1, seed=0)``, for
 :data:`STEPS` steps or up to the step on which the episode ends:
 
-* ``expert``: the closed loop of Algorithm III.1, controls from ``sim.expert()``;
+* ``expert``: the closed loop of Algorithm III.1, controls from ``ExpertPolicy(sim).controls(sim.observe())``;
 * ``random``: normalised actions drawn once from ``default_rng(ACTION_SEED)``,
   uniform in ``[-1, 1]``, stored in the file (replay needs no random generator);
   the physical controls are ``action * (v_max, omega_max)``.
@@ -48,6 +48,7 @@ import numpy as np
 
 import formation_envs
 from formation_envs import scenarios
+from formation_envs.actors import ExpertPolicy
 from formation_envs.sim import FormationSim
 
 #: Format tag stored in every file's metadata.
@@ -91,7 +92,7 @@ def record(name: str, policy: str) -> dict[str, np.ndarray]:
     poses, xt, s0, controls = [sim.pose[0].copy()], [sim.xt[0].copy()], [sim.s0[0]], []
     terminated = truncated = False
     for k in range(STEPS):
-        u = sim.expert() if policy == "expert" else (actions[k] * scale)[None]
+        u = ExpertPolicy(sim).controls(sim.observe()) if policy == "expert" else (actions[k] * scale)[None]
         result = sim.step(u)
         poses.append(sim.pose[0].copy())
         xt.append(sim.xt[0].copy())
