@@ -1,19 +1,28 @@
 #!/usr/bin/env python
-"""Throughput of the environments (random actions sampled up front, medians of repeats).
+"""Throughput and start-up of the environments beside their peers, in one run.
 
-Prints env-steps/s and agent-steps/s for
+Random actions are drawn up front; every figure is the median of ``--reps`` repeats of
+about ``--seconds`` each. Printed, with the issue-10 targets:
 
-1. the PettingZoo ParallelEnv (``triangle``, m = 3), and MPE2's ``simple_formation_v1``
-   parallel env beside it when mpe2 is installed (the issue's 5x target is against it);
-2. the batched simulator, a full step with observations (float32) and rewards (what the
-   vector envs run), at B = 1, 64, 1024, 4096, in float64 and float32 precision
-   (target: >= 1.5 M env-steps/s at B = 4096);
-3. the Gymnasium vector env and the SB3 VecEnv (the latter in a subprocess, since
-   importing torch changes numpy's allocator behaviour; see shared PERFORMANCE.md).
+1. the PettingZoo ParallelEnv (``triangle``, m = 3) and MPE2's ``simple_formation_v1``
+   parallel env (target: at least 5x);
+2. the core step + observations (``FormationSim.step`` + ``observe(float32)``) at B = 1
+   (target: at most 20 us) and at larger B, float64 and float32;
+3. ``gymnasium.make_vec`` at B = 4096 with 1 and 2 numba threads, float64 and float32,
+   beside VMAS ``navigation`` (3 agents, CPU) at B = 4096 with the same number of torch
+   threads (targets: at least 10x VMAS, at least 2.5 M env-steps/s in float64);
+4. warm start: a fresh process doing ``import formation_envs``, ``parallel_env`` and the
+   first ``reset()`` + ``step()`` with the compiled kernels cached (target: under 1 s),
+   and with ``--cold`` the same with an empty numba cache (compiles every kernel).
+
+The peers run in their own interpreter (``--peers-python``, default the
+``.venv-peers`` beside this repository: torch 2.13.0 CPU, mpe2, vmas; see
+docs/performance.md), each in a subprocess, like every measurement here: the
+environments never share a process with torch.
 
 Usage::
 
-    python benchmarks/bench_envs.py [--seconds 2] [--reps 3] [--json out.json] [--quick]
+    python benchmarks/bench_envs.py [--seconds 2] [--reps 3] [--json out.json] [--cold] [--quick]
 """
 
 from __future__ import annotations
@@ -24,9 +33,14 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+DEFAULT_PEERS_PYTHON = os.path.join(ROOT, ".venv-peers", "bin", "python")
 
 
 def _time_loop(step, n_calls_hint: int, seconds: float) -> float:
@@ -42,6 +56,9 @@ def _time_loop(step, n_calls_hint: int, seconds: float) -> float:
         dt = time.perf_counter() - t0
         if dt >= seconds:
             return n / dt
+
+
+# -- measurements (each runs in its own subprocess, see _run) ----------------------------------
 
 
 def bench_parallel(seconds: float) -> float:
@@ -63,18 +80,14 @@ def bench_parallel(seconds: float) -> float:
     return _time_loop(step, 200, seconds)
 
 
-def bench_mpe2(seconds: float) -> float | None:
-    try:
-        from mpe2 import simple_formation_v1
-    except ImportError:
-        return None
+def bench_mpe2(seconds: float) -> float:
+    from mpe2 import simple_formation_v1
+
     env = simple_formation_v1.parallel_env(N=3, continuous_actions=True, max_cycles=10**9)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    pool = []
-    for _ in range(256):
-        pool.append({a: rng.uniform(0, 1, env.action_space(a).shape).astype(np.float32)
-                     for a in env.agents})
+    pool = [{a: rng.uniform(0, 1, env.action_space(a).shape).astype(np.float32)
+             for a in env.agents} for _ in range(256)]
     k = [0]
 
     def step():
@@ -84,111 +97,180 @@ def bench_mpe2(seconds: float) -> float | None:
     return _time_loop(step, 200, seconds)
 
 
-def bench_sim(batch: int, seconds: float, precision: str = "float64") -> float:
-    import formation_envs as fe
-    from formation_envs.sim import FormationSim
+def bench_vmas(seconds: float, batch: int, threads: int) -> float:
+    import torch
+    import vmas
 
-    cfg = fe.scenarios.get("triangle", precision=precision)
-    sim = FormationSim(cfg, num_envs=batch, seed=0)
-    rng = np.random.default_rng(0)
-    pool = rng.uniform(-1, 1, (8, batch, cfg.m, 2)) * cfg.action_scale
+    torch.set_num_threads(threads)
+    torch.manual_seed(0)
+    env = vmas.make_env("navigation", num_envs=batch, device="cpu", continuous_actions=True,
+                        seed=0, n_agents=3)
+    env.reset()
+    pool = [env.get_random_actions() for _ in range(16)]
     k = [0]
 
     def step():
-        result = sim.step(pool[k[0] & 7])
+        _, _, dones, _ = env.step(pool[k[0] & 15])
+        k[0] += 1
+        if dones.any():
+            for j in dones.nonzero().flatten().tolist():
+                env.reset_at(j)
+
+    return batch * _time_loop(step, max(2, 2000 // batch), seconds)
+
+
+def bench_core(seconds: float, batch: int, precision: str) -> float:
+    import formation_envs as fe
+    from formation_envs.sim import FormationSim
+
+    cfg = fe.scenarios.get("triangle", precision=precision, max_cycles=10**9)
+    sim = FormationSim(cfg, num_envs=batch, seed=0)
+    pool = np.random.default_rng(0).uniform(-1, 1, (8, batch, cfg.m, 2)) * cfg.action_scale
+    k = [0]
+
+    def step():
+        sim.step(pool[k[0] & 7])
         sim.observe(np.float32)
-        done = result.terminated | result.truncated
-        if done.any():
-            sim.reset(mask=done)
         k[0] += 1
 
-    return _time_loop(step, max(5, 2000 // batch), seconds)
+    return batch * _time_loop(step, max(5, 2000 // batch), seconds)
 
 
-def bench_vector(batch: int, seconds: float, precision: str = "float64") -> float:
+def bench_vector(seconds: float, batch: int, precision: str) -> float:
     import gymnasium as gym
 
     import formation_envs  # noqa: F401
 
     envs = gym.make_vec("FormationEnvs/Triangle-v1", num_envs=batch, precision=precision)
     envs.reset(seed=0)
-    rng = np.random.default_rng(0)
-    pool = rng.uniform(-1, 1, (8, *envs.action_space.shape)).astype(np.float32)
+    pool = np.random.default_rng(0).uniform(-1, 1, (8, *envs.action_space.shape)).astype(
+        np.float32)
     k = [0]
 
     def step():
         envs.step(pool[k[0] & 7])
         k[0] += 1
 
-    return _time_loop(step, max(5, 2000 // batch), seconds)
+    return batch * _time_loop(step, max(5, 2000 // batch), seconds)
 
 
-def bench_sb3(batch: int, seconds: float) -> float:
-    from formation_envs.envs.sb3 import FormationSB3VecEnv
+def start_up() -> float:
+    """Seconds from the interpreter's first line to the first step's return."""
+    t0 = time.perf_counter()
+    import formation_envs as fe
 
-    venv = FormationSB3VecEnv("triangle", num_envs=batch, seed=0)
-    venv.reset()
-    rng = np.random.default_rng(0)
-    pool = rng.uniform(-1, 1, (8, venv.num_envs, 2)).astype(np.float32)
-    k = [0]
-
-    def step():
-        venv.step(pool[k[0] & 7])
-        k[0] += 1
-
-    return _time_loop(step, max(5, 2000 // batch), seconds)
+    env = fe.parallel_env("triangle")
+    env.reset(seed=0)
+    env.step({a: np.zeros(2, dtype=np.float32) for a in env.possible_agents})
+    return time.perf_counter() - t0
 
 
-def _median(fn, reps: int, *args) -> float:
-    return statistics.median(fn(*args) for _ in range(reps))
+MEASUREMENTS = {"parallel": bench_parallel, "mpe2": bench_mpe2, "vmas": bench_vmas,
+                "core": bench_core, "vector": bench_vector, "start": start_up}
+
+
+def _run(python: str, name: str, *args, reps: int = 1, env: dict | None = None) -> float | None:
+    """Median of ``reps`` runs of a measurement, each in a fresh ``python`` process."""
+    values = []
+    for _ in range(reps):
+        out = subprocess.run([python, __file__, "--measure", name, *map(str, args)],
+                             capture_output=True, text=True, env=env or os.environ.copy())
+        if out.returncode != 0:
+            print(f"  [{name} {args} failed: {out.stderr.strip().splitlines()[-1:]}]")
+            return None
+        values.append(float(out.stdout.strip().splitlines()[-1]))
+    return statistics.median(values)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
-    parser.add_argument("--reps", type=int, default=3)
+    parser.add_argument("--reps", type=int, default=3, help="repeats (fresh processes)")
+    parser.add_argument("--peers-python", default=DEFAULT_PEERS_PYTHON,
+                        help="interpreter with mpe2 and vmas installed")
+    parser.add_argument("--cold", action="store_true",
+                        help="also measure a start with an empty numba cache (~1 min)")
     parser.add_argument("--json", help="also write the figures as JSON here")
     parser.add_argument("--quick", action="store_true", help="short run (0.3 s, 1 rep)")
-    parser.add_argument("--sb3-only", type=int, metavar="B", help=argparse.SUPPRESS)
+    parser.add_argument("--measure", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.measure:
+        name, *rest = args.measure
+        fn = MEASUREMENTS[name]
+        values = [int(v) if v.isdigit() else (float(v) if v[0].isdigit() else v) for v in rest]
+        print(fn(*values))
+        return
     if args.quick:
         args.seconds, args.reps = 0.3, 1
-    if args.sb3_only:
-        print(json.dumps(_median(bench_sb3, args.reps, args.sb3_only, args.seconds)))
-        return
-    m = 3
-    rows: list[tuple[str, int, float]] = []
-    par = _median(bench_parallel, args.reps, args.seconds)
-    rows.append(("ParallelEnv triangle (PettingZoo)", 1, par))
-    mpe = _median(bench_mpe2, args.reps, args.seconds) if bench_mpe2(0.05) else None
-    if mpe:
-        rows.append(("MPE2 simple_formation_v1 (peer)", 1, mpe))
+    me, s, r = sys.executable, args.seconds, args.reps
+    peers = args.peers_python if os.path.exists(args.peers_python) else None
+    rows: list[tuple[str, int, int | str, float | None]] = []  # what, B, threads, env-steps/s
+
+    def env_with_threads(n: int) -> dict:
+        return dict(os.environ, NUMBA_NUM_THREADS=str(n), OMP_NUM_THREADS=str(n))
+
+    print(f"machine: {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}; peers: "
+          f"{peers or 'not found (--peers-python)'}")
+    par = _run(me, "parallel", s, reps=r, env=env_with_threads(1))
+    rows.append(("ParallelEnv triangle (PettingZoo)", 1, 1, par))
+    mpe = _run(peers, "mpe2", s, reps=r) if peers else None
+    rows.append(("MPE2 simple_formation_v1 parallel_env (peer)", 1, 1, mpe))
     for precision in ("float64", "float32"):
         for b in (1, 64, 1024, 4096):
-            rate = _median(bench_sim, args.reps, b, args.seconds, precision)
-            rows.append((f"FormationSim step + obs, {precision}", b, b * rate))
-    for precision in ("float64", "float32"):
-        for b in (64, 4096):
-            rate = _median(bench_vector, args.reps, b, args.seconds, precision)
-            rows.append((f"Gymnasium vector env, {precision}", b, b * rate))
-    for b in (64, 1024):
-        out = subprocess.run(
-            [sys.executable, __file__, "--sb3-only", str(b), "--seconds", str(args.seconds),
-             "--reps", str(args.reps)], capture_output=True, text=True, env=os.environ.copy())
-        if out.returncode == 0:
-            rows.append(("SB3 VecEnv (B*m rows, own process)", b, b * float(out.stdout.strip())))
+            threads = 1 if b < 256 else 2
+            rows.append((f"core step + observe, {precision}", b, threads,
+                         _run(me, "core", s, b, precision, reps=r, env=env_with_threads(threads))))
+    vector, vmas = {}, {}
+    for threads in (1, 2):
+        for precision in ("float64", "float32"):
+            vector[threads, precision] = _run(me, "vector", s, 4096, precision, reps=r,
+                                              env=env_with_threads(threads))
+            rows.append((f"gymnasium.make_vec, {precision}", 4096, threads,
+                         vector[threads, precision]))
+        vmas[threads] = _run(peers, "vmas", s, 4096, threads, reps=r) if peers else None
+        rows.append(("VMAS navigation, CPU (peer)", 4096, threads, vmas[threads]))
+    warm = _run(me, "start", reps=max(r, 3))
+    cold = None
+    if args.cold:
+        with tempfile.TemporaryDirectory() as cache:
+            cold = _run(me, "start", env=dict(os.environ, NUMBA_CACHE_DIR=cache))
+
+    print(f"\n{'what':46s} {'B':>5s} {'thr':>3s} {'env-steps/s':>14s} {'us/step':>10s}")
+    for name, b, threads, eps in rows:
+        if eps is None:
+            print(f"{name:46s} {b:5d} {threads!s:>3s} {'-':>14s}")
         else:
-            print("SB3 VecEnv benchmark skipped:", out.stderr.strip().splitlines()[-1:])
-    print(f"{'what':42s} {'B':>5s} {'env-steps/s':>14s} {'agent-steps/s':>15s}")
-    for name, b, eps in rows:
-        print(f"{name:42s} {b:5d} {eps:14,.0f} {eps * m:15,.0f}")
-    if mpe:
-        print(f"\nParallelEnv / MPE2 simple_formation_v1: {par / mpe:.2f}x (target 5x)")
-    big = next(eps for name, b, eps in rows if name.startswith("FormationSim") and b == 4096)
-    print(f"FormationSim at B = 4096: {big / 1e6:.2f} M env-steps/s (target 1.5 M)")
+            print(f"{name:46s} {b:5d} {threads!s:>3s} {eps:14,.0f} {b / eps * 1e6:10.1f}")
+    print("\ntargets (issue 10):")
+    core1 = next(e for n, b, _, e in rows if n == "core step + observe, float64" and b == 1)
+
+    def verdict(ok: bool | None) -> str:
+        return "n/a" if ok is None else ("met" if ok else "MISSED")
+
+    ratio = par / mpe if par and mpe else None
+    print(f"  ParallelEnv / MPE2: {ratio:.2f}x (target >= 5x): {verdict(ratio and ratio >= 5)}"
+          if ratio else "  ParallelEnv / MPE2: n/a (no peers)")
+    us = 1e6 / core1 if core1 else None
+    print(f"  core step + observe at B = 1: {us:.1f} us (target <= 20 us): "
+          f"{verdict(us is not None and us <= 20)}")
+    for threads in (1, 2):
+        v64, peer = vector[threads, "float64"], vmas[threads]
+        if v64 and peer:
+            print(f"  make_vec B = 4096, {threads} thread(s): {v64 / peer:.1f}x VMAS navigation "
+                  f"(target >= 10x): {verdict(v64 / peer >= 10)}")
+    v2 = vector[2, "float64"]
+    print(f"  make_vec B = 4096 float64, 2 threads: {v2 / 1e6:.2f} M env-steps/s "
+          f"(target >= 2.5 M): {verdict(v2 >= 2.5e6)}" if v2 else "  make_vec: n/a")
+    print(f"  warm import + make + first step: {warm:.2f} s (target < 1 s): "
+          f"{verdict(warm < 1.0)}" if warm else "  warm start: n/a")
+    if cold:
+        print(f"  cold (empty numba cache) import + make + first step: {cold:.1f} s")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump([{"what": n, "B": b, "env_steps_per_s": e} for n, b, e in rows], fh, indent=2)
+            json.dump({"rows": [{"what": n, "B": b, "threads": t, "env_steps_per_s": e}
+                                for n, b, t, e in rows],
+                       "warm_start_s": warm, "cold_start_s": cold,
+                       "load_before": os.getloadavg()[0]}, fh, indent=2)
 
 
 if __name__ == "__main__":

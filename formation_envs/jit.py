@@ -82,9 +82,17 @@ def kernel(fn: Callable | None = None, *, parallel: bool = False, inline: bool =
 _READY: set[tuple[int, tuple]] = set()
 
 
+_NOTICE_DEPTH = [0]
+
+
 @contextlib.contextmanager
 def compile_notice(what: str = "the simulator's numba kernels") -> Iterator[None]:
-    """Print one line to stderr if the enclosed block runs longer than :data:`NOTICE_AFTER_S`."""
+    """Print one line to stderr if the enclosed block runs longer than :data:`NOTICE_AFTER_S`
+    (and, then, how long it took); nested blocks print nothing of their own."""
+    if _NOTICE_DEPTH[0]:
+        yield
+        return
+    _NOTICE_DEPTH[0] += 1
     start = time.perf_counter()
     timer = threading.Timer(NOTICE_AFTER_S, lambda: print(
         f"formation_envs: compiling {what} for this machine (first use; cached afterwards) ...",
@@ -95,6 +103,7 @@ def compile_notice(what: str = "the simulator's numba kernels") -> Iterator[None
         yield
     finally:
         timer.cancel()
+        _NOTICE_DEPTH[0] -= 1
         took = time.perf_counter() - start
         if took > NOTICE_AFTER_S:
             print(f"formation_envs: compiled in {took:.1f} s", file=sys.stderr, flush=True)
@@ -114,25 +123,42 @@ def ensure_compiled(dispatcher: Any, args: tuple) -> None:
 
 
 def precompile() -> None:
-    """Compile every kernel the simulator and its views use (float64 and float32, serial
-    and parallel), filling the cache; what CI runs before its parallel test workers."""
-    import numpy as np
-
-    from . import scenarios
+    """Compile every kernel the simulator, its views and the Python-facing functions use
+    (float64 and float32, serial and parallel), filling the cache: what CI runs before its
+    parallel test workers (``python -c "import formation_envs.jit as j; j.precompile()"``)."""
+    from . import dynamics, expert, rewards, scenarios
     from .sim import FormationSim
 
     with compile_notice("every kernel"):
         for precision in ("float64", "float32"):
-            for name in ("triangle_obstacle",):
-                cfg = scenarios.get(name, precision=precision)
-                for b in (1, PARALLEL_MIN_ENVS):
-                    sim = FormationSim(cfg, num_envs=b, seed=0)
-                    for dtype in (np.float32, np.float64):
-                        obs = sim.observe(dtype)
-                    u = sim.expert(obs)
-                    sim.step(u)
-                    sim.reset(mask=np.arange(b) % 2 == 0)
-                    sim.metrics()
+            dtype = np.dtype(precision)
+            cfg = scenarios.get("triangle_obstacle", precision=precision)
+            for b in (1, PARALLEL_MIN_ENVS):
+                sim = FormationSim(cfg, num_envs=b, seed=0)
+                for obs_dtype in (np.float32, np.float64):
+                    obs = sim.observe(obs_dtype)
+                    sim.expert(obs)
+                result = sim.step(sim.expert())
+                result.robot_means()
+                sim.reset(mask=np.arange(b) % 2 == 0)
+                sim.metrics()
+                _ = sim.derived
+            cfg.path.evaluate(np.zeros(2, dtype=dtype))
+            x = np.zeros((2, cfg.m, 2), dtype=dtype)
+            cfg.formation.value_and_gradient(x)
+            cfg.formation.hvp(x, x)
+            dynamics.wrap_angle(np.zeros(2, dtype=dtype))
+            dynamics.saturate(np.zeros((2, 2), dtype=dtype), 1.0, 1.0)
+            rewards.robot_mean(np.zeros((2, 3), dtype=dtype))
+        dynamics.unicycle_step(np.zeros(3), np.zeros(2), 0.1)
+        expert.smoothstep(np.zeros(3))
+        expert.blended_bearing_rate(np.ones((2, 2)), np.ones((2, 2)), np.ones((2, 2)),
+                                    np.ones((2, 2)), 0.1)
+        zeros = np.zeros((1, 3))
+        rewards.reward_terms(cfg.rewards, rho=zeros, formation_error=np.zeros(1),
+                             progress=np.zeros(1), controls=np.zeros((1, 3, 2)),
+                             previous_controls=np.zeros((1, 3, 2)), obstacle_gap=zeros,
+                             robot_gap=None)
 
 
 # ----------------------------------------------------------------------------------------------

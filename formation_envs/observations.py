@@ -65,6 +65,7 @@ class ObservationLayout:
     low: np.ndarray
     high: np.ndarray
     slices: dict[str, slice] = field(init=False, repr=False, compare=False)
+    size: int = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         out, start = {}, 0
@@ -73,6 +74,8 @@ class ObservationLayout:
             out[name] = slice(start, start + n)
             start += n
         object.__setattr__(self, "slices", out)
+        #: Length of one robot's observation vector.
+        object.__setattr__(self, "size", start)
 
     @classmethod
     def from_config(cls, config: ScenarioConfig) -> ObservationLayout:
@@ -101,11 +104,6 @@ class ObservationLayout:
         low.setflags(write=False)
         high.setflags(write=False)
         return cls(shapes=tuple((name, sh) for name, sh, _, _ in spec), low=low, high=high)
-
-    @property
-    def size(self) -> int:
-        """Length of one robot's observation vector."""
-        return int(sum(math.prod(s) for _, s in self.shapes))
 
     def bounds(self, dtype: np.dtype) -> tuple[np.ndarray, np.ndarray]:
         """``low, high`` as ``(D, 1, 1)`` arrays of ``dtype`` (for the feature-major buffer)."""

@@ -108,6 +108,26 @@ def _terms_all(w: np.ndarray, rho: np.ndarray, formation_error: np.ndarray,
                 out[k, b, i] = terms[k]
 
 
+@kernel
+def _robot_means(a: np.ndarray, out: np.ndarray) -> None:
+    for b in range(a.shape[0]):
+        total = 0.0
+        for i in range(a.shape[1]):
+            total += a[b, i]
+        out[b] = total / a.shape[1]
+
+
+def robot_mean(a: np.ndarray) -> np.ndarray:
+    """``(B,)`` mean over the robots of a ``(B, m)`` array (a joint reward or a term's
+    share), summed in robot order; one compiled pass (numpy's ``mean(axis=1)`` reduces a
+    short last axis row by row, ~30 ns a row). Keeps a float32/float64 dtype."""
+    a = np.asarray(a)
+    dtype = a.dtype if a.dtype in (np.float32, np.float64) else np.dtype(np.float64)
+    out = np.empty(a.shape[0], dtype=dtype)
+    _robot_means(np.ascontiguousarray(a), out)
+    return out
+
+
 def reward_terms(
     weights: RewardWeights,
     *,

@@ -44,7 +44,7 @@ from .formations import value_gradient
 from .jit import kernel
 from .observations import Geometry, ObservationLayout, nearest_gaps, observe_robot, pairwise_geometry
 from .paths import PYTHON_CALLABLE as PYTHON_PATH
-from .rewards import REWARD_TERMS, effort_scale, packed_weights, robot_terms
+from .rewards import REWARD_TERMS, effort_scale, packed_weights, robot_mean, robot_terms
 
 #: The scenario's scalar parameters as the kernels read them (``p.<field>``).
 MODEL = np.dtype([
@@ -427,6 +427,17 @@ class StepResult:
     truncated: np.ndarray
     refinements: np.ndarray
 
+    def robot_means(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """``(reward (B,), terms by name (B,))``: means over the robots (the centralised
+        views' joint reward and its terms), in one compiled pass when the terms and the
+        reward are rows of one table (as :meth:`FormationSim.step` returns them)."""
+        table = self.reward.base
+        if (isinstance(table, np.ndarray) and table.ndim == 3 and table.shape[0] == N_TERMS + 1
+                and all(v.base is table for v in self.terms.values())):
+            means = robot_mean(table.reshape(-1, table.shape[2])).reshape(table.shape[:2])
+            return means[N_TERMS], dict(zip(REWARD_TERMS, means, strict=False))
+        return robot_mean(self.reward), {k: robot_mean(v) for k, v in self.terms.items()}
+
 
 class FormationSim:
     """``B`` copies of one scenario, stepped together.
@@ -508,6 +519,7 @@ class FormationSim:
         self._step_dispatcher = _step_parallel if parallel else step_serial
         self._observe_kernel = observe_parallel if parallel else observe_serial
         self._observe_ready: set[np.dtype] = set()
+        self._obs_shape = (b, m, self.layout.size)
         self._derived: Derived | None = None
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(b)]
         jit.ensure_compiled(derive, self._derive_args(np.ones(b, dtype=bool)))
@@ -704,7 +716,8 @@ class FormationSim:
         outputs = self._new_outputs()
         bad = self._step_kernel(*self._step_args(u, outputs))
         self._derived = None
-        jit.raise_callback_error()
+        if jit._ERRORS:
+            jit.raise_callback_error()
         out, done, refinements = outputs
         if bad:
             self._refuse_nonfinite(out[N_TERMS])
@@ -731,14 +744,15 @@ class FormationSim:
             dtype: Returned dtype (float64 by default; the env views ask for the
                 config's ``observation.dtype``).
         """
-        out = np.empty((self.num_envs, self.m, self.layout.size), dtype=dtype)
+        out = np.empty(self._obs_shape, dtype=dtype)
         args = (*self._model, self.pose, self.xt, self.s0, self.controls, self.measurement_noise,
                 self._robot_d, self._env_d, out, self._chunks(), self._scratch, self._scratch_i)
         if out.dtype not in self._observe_ready:
             jit.ensure_compiled(self._observe_kernel, args)
             self._observe_ready.add(out.dtype)
         self._observe_kernel(*args)
-        jit.raise_callback_error()
+        if jit._ERRORS:
+            jit.raise_callback_error()
         return out
 
     def expert(self, observations: np.ndarray | None = None) -> np.ndarray:

@@ -7,12 +7,13 @@ Per robot: ``rho``, ``clearance`` (with obstacles), ``separation`` (m > 1) and o
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from ..rewards import REWARD_TERMS
+from ..rewards import REWARD_TERMS, robot_mean
 from ..sim import FormationSim, StepResult
 
 #: Per-robot info keys (each a float), besides the reward terms.
@@ -83,6 +84,25 @@ def agent_info(arrays: Mapping[str, Any], b: int, i: int) -> dict[str, float | i
     return info
 
 
+@functools.lru_cache(maxsize=64)
+def _agent_info_keys(agent_keys: tuple[str, ...], terms: tuple[str, ...]) -> tuple[str, ...]:
+    return (*agent_keys, *ENV_INFO_KEYS, *COUNTER_KEYS, *map(reward_info_key, terms))
+
+
+def agent_infos(arrays: Mapping[str, Any], b: int) -> list[dict[str, float | int]]:
+    """:func:`agent_info` of every robot of env ``b`` (the same dicts, built from one
+    ``tolist()`` per array: what the ParallelEnv's step uses)."""
+    agent_keys = tuple(k for k in AGENT_INFO_KEYS if k in arrays)
+    rewards = arrays["rewards"]
+    keys = _agent_info_keys(agent_keys, tuple(rewards))
+    shared = (*(float(arrays[k][b]) for k in ENV_INFO_KEYS),
+              *(int(arrays[k][b]) for k in COUNTER_KEYS))
+    n = len(agent_keys)
+    rows = zip(*[arrays[k][b].tolist() for k in agent_keys],
+               *[v[b].tolist() for v in rewards.values()], strict=True)
+    return [dict(zip(keys, row[:n] + shared + row[n:], strict=True)) for row in rows]
+
+
 def joint_info(arrays: Mapping[str, Any], b: int) -> dict[str, Any]:
     """The info dict of env ``b`` for the centralised view.
 
@@ -97,5 +117,5 @@ def joint_info(arrays: Mapping[str, Any], b: int) -> dict[str, Any]:
     for k in COUNTER_KEYS:
         info[k] = np.int64(arrays[k][b])
     for t, v in arrays["rewards"].items():
-        info[reward_info_key(t)] = np.float64(v[b].mean())
+        info[reward_info_key(t)] = np.float64(robot_mean(v[b:b + 1])[0])
     return info

@@ -9,7 +9,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
 from ..config import ScenarioConfig
-from .infos import agent_info, info_arrays
+from .infos import agent_infos, info_arrays
 from .spaces import action_box, decode_actions, global_state, observation_box, state_box
 from .view import RENDER_FPS, RENDER_MODES, SimView, agent_names
 
@@ -202,6 +202,13 @@ class FormationParallelEnv(SimView, ParallelEnv):
     # -- helpers ---------------------------------------------------------------------------
 
     def _gather(self, actions: dict[str, Any]) -> np.ndarray:
+        if type(actions) is dict and len(actions) == len(self.possible_agents):
+            try:  # fast path: every agent with a 2-vector; anything else is diagnosed below
+                out = np.array([actions[a] for a in self.possible_agents], dtype=np.float64)
+                if out.shape == (self.config.m, 2):
+                    return out[None]
+            except (KeyError, TypeError, ValueError):
+                pass
         if not isinstance(actions, dict):
             raise ValueError(f"actions: expected a dict agent -> action, got {type(actions).__name__}")
         unknown = set(actions) - set(self.possible_agents)
@@ -226,8 +233,8 @@ class FormationParallelEnv(SimView, ParallelEnv):
         return dict(zip(self.possible_agents, obs, strict=True))
 
     def _infos(self, result) -> dict[str, dict]:
-        arrays = info_arrays(self.sim, result)
-        return {a: agent_info(arrays, 0, i) for i, a in enumerate(self.possible_agents)}
+        return dict(zip(self.possible_agents, agent_infos(info_arrays(self.sim, result), 0),
+                        strict=True))
 
     def __str__(self) -> str:
         return f"FormationParallelEnv<{self.config.name}>"

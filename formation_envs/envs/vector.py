@@ -11,6 +11,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..config import ScenarioConfig
+from ..rewards import robot_mean
 from .gym_env import NO_TIME_LIMIT, initial_poses_option, place_robots, sets_max_cycles
 from .infos import AGENT_INFO_KEYS, COUNTER_KEYS, ENV_INFO_KEYS, info_arrays, reward_info_key
 from .spaces import action_box, decode_actions, observation_box
@@ -161,7 +162,7 @@ class FormationVectorEnv(SimView, VectorEnv):
         if pending.any():
             a = np.where(pending[:, None, None], 0.0, a)  # ignored: these copies reset now
         result = self.sim.step(decode_actions(self.sim, a), skip_noise=pending)
-        reward = result.reward.mean(axis=1)
+        reward, term_means = result.robot_means()
         terminated, truncated = result.terminated.copy(), result.truncated.copy()
         if self.max_episode_steps is not None:  # as TimeLimit: also on a terminating step
             truncated |= self.sim.steps >= self.max_episode_steps
@@ -169,7 +170,7 @@ class FormationVectorEnv(SimView, VectorEnv):
             self.sim.reset(mask=pending)
             reward[pending] = 0.0
             terminated[pending] = truncated[pending] = False
-            for v in result.terms.values():
+            for v in term_means.values():
                 v[pending] = 0.0
         self._autoreset = terminated | truncated
         if self._renderer is not None:
@@ -179,7 +180,9 @@ class FormationVectorEnv(SimView, VectorEnv):
                 self._renderer.record(self.sim.pose[0, :, :2])
             if self.render_mode == "human":
                 self.render()
-        infos = self._infos(info_arrays(self.sim, result))
+        arrays = info_arrays(self.sim, result)
+        arrays["rewards"] = term_means
+        infos = self._infos(arrays)
         return self._observations(), reward, terminated, truncated, infos
 
     def render(self):
@@ -209,5 +212,5 @@ class FormationVectorEnv(SimView, VectorEnv):
             out[k], out[f"_{k}"] = np.array(arrays[k], dtype=np.int64), ones.copy()
         for t, v in arrays["rewards"].items():
             k = reward_info_key(t)
-            out[k], out[f"_{k}"] = v.mean(axis=1), ones.copy()
+            out[k], out[f"_{k}"] = v if v.ndim == 1 else robot_mean(v), ones.copy()
         return out
