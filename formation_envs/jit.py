@@ -127,6 +127,7 @@ def precompile() -> None:
     (float64 and float32, serial and parallel), filling the cache: what CI runs before its
     parallel test workers (``python -c "import formation_envs.jit as j; j.precompile()"``)."""
     from . import dynamics, expert, rewards, scenarios
+    from .actors import ExpertPolicy
     from .sim import FormationSim
 
     with compile_notice("every kernel"):
@@ -137,8 +138,8 @@ def precompile() -> None:
                 sim = FormationSim(cfg, num_envs=b, seed=0)
                 for obs_dtype in (np.float32, np.float64):
                     obs = sim.observe(obs_dtype)
-                    sim.expert(obs)
-                result = sim.step(sim.expert())
+                    ExpertPolicy(cfg).controls(obs)
+                result = sim.step(ExpertPolicy(cfg).controls(sim.observe()))
                 result.robot_means()
                 sim.reset(mask=np.arange(b) % 2 == 0)
                 sim.metrics()

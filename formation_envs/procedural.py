@@ -604,7 +604,7 @@ class ProceduralSim:
     nothing and writing into it reaches the child. The children draw their start noise
     and measurement/actuation noise from this simulator's per-env generators
     (:attr:`rngs`), after the task itself: the same seed gives the same task and the same
-    episode in every view. :meth:`step`, :meth:`observe`, :meth:`expert` and
+    episode in every view. :meth:`step`, :meth:`observe` and
     :meth:`metrics` loop over the children in Python (see the module docstring).
 
     Args:
@@ -713,7 +713,8 @@ class ProceduralSim:
         rng = self._rngs[i]
         task, params = draw_task(self.config, rng)
         child = FormationSim(task, num_envs=1, seed=0)
-        if (child.layout.shapes != self.layout.shapes or child.expert_params != self.expert_params
+        if (child.layout.shapes != self.layout.shapes
+                or ExpertParams.from_config(child.config) != self.expert_params
                 or not np.array_equal(child.layout.high, self.layout.high)):
             raise RuntimeError("procedural: a drawn task changed the observation layout or the "
                                "expert's constants; every task must share the template's")
@@ -807,10 +808,6 @@ class ProceduralSim:
     def observe(self, dtype: np.dtype | str = np.float64) -> np.ndarray:
         """``(B, m, D)`` observations (one layout for every task: :attr:`layout`)."""
         return np.concatenate([c.observe(dtype) for c in self._children])
-
-    #: Algorithm III.1 from the observations, batched: every task shares the template's
-    #: layout and expert constants (checked when it is drawn).
-    expert = FormationSim.expert
 
     def metrics(self, full: bool = True) -> dict[str, np.ndarray]:
         """:meth:`FormationSim.metrics` of every env; ``clearance`` is present whenever

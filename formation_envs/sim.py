@@ -38,7 +38,6 @@ from . import jit
 from .config import ScenarioConfig
 from .coordination import Coordination, advance, rates, reference_kinematics
 from .dynamics import clip, wrap, wrap_angle
-from .expert import ExpertParams, expert_controls
 from .formations import PYTHON_CALLABLE as PYTHON_FORMATION
 from .formations import value_gradient
 from .jit import kernel
@@ -478,7 +477,6 @@ class FormationSim:
         self.dtype = dt = np.dtype(config.precision)
         self.coordination = Coordination(config.path, config.formation, config.gains, dt)
         self.layout = ObservationLayout.from_config(config)
-        self.expert_params = ExpertParams.from_config(config)
         self.obstacles = np.asarray(config.obstacles, dtype=dt).reshape(-1, 3)
         self.initial_poses = np.asarray(config.initial_poses, dtype=np.float64)
         #: F of the shape grown by ``rewards.formation_scale``: formation error 1 (reward).
@@ -754,11 +752,6 @@ class FormationSim:
         if jit._ERRORS:
             jit.raise_callback_error()
         return out
-
-    def expert(self, observations: np.ndarray | None = None) -> np.ndarray:
-        """Algorithm III.1 controls ``(B, m, 2)`` [m/s, rad/s] from the observations."""
-        obs = self.observe() if observations is None else observations
-        return expert_controls(self.layout.unpack(obs), self.expert_params)
 
     @property
     def derived(self) -> Derived:
