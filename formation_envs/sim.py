@@ -510,7 +510,7 @@ class FormationSim:
         self.max_cycles = config.max_cycles
         python_callable = (config.path.kernel_args[0] == PYTHON_PATH
                            or config.formation.kernel_args[0] == PYTHON_FORMATION)
-        # objmode callbacks of Python functions need the interpreter: one thread
+        # the ctypes callbacks of Python user functions need the interpreter: one thread
         parallel = b >= jit.PARALLEL_MIN_ENVS and not python_callable
         self._parallel = parallel
         self._step_kernel = step_parallel if parallel else step_serial
