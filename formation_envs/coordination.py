@@ -83,14 +83,24 @@ class Coordination:
 
 @kernel
 def robot_positions(pose: np.ndarray, u: np.ndarray, drift_x: float, drift_y: float, t: float,
-                    xy: np.ndarray) -> None:
+                    half_turn: np.ndarray, xy: np.ndarray) -> None:
     """Robot positions ``xy (m, 2)`` at time ``t`` into the step: exact arcs of the applied
     controls ``u (m, 2)`` from ``pose (m, 4)`` (x, y, cos phi, sin phi at the step's start),
-    shifted by the drift ``d t``."""
+    shifted by the drift ``d t``; ``half_turn (m, 2)``: cos and sin of ``omega t / 2``."""
     for i in range(pose.shape[0]):
-        x, y = arc_position(pose[i, 0], pose[i, 1], pose[i, 2], pose[i, 3], u[i, 0], u[i, 1], t)
+        x, y = arc_position(pose[i, 0], pose[i, 1], pose[i, 2], pose[i, 3], u[i, 0], u[i, 1], t,
+                            half_turn[i, 0], half_turn[i, 1])
         xy[i, 0] = x + drift_x * t
         xy[i, 1] = y + drift_y * t
+
+
+@kernel
+def _turn(rot: np.ndarray, by: np.ndarray) -> None:
+    """``rot[i] <- rot[i] * by[i]`` as unit complex numbers (angles add)."""
+    for i in range(rot.shape[0]):
+        c, s = rot[i, 0], rot[i, 1]
+        rot[i, 0] = c * by[i, 0] - s * by[i, 1]
+        rot[i, 1] = s * by[i, 0] + c * by[i, 1]
 
 
 @kernel
@@ -149,7 +159,8 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
         u: np.ndarray, s0: float, arc: float, xt: np.ndarray, sd1: float, ad1: float,
         k1_xt_dot: np.ndarray, substeps: int, hold_refs: bool, out_xt: np.ndarray,
         xy: np.ndarray, stage: np.ndarray, k: np.ndarray, acc1: np.ndarray, acc23: np.ndarray,
-        grad: np.ndarray, rho: np.ndarray, wait: np.ndarray, buf: np.ndarray) -> tuple:
+        grad: np.ndarray, rho: np.ndarray, wait: np.ndarray, buf: np.ndarray,
+        turn1: np.ndarray, turn: np.ndarray) -> tuple:
     r"""Classical RK4 of the leader and the references over one step of ``p.dt``.
 
     With :math:`h = dt/n`, per substep :math:`j` (robot positions exact at
@@ -162,6 +173,8 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
         y \leftarrow y + \tfrac h6 (k_1 + 2(k_2 + k_3) + k_4)
 
     for :math:`y = (s_0, \ell_0, \tilde x_d)`; :math:`s_0` is capped at :math:`L` after the step.
+    The robots' half-turns :math:`e^{i\omega t/2}` at the sample times :math:`t = j\,dt/2n`
+    are powers of the first one (one sine and cosine per robot and call).
 
     Args:
         pose, u: Robot poses at the step's start ``(m, 4)`` (x, y, cos phi, sin phi), applied
@@ -172,7 +185,10 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
         substeps: Number of substeps :math:`n`.
         hold_refs: Keep the references where they are (the leader still moves).
         out_xt: Out ``(m, 2)``: references after the step.
-        xy, stage, k, acc1, acc23, grad, rho, wait, buf: Scratch ``(m, 2)``, ``(m,)``, ``(6,)``.
+        xy, stage, k, acc1, acc23, grad, rho, wait, buf, turn1: Scratch ``(m, 2)``, ``(m,)``,
+            ``(6,)``, ``(m, 2)``.
+        turn: Out ``(m, 2)``: cos and sin of each robot's half-turn over the step,
+            :math:`\omega\,dt/2` (``xy``: the positions at the step's end).
 
     Returns:
         ``(s0, arc)`` after the step.
@@ -184,12 +200,15 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
         for c in range(2):
             out_xt[i, c] = xt[i, c]
             acc1[i, c] = 0.0 if hold_refs else k1_xt_dot[i, c]
+        h1 = 0.5 * u[i, 1] * tau
+        turn1[i, 0], turn1[i, 1] = math.cos(h1), math.sin(h1)
+        turn[i, 0], turn[i, 1] = 1.0, 0.0
     s, a = s0, arc
     for j in range(substeps):
-        if j > 0:
-            robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j) * tau, xy)
+        if j > 0:  # xy: the robots at (2 j) tau, the previous substep's end
             sd1, ad1 = rates(p, pf, pi, ff, fi, s, out_xt, xy, rho, wait, grad, acc1, hold_refs, buf)[:2]
-        robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j + 1) * tau, xy)
+        _turn(turn, turn1)
+        robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j + 1) * tau, turn, xy)
         _axpy(stage, out_xt, 0.5 * h, acc1)
         sd2, ad2 = rates(p, pf, pi, ff, fi, s + 0.5 * h * sd1, stage, xy, rho, wait, grad, acc23,
                          hold_refs, buf)[:2]
@@ -197,7 +216,8 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
         sd3, ad3 = rates(p, pf, pi, ff, fi, s + 0.5 * h * sd2, stage, xy, rho, wait, grad, k,
                          hold_refs, buf)[:2]
         _axpy(acc23, acc23, 1.0, k)  # k2 + k3
-        robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j + 2) * tau, xy)
+        _turn(turn, turn1)
+        robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j + 2) * tau, turn, xy)
         _axpy(stage, out_xt, h, k)
         sd4, ad4 = rates(p, pf, pi, ff, fi, s + h * sd3, stage, xy, rho, wait, grad, k,
                          hold_refs, buf)[:2]
@@ -215,7 +235,8 @@ def advance(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray,
             pose: np.ndarray, u: np.ndarray, s0: float, arc: float, xt: np.ndarray, sd1: float,
             ad1: float, k1_xt_dot: np.ndarray, f_old: float, out_xt: np.ndarray, xy: np.ndarray,
             stage: np.ndarray, k: np.ndarray, acc1: np.ndarray, acc23: np.ndarray,
-            grad: np.ndarray, rho: np.ndarray, wait: np.ndarray, buf: np.ndarray) -> tuple:
+            grad: np.ndarray, rho: np.ndarray, wait: np.ndarray, buf: np.ndarray,
+            turn1: np.ndarray, turn: np.ndarray) -> tuple:
     r"""One step of the leader and the references with the descent safeguard.
 
     The step is accepted when :math:`F(\tilde x_d^{new}) \le F_{old} + r(1 + F_{old})`
@@ -230,17 +251,17 @@ def advance(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray,
     Returns:
         ``(s0, arc, refinements)``: the leader after the step and the number of
         doublings used (``-1``: references held); ``xy`` holds the robots' positions at
-        the step's end.
+        the step's end and ``turn`` their half-turns (see :func:`rk4`).
     """
     tol = f_old + p.rtol * (1.0 + f_old)
     for level in range(MAX_REFINEMENTS + 1):
         s, a = rk4(p, pf, pi, ff, fi, pose, u, s0, arc, xt, sd1, ad1, k1_xt_dot,
                    p.substeps << level, False, out_xt, xy, stage, k, acc1, acc23, grad, rho, wait,
-                   buf)
+                   buf, turn1, turn)
         if tol >= value_gradient(p.form_kind, ff, fi, out_xt, grad):
             return s, a, level
     s, a = rk4(p, pf, pi, ff, fi, pose, u, s0, arc, xt, sd1, ad1, k1_xt_dot, p.substeps, True,
-               out_xt, xy, stage, k, acc1, acc23, grad, rho, wait, buf)
+               out_xt, xy, stage, k, acc1, acc23, grad, rho, wait, buf, turn1, turn)
     return s, a, -1
 
 

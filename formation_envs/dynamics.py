@@ -54,12 +54,13 @@ def clip(u: float, limit: float) -> float:
 
 @kernel(inline=True)
 def arc_position(x: float, y: float, cos_phi: float, sin_phi: float, v: float, omega: float,
-                 t: float) -> tuple:
+                 t: float, cos_h: float, sin_h: float) -> tuple:
     r"""Position after ``t`` [s] of the controls ``(v, omega)`` held from the pose
     ``(x, y, phi)`` (given by :math:`\cos\varphi, \sin\varphi`): the chord
-    :math:`v t\,\operatorname{sinc}(h)` along :math:`\varphi + h`, :math:`h = \omega t / 2`."""
+    :math:`v t\,\operatorname{sinc}(h)` along :math:`\varphi + h`, :math:`h = \omega t / 2`
+    (its cosine and sine given: the integrator gets them by rotation, see
+    :func:`~formation_envs.coordination.rk4`)."""
     h = 0.5 * omega * t
-    sin_h, cos_h = math.sin(h), math.cos(h)
     chord = v * t * (1.0 if h == 0.0 else sin_h / h)  # v t sinc(h)
     return (x + chord * (cos_phi * cos_h - sin_phi * sin_h),  # cos(phi + h)
             y + chord * (sin_phi * cos_h + cos_phi * sin_h))  # sin(phi + h)
@@ -83,7 +84,9 @@ def _step_all(pose: np.ndarray, controls: np.ndarray, dt: float, out: np.ndarray
     for k in range(pose.shape[0]):
         x, y, phi = pose[k, 0], pose[k, 1], pose[k, 2]
         v, omega = controls[k, 0], controls[k, 1]
-        out[k, 0], out[k, 1] = arc_position(x, y, math.cos(phi), math.sin(phi), v, omega, dt)
+        h = 0.5 * omega * dt
+        out[k, 0], out[k, 1] = arc_position(x, y, math.cos(phi), math.sin(phi), v, omega, dt,
+                                            math.cos(h), math.sin(h))
         out[k, 2] = wrap(phi + omega * dt)
 
 

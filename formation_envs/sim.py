@@ -141,15 +141,15 @@ def _scenario(p, tab_f: np.ndarray, tab_i: np.ndarray) -> tuple:
 
 def workspace_size(m: int) -> int:
     """Floats of scratch one chunk of envs needs (:func:`_workspace`)."""
-    return 18 * 2 * m + 6 * m + 4 * m + 6
+    return 20 * 2 * m + 6 * m + 4 * m + 6
 
 
 @kernel
 def _workspace(row: np.ndarray, m: int) -> tuple:
-    """One chunk's scratch as views of ``row``: 18 planar arrays ``(m, 2)``, 6 per-robot
+    """One chunk's scratch as views of ``row``: 20 planar arrays ``(m, 2)``, 6 per-robot
     ``(m,)``, a pose ``(m, 4)`` (x, y, cos phi, sin phi) and a ``(6,)`` buffer."""
-    return (row[:36 * m].reshape((18, m, 2)), row[36 * m:42 * m].reshape((6, m)),
-            row[42 * m:46 * m].reshape((m, 4)), row[46 * m:46 * m + 6])
+    return (row[:40 * m].reshape((20, m, 2)), row[40 * m:46 * m].reshape((6, m)),
+            row[46 * m:50 * m].reshape((m, 4)), row[50 * m:50 * m + 6])
 
 
 @kernel
@@ -201,6 +201,7 @@ def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: n
     k, acc1, acc23, grad, robot_vel, vel = planar[6], planar[7], planar[8], planar[9], planar[10], planar[11]
     acc, rel, xt_dot, hv, shifted, g_plus = (planar[12], planar[13], planar[14], planar[15],
                                              planar[16], planar[17])
+    turn1, turn = planar[18], planar[19]
     rho, wait, rho_dot, clearance, separation = (per_robot[0], per_robot[1], per_robot[2],
                                                  per_robot[3], per_robot[4])
     bad = 0
@@ -222,13 +223,19 @@ def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: n
         s_new, a_new, level = advance(p, pf, pi, ff, fi, pose_w, u, s0[b], arc_before, x0,
                                       env_d[b, E_S0DOT], env_d[b, E_ARCDOT], k1_xt_dot,
                                       env_d[b, E_FREFS], x_new, xy, stage, k, acc1, acc23, grad,
-                                      rho, wait, buf)
-        for i in range(m):  # xy: the robots at the step's end (advance)
+                                      rho, wait, buf, turn1, turn)
+        for i in range(m):  # xy, turn: the robots at the step's end, their half-turns (advance)
             pose[b, i, 0], pose[b, i, 1] = xy[i, 0], xy[i, 1]
             pose[b, i, 2] = wrap(pose[b, i, 2] + u[i, 1] * p.dt)
             xt[b, i, 0], xt[b, i, 1] = x_new[i, 0], x_new[i, 1]
+            # the new heading: e^{i phi} turned twice by e^{i omega dt / 2}
+            c2 = turn[i, 0] * turn[i, 0] - turn[i, 1] * turn[i, 1]
+            s2 = 2.0 * turn[i, 0] * turn[i, 1]
+            c, sn = pose_w[i, 2], pose_w[i, 3]
+            c, sn = c * c2 - sn * s2, sn * c2 + c * s2
+            norm = math.sqrt(c * c + sn * sn)  # kept a unit vector over any episode length
             pose_w[i, 0], pose_w[i, 1] = pose[b, i, 0], pose[b, i, 1]
-            pose_w[i, 2], pose_w[i, 3] = math.cos(pose[b, i, 2]), math.sin(pose[b, i, 2])
+            pose_w[i, 2], pose_w[i, 3] = c / norm, sn / norm
         s0[b], arc[b] = s_new, a_new
         steps[b] += 1
         refinements[b] = level
