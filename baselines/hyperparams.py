@@ -32,7 +32,7 @@ import yaml
 from formation_envs.validation import integer
 
 from .algos import check_algo
-from .overrides import merge_dotted, parse_value
+from .overrides import merge_dotted, merge_overrides, parse_overrides, parse_value
 
 #: Format version this code reads.
 CONFIG_VERSION = 1
@@ -92,8 +92,33 @@ def read_yaml(path: str) -> dict[str, Any]:
     return data
 
 
-def _int(name: str, value: Any, low: int) -> int:
-    return integer(name, value, low=low)
+def check_run_sections(cfg: Mapping[str, Any]) -> None:
+    """Check the ``checkpoint``, ``log`` and ``eval`` sections every framework's config
+    shares (SB3 here, RLlib in :mod:`baselines.rllib_train`).
+
+    Raises:
+        ValueError: a count out of range (the message names the dotted field).
+    """
+    for name, low in (("checkpoint.every", 1), ("checkpoint.keep", 1), ("log.every", 1),
+                      ("eval.episodes", 0), ("eval.seed", 0)):
+        section, key = name.split(".")
+        integer(name, cfg[section][key], low=low)
+
+
+def apply_arguments(raw: dict[str, Any], args: Any, counts: Mapping[str, Any]) -> None:
+    """Apply the command-line settings every framework shares to a raw config, in place:
+    ``-o`` and ``--hp`` overrides, ``--set`` env overrides, ``--scenario``,
+    ``--timesteps``, ``--seed``, ``--eval-episodes`` and the framework's own ``counts``
+    (``{config key: value or None}``)."""
+    apply_dotted(raw, args.override, "", "-o")
+    apply_dotted(raw, args.hp, "hyperparams", "--hp")
+    raw["env"] = merge_overrides(raw.get("env") or {}, parse_overrides(args.env))
+    for key, value in (("scenario", args.scenario), ("timesteps", args.timesteps),
+                       ("seed", args.seed), *counts.items()):
+        if value is not None:
+            raw[key] = value
+    if args.eval_episodes is not None:
+        raw.setdefault("eval", {})["episodes"] = args.eval_episodes
 
 
 def validate(raw: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
@@ -131,12 +156,8 @@ def validate(raw: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
     if not isinstance(cfg["scenario"], str):
         raise ValueError(f"scenario: expected a name, got {cfg['scenario']!r}")
     for key in _INT_KEYS:
-        _int(key, cfg[key], 0 if key in ("seed", "timesteps") else 1)
-    _int("checkpoint.every", cfg["checkpoint"]["every"], 1)
-    _int("checkpoint.keep", cfg["checkpoint"]["keep"], 1)
-    _int("log.every", cfg["log"]["every"], 1)
-    _int("eval.episodes", cfg["eval"]["episodes"], 0)
-    _int("eval.seed", cfg["eval"]["seed"], 0)
+        integer(key, cfg[key], low=0 if key in ("seed", "timesteps") else 1)
+    check_run_sections(cfg)
     return cfg
 
 

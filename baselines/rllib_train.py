@@ -59,8 +59,15 @@ from formation_envs.atomic import write_text_atomic
 from formation_envs.validation import integer
 
 from .callbacks import CURVE_COLUMNS, truncate_curve
-from .hyperparams import CONFIG_DIR, CONFIG_VERSION, apply_dotted, dump, read_yaml
-from .overrides import json_safe, make_config, merge_overrides, parse_overrides, resolve_scenario
+from .hyperparams import (
+    CONFIG_DIR,
+    CONFIG_VERSION,
+    apply_arguments,
+    check_run_sections,
+    dump,
+    read_yaml,
+)
+from .overrides import json_safe, make_config, resolve_scenario
 from .rllib_policy import (
     ALGORITHM_MODULE_PATH,
     RLLIB_MODEL_DIR,
@@ -134,8 +141,6 @@ def check_rllib_algo(name: Any) -> str:
     return key
 
 
-def _int(name: str, value: Any, low: int) -> int:
-    return integer(name, value, low=low)
 
 
 def validate(raw: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
@@ -172,7 +177,7 @@ def validate(raw: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
     if not isinstance(cfg["scenario"], str):
         raise ValueError(f"scenario: expected a name, got {cfg['scenario']!r}")
     for key, low in _INT_KEYS.items():
-        _int(key, cfg[key], low)
+        integer(key, cfg[key], low=low)
     if cfg["policies"] not in POLICY_MODES:
         raise ValueError(f"policies: expected one of {', '.join(POLICY_MODES)}, "
                          f"got {cfg['policies']!r}")
@@ -181,11 +186,7 @@ def validate(raw: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
             or not 0.0 < scale < math.inf:
         raise ValueError(f"reward_scale: expected a finite number > 0, got {scale!r}")
     cfg["reward_scale"] = float(scale)
-    _int("checkpoint.every", cfg["checkpoint"]["every"], 1)
-    _int("checkpoint.keep", cfg["checkpoint"]["keep"], 1)
-    _int("log.every", cfg["log"]["every"], 1)
-    _int("eval.episodes", cfg["eval"]["episodes"], 0)
-    _int("eval.seed", cfg["eval"]["seed"], 0)
+    check_run_sections(cfg)
     return cfg
 
 
@@ -594,7 +595,7 @@ def train(
     from .train import Run, compare_with_expert
 
     runners = cfg["num_env_runners"] if num_env_runners is None else num_env_runners
-    _int("num_env_runners", runners, 0)
+    integer("num_env_runners", runners, low=0)
     run = Run(run_dir)
     m = make_config(cfg["scenario"], cfg["env"]).m
     ckpt = None
@@ -717,15 +718,7 @@ def resolve_config(args: argparse.Namespace) -> dict[str, Any]:
     raw = dict(read_yaml(source))
     if args.algo:
         raw["algo"] = args.algo
-    apply_dotted(raw, args.override, "", "-o")
-    apply_dotted(raw, args.hp, "hyperparams", "--hp")
-    raw["env"] = merge_overrides(raw.get("env") or {}, parse_overrides(args.env))
-    for key, value in (("scenario", args.scenario), ("timesteps", args.timesteps),
-                       ("seed", args.seed), ("num_env_runners", args.num_env_runners)):
-        if value is not None:
-            raw[key] = value
-    if args.eval_episodes is not None:
-        raw.setdefault("eval", {})["episodes"] = args.eval_episodes
+    apply_arguments(raw, args, {"num_env_runners": args.num_env_runners})
     cfg = validate(raw, source)
     cfg["scenario"] = resolve_scenario(cfg["scenario"])
     make_config(cfg["scenario"], cfg["env"])  # fail early on bad overrides

@@ -47,9 +47,9 @@ from formation_envs.atomic import write_json_atomic, write_text_atomic
 
 from .algos import BC_MODEL_ALGO, ON_POLICY, algo_class, algo_names, sb3_kwargs
 from .cli import ArgumentParser, nonnegative_int, positive_float, positive_int, run
-from .hyperparams import apply_dotted, config_path, dump, load_config, read_yaml, validate
+from .hyperparams import apply_arguments, config_path, dump, load_config, read_yaml, validate
 from .models import MODEL_FILE, RUN_FILE, VECNORMALIZE_FILE, read_run_file
-from .overrides import json_safe, make_config, merge_overrides, parse_overrides, resolve_scenario
+from .overrides import json_safe, make_config, merge_overrides, resolve_scenario
 
 #: Training frameworks: stable-baselines3 (default) and RLlib (:mod:`baselines.rllib_train`).
 FRAMEWORKS = ("sb3", "rllib")
@@ -383,15 +383,7 @@ def resolve_config(args: argparse.Namespace) -> dict[str, Any]:
     raw = dict(raw)
     if args.init_from_expert and not raw.get("bc"):
         raw["bc"] = read_yaml(config_path("bc")).get("bc", {})
-    apply_dotted(raw, args.override, "", "-o")
-    apply_dotted(raw, args.hp, "hyperparams", "--hp")
-    raw["env"] = merge_overrides(raw.get("env") or {}, parse_overrides(args.env))
-    for key, value in (("scenario", args.scenario), ("timesteps", args.timesteps),
-                       ("seed", args.seed), ("n_envs", args.n_envs)):
-        if value is not None:
-            raw[key] = value
-    if args.eval_episodes is not None:
-        raw.setdefault("eval", {})["episodes"] = args.eval_episodes
+    apply_arguments(raw, args, {"n_envs": args.n_envs})
     if args.dagger is not None:
         raw.setdefault("bc", {}).setdefault("dagger", {})["rounds"] = args.dagger
     cfg = validate(raw, source)

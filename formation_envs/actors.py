@@ -49,10 +49,6 @@ class Actor(Protocol):
         """``(actions, state)`` for observations ``(..., D)`` (actions ``(..., 2)``)."""
 
 
-def _finite_scale(config: ScenarioConfig) -> np.ndarray:
-    return config.action_scale  # raises a ValueError naming v_max / omega_max if unlimited
-
-
 def to_controls(actions: np.ndarray, config: ScenarioConfig) -> np.ndarray:
     """Physical controls (v [m/s], omega [rad/s]) ``(..., 2)`` of normalised actions
     ``(..., 2)``: clipped to ``[-1, 1]``, times ``(v_max, omega_max)``. Non-finite
@@ -68,16 +64,16 @@ def to_controls(actions: np.ndarray, config: ScenarioConfig) -> np.ndarray:
     if a.ndim == 0 or a.shape[-1] != 2:
         raise ValueError(f"action: expected a last axis of 2 (v, omega), got shape {a.shape}")
     out = np.clip(a, -1.0, 1.0)
-    bad = ~np.isfinite(a)
-    if bad.any():  # NaN/inf stay non-finite: the simulator refuses them, or zeroes and counts
+    if not np.isfinite(a.sum()):  # NaN/inf stay non-finite: the simulator refuses them,
+        bad = ~np.isfinite(a)     # or zeroes and counts them
         out[bad] = a[bad]
-    return out * _finite_scale(config)
+    return out * config.action_scale
 
 
 def to_actions(controls: np.ndarray, config: ScenarioConfig) -> np.ndarray:
     """Normalised actions ``(..., 2)`` of physical controls: ``u / (v_max, omega_max)``,
     clipped to ``[-1, 1]`` (the inverse of :func:`to_controls` inside the limits)."""
-    return np.clip(np.asarray(controls, dtype=np.float64) / _finite_scale(config), -1.0, 1.0)
+    return np.clip(np.asarray(controls, dtype=np.float64) / config.action_scale, -1.0, 1.0)
 
 
 def actor_controls(actor: Any, observations: np.ndarray, config: ScenarioConfig) -> np.ndarray:
@@ -102,7 +98,9 @@ def _describe_view(env: Any) -> tuple[ScenarioConfig, bool, Any]:
 
     if isinstance(env, ScenarioConfig):
         return env, False, None
-    if isinstance(env, FormationSim) or type(env).__name__ == "ProceduralSim":
+    from .procedural import ProceduralSim
+
+    if isinstance(env, (FormationSim, ProceduralSim)):
         return env.config, False, None  # a simulator: per-robot observations
     normalizer = None
     probe = env
