@@ -122,7 +122,7 @@ def _rerun_spec(result: dict[str, Any]) -> str:
 def overlay_rollouts(entries: Sequence[Entry], seed: int) -> dict[str, Any]:
     """Re-run each entry's policy for one episode of ``seed`` (expert, models; random only
     when nothing else is there) through the rollout loop, in its result's scenario."""
-    from .models import load_actor
+    from .models import load_actor, policy_config
     from .rollout import run_episodes
 
     chosen = [e for e in entries if e.result["policy"]["kind"] != "random"]
@@ -131,10 +131,11 @@ def overlay_rollouts(entries: Sequence[Entry], seed: int) -> dict[str, Any]:
     out = {}
     for e in chosen:
         res = e.result
-        config = make_config(res["scenario"], from_json_safe(res["overrides"]))
-        actor, _ = load_actor(_rerun_spec(res), config, algo=res["policy"].get("algo"),
-                              deterministic=res.get("deterministic", True))
-        out[e.label] = run_episodes(config, actor, 1, seed=seed)
+        config = make_config(res["scenario"], {**from_json_safe(res["overrides"]),
+                                               "split": res.get("split", "train")})
+        actor, info = load_actor(_rerun_spec(res), config, algo=res["policy"].get("algo"),
+                                 deterministic=res.get("deterministic", True))
+        out[e.label] = run_episodes(policy_config(config, info), actor, 1, seed=seed)
     return out
 
 

@@ -25,7 +25,7 @@ from typing import Any
 from formation_envs.metrics import METRICS
 
 from .cli import ArgumentParser, nonnegative_int, positive_int, run
-from .models import PolicyInfo, find_model, load_actor, read_run_file
+from .models import PolicyInfo, find_model, load_actor, policy_config, read_run_file
 from .overrides import make_config, parse_overrides, resolve_scenario
 from .results import make_result, write_result
 from .rollout import Rollout, run_episodes
@@ -93,6 +93,7 @@ def evaluate(
     """
     config = make_config(scenario, {**dict(overrides or {}), "split": split})
     actor, info = load_actor(policy, config, algo=algo, deterministic=deterministic)
+    config = policy_config(config, info)  # a residual model keeps its action interface
     rollout = run_episodes(config, actor, episodes, seed=seed, batch_size=batch_size)
     return rollout, make_result(rollout, info, overrides, deterministic), info
 

@@ -105,11 +105,17 @@ def check_run_sections(cfg: Mapping[str, Any]) -> None:
         integer(name, cfg[section][key], low=low)
 
 
+#: ``timesteps`` of a run bounded by ``--max-minutes`` alone (more than any run reaches).
+WALL_TIME_ONLY = 10**12
+
+
 def apply_arguments(raw: dict[str, Any], args: Any, counts: Mapping[str, Any]) -> None:
     """Apply the command-line settings every framework shares to a raw config, in place:
     ``-o`` and ``--hp`` overrides, ``--set`` env overrides, ``--scenario``,
     ``--timesteps``, ``--seed``, ``--eval-episodes`` and the framework's own ``counts``
-    (``{config key: value or None}``)."""
+    (``{config key: value or None}``). ``--max-minutes`` without ``--timesteps`` lifts
+    the config's ``timesteps`` (:data:`WALL_TIME_ONLY`): a wall-time budget is not
+    silently capped by a default step count."""
     apply_dotted(raw, args.override, "", "-o")
     apply_dotted(raw, args.hp, "hyperparams", "--hp")
     raw["env"] = merge_overrides(raw.get("env") or {}, parse_overrides(args.env))
@@ -117,6 +123,8 @@ def apply_arguments(raw: dict[str, Any], args: Any, counts: Mapping[str, Any]) -
                        ("seed", args.seed), *counts.items()):
         if value is not None:
             raw[key] = value
+    if args.timesteps is None and getattr(args, "max_minutes", None) is not None:
+        raw["timesteps"] = WALL_TIME_ONLY
     if args.eval_episodes is not None:
         raw.setdefault("eval", {})["episodes"] = args.eval_episodes
 

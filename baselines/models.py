@@ -10,6 +10,7 @@ the ``VecNormalize`` statistics saved beside it.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from dataclasses import dataclass
@@ -42,6 +43,10 @@ class PolicyInfo:
         vecnormalize_path: Absolute path of the VecNormalize statistics used, if any.
         run_dir: The model's run directory, if it has a ``run.json``.
         framework: ``rllib`` for an RLlib model (``None``: stable-baselines3).
+        action_mode: The action interface the model was trained with (its run's
+            ``action_mode`` override; ``"direct"`` by default), applied when it is
+            evaluated (:func:`policy_config`).
+        residual_scale: Its ``residual_scale`` (``action_mode="residual"`` only).
     """
 
     spec: str
@@ -51,6 +56,8 @@ class PolicyInfo:
     vecnormalize_path: str | None = None
     run_dir: str | None = None
     framework: str | None = None
+    action_mode: str = "direct"
+    residual_scale: float | None = None
 
     @property
     def label(self) -> str:
@@ -68,7 +75,35 @@ class PolicyInfo:
                "run_dir": self.run_dir}
         if self.framework:
             out["framework"] = self.framework
+        if self.action_mode != "direct":
+            out["action_mode"] = self.action_mode
+            out["residual_scale"] = self.residual_scale
         return out
+
+
+#: The config keys that define a model's action interface (not the task it is run on).
+ACTION_INTERFACE_KEYS = ("action_mode", "residual_scale")
+
+
+def action_interface(run: dict[str, Any] | None) -> dict[str, Any]:
+    """A run's action interface: its ``action_mode`` / ``residual_scale`` overrides
+    (``{}`` for the direct default, or without ``run.json``)."""
+    overrides = (run or {}).get("overrides") or {}
+    if overrides.get("action_mode", "direct") == "direct":
+        return {}
+    return {k: overrides[k] for k in ACTION_INTERFACE_KEYS if k in overrides}
+
+
+def policy_config(config: ScenarioConfig, info: PolicyInfo) -> ScenarioConfig:
+    """``config`` with the action interface of the policy ``info`` describes: a model
+    trained with ``action_mode="residual"`` keeps reading its actions as residuals when
+    it is evaluated on another config of the same scenario (the task is unchanged)."""
+    changes: dict[str, Any] = {"action_mode": info.action_mode}
+    if info.residual_scale is not None:
+        changes["residual_scale"] = float(info.residual_scale)
+    if all(getattr(config, k) == v for k, v in changes.items()):
+        return config
+    return dataclasses.replace(config, **changes)
 
 
 def read_run_file(run_dir: str) -> dict[str, Any] | None:
@@ -219,6 +254,9 @@ def load_actor(spec: str, config: ScenarioConfig, algo: str | None = None,
     vn_path = vecnormalize_for(model_path)
     vn = load_vecnormalize(vn_path, config) if vn_path else None
     dtype = getattr(model.observation_space, "dtype", np.float32)
+    interface = action_interface(run)
     info = PolicyInfo(spec=spec, kind="model", algo=algo, model_path=model_path,
-                      vecnormalize_path=vn_path, run_dir=run_dir)
+                      vecnormalize_path=vn_path, run_dir=run_dir,
+                      action_mode=interface.get("action_mode", "direct"),
+                      residual_scale=interface.get("residual_scale"))
     return ModelPolicy(model, vn, deterministic=deterministic, obs_dtype=dtype), info

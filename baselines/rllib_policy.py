@@ -260,15 +260,18 @@ def load_rllib_actor(spec: str, module_dir: str, run_dir: str | None, config: Sc
     """
     from formation_envs.actors import ModelPolicy
 
-    from .models import PolicyInfo, read_run_file
+    from .models import PolicyInfo, action_interface, read_run_file
 
     run = read_run_file(run_dir) if run_dir else None
     run_algo = str((run or {}).get("algo") or "ppo").lower()
     if algo is not None and str(algo).lower() != run_algo:
         raise ValueError(f"algo: {algo!r} given, but the RLlib model {module_dir} is {run_algo!r}")
     predictor = load_rllib_predictor(module_dir, config, run)
+    interface = action_interface(run)
     info = PolicyInfo(spec=spec, kind="model", algo=run_algo, model_path=module_dir,
-                      run_dir=run_dir, framework="rllib")
+                      run_dir=run_dir, framework="rllib",
+                      action_mode=interface.get("action_mode", "direct"),
+                      residual_scale=interface.get("residual_scale"))
     actor = ModelPolicy(predictor, None, deterministic=deterministic,
                        obs_dtype=predictor.observation_space.dtype)
     return actor, info

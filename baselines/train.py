@@ -27,7 +27,8 @@ directory layout (``--run-dir``, default ``runs/<algo>_<scenario>_s<seed>``)::
     evaluation/{model,expert}.json, comparison.json, comparison.md
 
 ``--max-minutes 30`` bounds a run by wall time (then it is saved and compared as
-usual); SIGTERM (e.g. from ``timeout``) and Ctrl-C save a checkpoint first, so
+usual); without ``--timesteps`` the wall time alone decides (the config's default
+``timesteps`` does not cap it); SIGTERM (e.g. from ``timeout``) and Ctrl-C save a checkpoint first, so
 ``--resume`` continues either.
 """
 
@@ -357,7 +358,8 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--dagger", type=nonnegative_int, metavar="ROUNDS",
                         help="DAgger rounds after behaviour cloning")
     parser.add_argument("--max-minutes", type=positive_float, metavar="MIN",
-                        help="stop training after this wall time, then save and compare")
+                        help="stop training after this wall time, then save and compare; "
+                             "without --timesteps the wall time alone bounds the run")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
     parser.add_argument("--framework", choices=FRAMEWORKS,

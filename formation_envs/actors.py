@@ -12,7 +12,18 @@ controls is written once, here:
     v = \operatorname{clip}(a_0, -1, 1)\,v_{max}, \qquad
     \omega = \operatorname{clip}(a_1, -1, 1)\,\omega_{max}
 
-(:func:`to_controls`; :func:`to_actions` is its inverse on the box). An actor that
+(:func:`to_controls`; :func:`to_actions` is its inverse on the box). With
+``action_mode="residual"`` (:class:`~formation_envs.config.ScenarioConfig`) the action
+is instead a bounded correction of Algorithm III.1's controls
+:math:`u_{III.1}(o)`, computed from the robot's own (measured) observation :math:`o`:
+
+.. math::
+
+    u = \operatorname{sat}\big(u_{III.1}(o) + \beta\,\operatorname{clip}(a, -1, 1)
+        \odot (v_{max}, \omega_{max})\big),
+
+so :math:`a = 0` is the paper's controller and :math:`\beta` (``residual_scale``)
+bounds how far a learned policy may move away from it. An actor that
 computes physical controls itself (the expert, which stays exact with unlimited
 limits) also has ``controls(observation)``; :func:`actor_controls` is the one
 adapter from any actor to the simulator's physical controls, used by the rollout
@@ -49,13 +60,50 @@ class Actor(Protocol):
         """``(actions, state)`` for observations ``(..., D)`` (actions ``(..., 2)``)."""
 
 
-def to_controls(actions: np.ndarray, config: ScenarioConfig) -> np.ndarray:
+class _Mapping:
+    """What the action mapping of one config needs, computed once per config."""
+
+    __slots__ = ("config", "scale", "residual", "beta", "layout", "params")
+
+    def __init__(self, config: ScenarioConfig) -> None:
+        self.config = config  # keeps the id used as the cache key alive
+        self.scale = config.action_scale
+        self.residual = config.action_mode == "residual"
+        self.beta = config.residual_scale
+        self.layout = ObservationLayout.from_config(config) if self.residual else None
+        self.params = ExpertParams.from_config(config) if self.residual else None
+
+
+_MAPPINGS: dict[int, _Mapping] = {}
+
+
+def _mapping(config: ScenarioConfig) -> _Mapping:
+    got = _MAPPINGS.get(id(config))
+    if got is None or got.config is not config:
+        if len(_MAPPINGS) > 256:
+            _MAPPINGS.clear()
+        got = _MAPPINGS[id(config)] = _Mapping(config)
+    return got
+
+
+def to_controls(actions: np.ndarray, config: ScenarioConfig,
+                observations: np.ndarray | None = None) -> np.ndarray:
     """Physical controls (v [m/s], omega [rad/s]) ``(..., 2)`` of normalised actions
-    ``(..., 2)``: clipped to ``[-1, 1]``, times ``(v_max, omega_max)``. Non-finite
-    entries stay non-finite (the simulator refuses them, or zeroes and counts them).
+    ``(..., 2)``: clipped to ``[-1, 1]``, times ``(v_max, omega_max)``; with
+    ``config.action_mode="residual"`` that is a correction, scaled by ``residual_scale``,
+    added to Algorithm III.1's controls for ``observations`` and saturated (module
+    docstring). Non-finite entries stay non-finite (the simulator refuses them, or
+    zeroes and counts them).
+
+    Args:
+        actions: ``(..., 2)`` normalised actions.
+        config: The scenario (limits, action mode).
+        observations: ``(..., D)`` the robots' raw (unnormalised) observations, with the
+            same leading shape; needed by the residual mode only.
 
     Raises:
-        ValueError: non-numeric actions, or unlimited control limits.
+        ValueError: non-numeric actions, unlimited control limits, or a residual mode
+            without observations.
     """
     try:
         a = np.asarray(actions, dtype=np.float64)
@@ -63,17 +111,29 @@ def to_controls(actions: np.ndarray, config: ScenarioConfig) -> np.ndarray:
         raise ValueError(f"action: expected numeric actions, got {actions!r:.80}") from exc
     if a.ndim == 0 or a.shape[-1] != 2:
         raise ValueError(f"action: expected a last axis of 2 (v, omega), got shape {a.shape}")
-    out = np.clip(a, -1.0, 1.0)
+    mp = _mapping(config)
+    out = np.clip(a, -1.0, 1.0) * mp.scale
+    if mp.residual:
+        if observations is None:
+            raise ValueError("observations: action_mode='residual' needs the robots' "
+                             "observations to compute Algorithm III.1's controls")
+        obs = np.asarray(observations, dtype=np.float64)
+        if obs.shape[:-1] != a.shape[:-1]:
+            raise ValueError(f"observations: expected a leading shape {a.shape[:-1]} like the "
+                             f"actions', got {obs.shape}")
+        base = expert_controls(mp.layout.unpack(obs), mp.params)
+        out = np.clip(base + mp.beta * out, -mp.scale, mp.scale)
     if not np.isfinite(a.sum()):  # NaN/inf stay non-finite: the simulator refuses them,
         bad = ~np.isfinite(a)     # or zeroes and counts them
         out[bad] = a[bad]
-    return out * config.action_scale
+    return out
 
 
 def to_actions(controls: np.ndarray, config: ScenarioConfig) -> np.ndarray:
     """Normalised actions ``(..., 2)`` of physical controls: ``u / (v_max, omega_max)``,
-    clipped to ``[-1, 1]`` (the inverse of :func:`to_controls` inside the limits)."""
-    return np.clip(np.asarray(controls, dtype=np.float64) / config.action_scale, -1.0, 1.0)
+    clipped to ``[-1, 1]`` (the inverse of :func:`to_controls` inside the limits, in the
+    direct action mode)."""
+    return np.clip(np.asarray(controls, dtype=np.float64) / _mapping(config).scale, -1.0, 1.0)
 
 
 def actor_controls(actor: Any, observations: np.ndarray, config: ScenarioConfig) -> np.ndarray:
@@ -86,7 +146,8 @@ def actor_controls(actor: Any, observations: np.ndarray, config: ScenarioConfig)
     if hasattr(actor, "controls"):
         return np.asarray(actor.controls(observations), dtype=np.float64)
     action, _ = actor.predict(observations, deterministic=True)
-    return to_controls(np.asarray(action).reshape(*observations.shape[:-1], 2), config)
+    return to_controls(np.asarray(action).reshape(*observations.shape[:-1], 2), config,
+                       observations)
 
 
 def _describe_view(env: Any) -> tuple[ScenarioConfig, bool, Any]:
@@ -129,8 +190,9 @@ class ExpertPolicy:
     ``gymnasium.make`` env, a vector env, the SB3 VecEnv (also behind
     ``VecNormalize``, whose observations it unnormalises) — it computes the
     paper's controller from the observation alone and returns normalised
-    actions like the env's (``u / (v_max, omega_max)``, clipped to [-1, 1];
-    float32, or float64 for float64 observations):
+    actions like the env's (``u / (v_max, omega_max)``, clipped to [-1, 1]; zeros in
+    the residual action mode, where ``a = 0`` is this controller; float32, or float64
+    for float64 observations):
 
     * one robot's observation ``(D,)`` -> ``(2,)``; a batch ``(N, D)`` -> ``(N, 2)``;
     * the ParallelEnv's observation dict ``{agent: (D,)}`` -> ``{agent: (2,)}``
@@ -192,7 +254,10 @@ class ExpertPolicy:
                 raise ValueError(f"observation: expected a last axis of {self.m * self.layout.size} "
                                  f"(joint view), got shape {obs.shape}")
             obs = obs.reshape(*lead, self.m, self.layout.size)
-        action = to_actions(self.controls(obs), self.config)
+        if self.config.action_mode == "residual":  # the paper's controller is a = 0
+            action = np.zeros((*obs.shape[:-1], 2))
+        else:
+            action = to_actions(self.controls(obs), self.config)
         if self.joint:
             action = action.reshape(*lead, 2 * self.m)
         return action.astype(out_dtype), state

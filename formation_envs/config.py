@@ -219,6 +219,8 @@ class ObservationConfig:
 
 #: The scenario splits: nominal training conditions and held-out test conditions.
 SPLITS: tuple[str, ...] = ("train", "test")
+#: How the env views read an action (``ScenarioConfig.action_mode``).
+ACTION_MODES: tuple[str, ...] = ("direct", "residual")
 
 
 def _obstacles(value: Any) -> tuple[tuple[float, float, float], ...]:
@@ -261,6 +263,15 @@ class ScenarioConfig:
         terminate_on_collision: End the episode when any robot collides.
         invalid_actions: ``"raise"`` refuses NaN/inf actions; ``"zero"`` replaces
             them by 0 and counts them in ``info["invalid_actions"]``.
+        action_mode: How the env views read a robot's action :math:`a \\in [-1, 1]^2`.
+            ``"direct"`` (default): the controls themselves,
+            :math:`u = a \\odot (v_{max}, \\omega_{max})`. ``"residual"``: a bounded
+            correction of Algorithm III.1's controls :math:`u_{III.1}` (computed from the
+            robot's own, measured observation),
+            :math:`u = \\mathrm{sat}(u_{III.1} + \\beta\\, a \\odot (v_{max}, \\omega_{max}))`,
+            so ``a = 0`` is the paper's controller (:mod:`formation_envs.actors`).
+        residual_scale: :math:`\\beta`, the residual's reach as a fraction of the control
+            limits, in (0, 2] (``action_mode="residual"`` only) [1].
         noise: Measurement and actuation noise (:class:`NoiseConfig`; default none).
         disturbance: ``(vx, vy)`` constant drift [m/s] added to every robot's world
             velocity, :math:`\\dot x_i = v_i(\\cos\\varphi_i, \\sin\\varphi_i) + d`
@@ -295,6 +306,8 @@ class ScenarioConfig:
     max_cycles: int = 1000
     terminate_on_collision: bool = False
     invalid_actions: str = "raise"
+    action_mode: str = "direct"
+    residual_scale: float = 0.25
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     disturbance: tuple[float, float] = (0.0, 0.0)
     split: str = "train"
@@ -336,6 +349,9 @@ class ScenarioConfig:
         set_(self, "terminate_on_collision", val.boolean("terminate_on_collision",
                                                          self.terminate_on_collision))
         val.choice("invalid_actions", self.invalid_actions, ["raise", "zero"])
+        val.choice("action_mode", self.action_mode, list(ACTION_MODES))
+        set_(self, "residual_scale", val.real("residual_scale", self.residual_scale,
+                                              low=0.0, high=2.0, low_inclusive=False))
         drift = val.array("disturbance", self.disturbance, (2,))
         if np.hypot(*drift) > 10.0:
             raise ValueError(f"disturbance: |d| must be <= 10 m/s, got {np.hypot(*drift):g}")

@@ -16,13 +16,15 @@ def _actions(m: int) -> np.ndarray:
     return np.random.default_rng(0).uniform(-1, 1, (STEPS, m, 2)).astype(np.float32)
 
 
+@pytest.mark.parametrize("action_mode", ["direct", "residual"])
 @pytest.mark.parametrize("name", ["triangle_obstacle", "square_figure_eight"])
-def test_all_views_agree(name):
-    cfg = fe.scenarios.get(name)
+def test_all_views_agree(name, action_mode):
+    kw = {"action_mode": action_mode}
+    cfg = fe.scenarios.get(name, **kw)
     acts = _actions(cfg.m)
     poses = {}
 
-    env = gym.make(fe.env_id(name))
+    env = gym.make(fe.env_id(name), **kw)
     env.reset(seed=SEED)
     out = []
     for a in acts:
@@ -30,7 +32,7 @@ def test_all_views_agree(name):
         out.append(env.unwrapped.sim.pose[0].copy())
     poses["gym"] = np.stack(out)
 
-    par = fe.parallel_env(name)
+    par = fe.parallel_env(name, **kw)
     par.reset(seed=SEED)
     out = []
     for a in acts:
@@ -38,7 +40,7 @@ def test_all_views_agree(name):
         out.append(par.sim.pose[0].copy())
     poses["parallel"] = np.stack(out)
 
-    aec = fe.env(name)
+    aec = fe.env(name, **kw)
     aec.reset(seed=SEED)
     out = []
     for a in acts:
@@ -47,7 +49,7 @@ def test_all_views_agree(name):
         out.append(aec.unwrapped.sim.pose[0].copy())
     poses["aec"] = np.stack(out)
 
-    vec = gym.make_vec(fe.env_id(name), num_envs=3)
+    vec = gym.make_vec(fe.env_id(name), num_envs=3, **kw)
     vec.reset(seed=SEED - 1)  # copy 1 gets SEED
     out = []
     for a in acts:
@@ -58,7 +60,7 @@ def test_all_views_agree(name):
     pytest.importorskip("stable_baselines3")
     from formation_envs.envs.sb3 import FormationSB3VecEnv
 
-    sb3 = FormationSB3VecEnv(name, num_envs=1, seed=SEED)
+    sb3 = FormationSB3VecEnv(name, num_envs=1, seed=SEED, **kw)
     sb3.reset()
     out = []
     for a in acts:
@@ -67,7 +69,7 @@ def test_all_views_agree(name):
     poses["sb3"] = np.stack(out)
 
     fixed = iter(acts)
-    traj = fe.simulate(name, policy=lambda obs: next(fixed), steps=STEPS - 1, seed=SEED)
+    traj = fe.simulate(name, policy=lambda obs: next(fixed), steps=STEPS - 1, seed=SEED, **kw)
     poses["simulate"] = traj.poses[1:]
 
     for key, value in poses.items():

@@ -2,7 +2,8 @@
 
 **Action mapping.** Each robot's action :math:`a \\in [-1, 1]^2` (``float32``) maps
 onto the control limits by :func:`formation_envs.actors.to_controls`, the one place
-that mapping is written. Non-finite actions raise ``ValueError`` (or, with
+that mapping is written (with ``action_mode="residual"``, as a bounded correction of
+Algorithm III.1's controls for the robots' current observations). Non-finite actions raise ``ValueError`` (or, with
 ``invalid_actions="zero"``, are replaced by 0 and counted in ``info["invalid_actions"]``).
 """
 
@@ -34,11 +35,15 @@ def action_box(copies: int = 1) -> spaces.Box:
 def decode_actions(sim: FormationSim, actions: np.ndarray) -> np.ndarray:
     """Normalised actions ``(B, m, 2)`` to physical controls (v [m/s], omega [rad/s]),
     with :func:`formation_envs.actors.to_controls`. Shape and finiteness are checked once,
-    by ``sim.step`` (non-finite entries stay non-finite here).
+    by ``sim.step`` (non-finite entries stay non-finite here). In the residual action
+    mode the base controls come from ``sim.observe()`` (float64, the measured state the
+    robots observe now: the same observations the rollout loop gives an actor).
 
     Raises:
         ValueError: non-numeric actions, or a last axis other than 2.
     """
+    if sim.config.action_mode == "residual":
+        return to_controls(actions, sim.config, sim.observe())
     return to_controls(actions, sim.config)
 
 
