@@ -1,60 +1,121 @@
-"""``python -m baselines.compare``: several policies side by side, as tables and plots.
+"""``python -m baselines.compare``: policies and groups of training runs side by side, on the
+same episodes, as tables and plots.
 
 Examples::
 
-    # result files from baselines.evaluate
-    python -m baselines.compare expert.json ppo.json --out-dir cmp
-    # run directories of baselines.train: their evaluation, the expert's, learning curves
-    python -m baselines.compare runs/ppo_triangle_s0 runs/bc_triangle_s0 --out-dir cmp
-    # evaluate first, then compare (same scenario, seeds and overrides for all)
+    # policies and run directories, each evaluated here on the same 20 episodes
     python -m baselines.compare --run expert --run random --run runs/ppo_triangle_s0 \\
-        --scenario triangle --episodes 20 --out-dir cmp
+        --scenario triangle --episodes 20 --seed 1000 --out-dir cmp
+    # run directories as positional inputs: re-evaluated like --run DIR (the expert is added)
+    python -m baselines.compare runs/ppo_triangle_s0 runs/bc_triangle_s0 --out-dir cmp
+    # several training seeds per method: one column per method (IQM over the runs' episodes)
+    python -m baselines.compare --group ppo='results/triangle/ppo_s*' \\
+        --group residual='results/triangle/residual_s*' --run random --scenario triangle \\
+        --split test --episodes 20 --seed 1000 --out-dir results/triangle/compare_test
+    # result files of baselines.evaluate, if they were evaluated on these very episodes
+    python -m baselines.evaluate --policy expert --seed 1000 --episodes 20 --out expert.json
+    python -m baselines.compare expert.json --run runs/ppo_triangle_s0 --out-dir cmp
 
-Writes into ``--out-dir``: ``comparison.md`` and ``comparison.csv`` (mean ± 95% CI
-per metric, one column per policy), ``comparison.json``, ``metrics.png`` (bars
-with CI error bars), ``learning_curves.png`` (for run directories with a
-learning curve) and ``overlay.png`` (the policies' trajectories on one seed,
-re-run through the rollout loop).
+Every column is measured on the same episodes: scenario ``--scenario``, split
+``--split``, overrides ``--set``, seeds ``--seed`` ... ``--seed + --episodes - 1``,
+deterministic actions. Policies (``--run``, run directories and model files given as
+inputs, the members of each ``--group``) are evaluated here through
+:func:`baselines.evaluate.evaluate` (each once per invocation; the results are saved
+under ``OUT/results/``); a run directory's own ``evaluation/*.json`` is not used. A
+result file given as input is accepted only if it was evaluated on the same episodes,
+else the command stops and says what differs. The expert is the reference (first)
+column, evaluated here unless it was given.
+
+Statistics (:mod:`baselines.stats`): a single policy shows the mean over episodes with a
+95% percentile bootstrap interval; a group (``--group LABEL=DIR[,DIR...]``, shell
+patterns allowed) shows the interquartile mean of its runs' pooled episodes with a 95%
+bootstrap interval over runs, and the mean ± std of the per-run means.
+
+Writes into ``--out-dir``: ``comparison.md`` and ``comparison.csv`` (one row per metric,
+one column per policy or group), ``comparison.json`` (everything, per-run means
+included), ``metrics.png`` (bars with the intervals as error bars, per-run means as
+dots), ``learning_curves.png`` (runs with a learning curve; groups as their mean with a
+min-max band) and ``overlay.png`` (the policies' trajectories on one seed; a group's
+first run).
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
+import json
 import os
 import re
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from formation_envs.atomic import write_json_atomic, write_text_atomic
 
 from .cli import ArgumentParser, nonnegative_int, positive_int, run
-from .overrides import from_json_safe, make_config, parse_overrides, resolve_scenario
+from .overrides import json_safe, parse_overrides, resolve_scenario
 from .results import load_result, write_result
-from .tables import check_same_seeds, comparison_document, csv_table, markdown_table
+from .tables import (
+    Column,
+    columns_csv,
+    columns_document,
+    columns_markdown,
+    comparison_header,
+    flat_overrides,
+    group_column,
+    policy_column,
+    seed_range,
+    setup_differences,
+    setup_of,
+)
 
 #: Metrics drawn as bars by default (obstacle metrics added for scenarios with obstacles).
 DEFAULT_BAR_METRICS = ("return", "mean_tracking_error", "tail_tracking_error",
                        "mean_robot_formation_error", "path_progress", "control_effort")
 OBSTACLE_METRICS = ("obstacle_collisions", "min_obstacle_clearance")
+#: Policy specs that name no file.
+SIMPLE_POLICIES = ("expert", "random", "zero")
 
 
-@dataclass
-class Entry:
-    """One column of the comparison.
+@dataclass(frozen=True)
+class Setup:
+    """The episodes every column is measured on.
 
     Attributes:
-        label: Column name.
-        result: The evaluation result document.
-        source: Where it came from (file path, or ``None`` when evaluated here).
-        run_dir: The training run directory, if any (for its learning curve).
+        scenario: Scenario name.
+        split: ``"train"`` or ``"test"``.
+        episodes: Episodes per policy.
+        seed: Seed of the first episode (episode ``k``: ``seed + k``).
+        overrides: Config overrides (nested dict).
+        algo: Algorithm of models without ``run.json``.
     """
 
-    label: str
-    result: dict[str, Any]
-    source: str | None = None
-    run_dir: str | None = None
+    scenario: str
+    split: str = "train"
+    episodes: int = 20
+    seed: int = 1000
+    overrides: dict[str, Any] = field(default_factory=dict)
+    algo: str | None = None
+
+    @property
+    def seeds(self) -> list[int]:
+        return list(range(self.seed, self.seed + self.episodes))
+
+    def as_result_setup(self) -> dict[str, Any]:
+        """The setup as :func:`baselines.tables.setup_of` gives it for a result."""
+        return {"scenario": self.scenario, "split": self.split, "seeds": self.seeds,
+                "overrides": json_safe(self.overrides), "deterministic": True}
+
+
+def describe(setup: dict[str, Any]) -> str:
+    """``scenario triangle, split train, seeds 0-9, overrides max_cycles=20``."""
+    text = f"scenario {setup['scenario']}, split {setup['split']}, {seed_range(setup['seeds'])}"
+    overrides = flat_overrides(setup["overrides"])
+    text += f", overrides {' '.join(overrides)}" if overrides else ", no overrides"
+    return text + ("" if setup["deterministic"] else ", stochastic actions")
 
 
 def _unique(label: str, taken: set[str]) -> str:
@@ -65,176 +126,305 @@ def _unique(label: str, taken: set[str]) -> str:
     return out
 
 
-def entries_from_inputs(inputs: Sequence[str]) -> list[Entry]:
-    """Entries for result files and run directories.
-
-    A run directory contributes its ``evaluation/model.json`` (written by
-    ``train``) and, once, its ``evaluation/expert.json`` as the reference.
-
-    Raises:
-        ValueError: missing files or a run directory without an evaluation.
-    """
-    out: list[Entry] = []
-    expert_added = False
-    for item in inputs:
-        if os.path.isdir(item):
-            model = os.path.join(item, "evaluation", "model.json")
-            if not os.path.isfile(model):
-                raise ValueError(f"input: run directory {item!r} has no evaluation/model.json "
-                                 "(train it with eval.episodes > 0, or pass --run)")
-            out.append(Entry("", load_result(model), model, os.path.abspath(item)))
-            expert = os.path.join(item, "evaluation", "expert.json")
-            if not expert_added and os.path.isfile(expert):
-                out.append(Entry("", load_result(expert), expert))
-                expert_added = True
-        else:
-            result = load_result(item)
-            expert_added |= result["policy"]["kind"] == "expert"
-            out.append(Entry("", result, item, result["policy"].get("run_dir")))
-    return out
-
-
-def _experts_first(entries: list[Entry]) -> list[Entry]:
-    """Reference (first) column: the first expert result, if there is one; one expert only
-    per scenario/seed set."""
-    experts = [e for e in entries if e.result["policy"]["kind"] == "expert"]
-    others = [e for e in entries if e.result["policy"]["kind"] != "expert"]
-    return experts[:1] + others + experts[1:]
-
-
-def _label_entries(entries: list[Entry], labels: Sequence[str] | None) -> None:
-    if labels:
-        if len(labels) != len(entries):
-            raise ValueError(f"--labels: {len(labels)} labels for {len(entries)} results")
-        for e, label in zip(entries, labels, strict=True):
-            e.label = label
-        return
-    taken: set[str] = set()
-    for e in entries:
-        e.label = _unique(e.result["policy"].get("label") or e.result["policy"]["kind"], taken)
-
-
-def _rerun_spec(result: dict[str, Any]) -> str:
-    pol = result["policy"]
-    return pol["model_path"] if pol["kind"] == "model" else pol["kind"]
-
-
-def overlay_rollouts(entries: Sequence[Entry], seed: int) -> dict[str, Any]:
-    """Re-run each entry's policy for one episode of ``seed`` (expert, models; random only
-    when nothing else is there) through the rollout loop, in its result's scenario."""
-    from .models import load_actor, policy_config
-    from .rollout import run_episodes
-
-    chosen = [e for e in entries if e.result["policy"]["kind"] != "random"]
-    if len(chosen) < 2:
-        chosen = list(entries)
-    out = {}
-    for e in chosen:
-        res = e.result
-        config = make_config(res["scenario"], {**from_json_safe(res["overrides"]),
-                                               "split": res.get("split", "train")})
-        actor, info = load_actor(_rerun_spec(res), config, algo=res["policy"].get("algo"),
-                                 deterministic=res.get("deterministic", True))
-        out[e.label] = run_episodes(policy_config(config, info), actor, 1, seed=seed)
-    return out
-
-
 def _safe_name(label: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", label).strip("_") or "policy"
 
 
-def compare(entries: list[Entry], out_dir: str, labels: Sequence[str] | None = None,
-            metrics: Sequence[str] | None = None, plots: bool = True,
-            overlay_seed: int | None = None, log: Any = print) -> dict[str, Any]:
-    """Write the tables, the comparison document and the plots of ``entries``.
+def _spec_key(spec: str) -> str:
+    return spec if spec in SIMPLE_POLICIES else os.path.realpath(spec)
+
+
+class Evaluator:
+    """Evaluates policy specs on one :class:`Setup` through
+    :func:`baselines.evaluate.evaluate`, each spec once (a cache keyed by the spec and
+    the setup), and writes each result to ``out_dir/results/<label>.json``."""
+
+    def __init__(self, setup: Setup, out_dir: str, log: Any = print) -> None:
+        self.setup, self.out_dir, self.log = setup, out_dir, log
+        self._cache: dict[tuple, tuple[dict[str, Any], str]] = {}
+        self._names: set[str] = set()
+
+    def __call__(self, spec: str) -> tuple[dict[str, Any], str]:
+        """``(result, file)`` of ``spec`` on the setup's episodes."""
+        from .evaluate import evaluate
+
+        s = self.setup
+        key = (_spec_key(spec), s.scenario, s.split, tuple(s.seeds),
+               json.dumps(json_safe(s.overrides), sort_keys=True), s.algo)
+        if key not in self._cache:
+            _, result, info = evaluate(s.scenario, spec, episodes=s.episodes, seed=s.seed,
+                                       overrides=s.overrides, algo=s.algo, split=s.split)
+            name = _unique(_safe_name(info.label), self._names)
+            path = os.path.join(self.out_dir, "results", f"{name}.json")
+            write_result(path, result)
+            self._cache[key] = (result, path)
+        return self._cache[key]
+
+
+def expand_members(label: str, items: Sequence[str]) -> list[str]:
+    """The run directories of ``--group LABEL=...``: each item, or the sorted matches of
+    a shell pattern (``*``, ``?``, ``[...]``).
+
+    Raises:
+        ValueError: a pattern that matches nothing, or a run listed twice.
+    """
+    out: list[str] = []
+    for item in items:
+        if glob.has_magic(item):
+            matches = sorted(glob.glob(item))
+            if not matches:
+                raise ValueError(f"--group {label}: pattern {item!r} matches nothing")
+            out += matches
+        else:
+            out.append(item)
+    seen: set[str] = set()
+    for member in out:
+        key = os.path.realpath(member)
+        if key in seen:
+            raise ValueError(f"--group {label}: run {member!r} is listed twice")
+        seen.add(key)
+    return out
+
+
+def parse_group(text: str) -> tuple[str, list[str]]:
+    """``"ppo=runs/a,runs/b"`` -> ``("ppo", ["runs/a", "runs/b"])``.
+
+    Raises:
+        ValueError: no ``=``, an empty label or no directories.
+    """
+    label, sep, rest = text.partition("=")
+    label = label.strip()
+    items = [s.strip() for s in rest.split(",") if s.strip()]
+    if not sep or not label or not items:
+        raise ValueError(f"--group: expected LABEL=DIR[,DIR...], got {text!r}")
+    return label, items
+
+
+def _is_result_file(item: str) -> bool:
+    return not (os.path.isdir(item) or item.endswith(".zip"))
+
+
+def checked_result(path: str, setup: Setup) -> dict[str, Any]:
+    """A result file given as input, if it was evaluated on the setup's episodes.
+
+    Raises:
+        ValueError: unreadable, or evaluated on other episodes (the message names the
+            fields that differ).
+    """
+    result = load_result(path)
+    want = setup.as_result_setup()
+    have = setup_of(result)
+    diff = setup_differences(have, want)
+    if diff:
+        raise ValueError(
+            f"input: {path} was evaluated on {describe(have)}, the comparison is on "
+            f"{describe(want)} ({', '.join(diff)} differ); pass the run directory instead "
+            "(it is re-evaluated on the comparison's episodes) or matching "
+            "--scenario/--split/--seed/--episodes/--set")
+    return result
+
+
+def build_columns(setup: Setup, out_dir: str, inputs: Sequence[str] = (),
+                  specs: Sequence[tuple[str, str]] = (),
+                  labels: Sequence[str] | None = None, log: Any = print) -> list[Column]:
+    """The comparison's columns, all on ``setup``'s episodes, the reference first.
+
+    Args:
+        setup: The episodes.
+        out_dir: Output folder (evaluations are saved under ``results/``).
+        inputs: Result files (checked against ``setup``), run directories and model
+            files (evaluated).
+        specs: ``("run", SPEC)`` and ``("group", "LABEL=DIR[,DIR...]")`` in order.
+        labels: Column names, reference first (default: the policies' labels and
+            the groups' own).
+        log: Where to report progress.
+
+    Raises:
+        ValueError: bad input, or a result file of other episodes.
+    """
+    evaluator = Evaluator(setup, out_dir, log)
+    columns: list[Column] = []
+    taken: set[str] = set()
+
+    def single(result: dict[str, Any], file: str | None) -> None:
+        label = _unique(result["policy"].get("label") or result["policy"]["kind"], taken)
+        columns.append(policy_column(result, label, file))
+
+    # result files are read (and refused), the labels counted, before anything runs
+    given = {item: checked_result(item, setup) for item in inputs if _is_result_file(item)}
+    expert_given = (any(r["policy"]["kind"] == "expert" for r in given.values())
+                    or ("run", "expert") in specs)
+    n_columns = len(inputs) + len(specs) + (not expert_given)
+    if labels and len(labels) != n_columns:
+        added = "" if expert_given else ", the expert added as the reference"
+        raise ValueError(f"--labels: {len(labels)} labels for {n_columns} columns (reference "
+                         f"first{added})")
+    if labels and len(set(labels)) != len(labels):
+        raise ValueError("--labels: the labels must be distinct")
+    for item in inputs:
+        if item in given:
+            single(given[item], item)
+        else:
+            single(*evaluator(item))
+    for kind, value in specs:
+        if kind == "run":
+            single(*evaluator(value))
+            continue
+        label, items = parse_group(value)
+        members = expand_members(label, items)
+        evaluated = [evaluator(m) for m in members]
+        columns.append(group_column([r for r, _ in evaluated], _unique(label, taken),
+                                    [f for _, f in evaluated]))
+    if not columns:
+        raise ValueError("input: nothing to compare (give run directories, result files, "
+                         "--run or --group)")
+    experts = [c for c in columns if c.kind == "policy"
+               and c.results[0]["policy"]["kind"] == "expert"]
+    if experts:
+        columns.remove(experts[0])
+        columns.insert(0, experts[0])
+    else:
+        result, file = evaluator("expert")
+        columns.insert(0, policy_column(result, _unique("expert", taken), file))
+    if labels:
+        for c, label in zip(columns, labels, strict=True):
+            c.label = label
+    return columns
+
+
+def overlay_rollouts(columns: Sequence[Column], seed: int) -> dict[str, Any]:
+    """One episode (``seed``) of each column's policy (a group's first run; random only
+    when fewer than two others), evaluated through :func:`baselines.evaluate.evaluate`
+    on the columns' scenario, split and overrides."""
+    from .evaluate import evaluate
+    from .overrides import from_json_safe
+
+    chosen = [c for c in columns if c.results[0]["policy"]["kind"] != "random"]
+    if len(chosen) < 2:
+        chosen = list(columns)
+    out = {}
+    for c in chosen:
+        res = c.results[0]
+        pol = res["policy"]
+        spec = pol["model_path"] if pol["kind"] == "model" else pol["kind"]
+        rollout, _, _ = evaluate(res["scenario"], spec, episodes=1, seed=seed,
+                                 overrides=from_json_safe(res["overrides"]), algo=pol.get("algo"),
+                                 deterministic=res.get("deterministic", True),
+                                 split=res.get("split", "train"))
+        out[c.label] = rollout
+    return out
+
+
+def learning_curves(columns: Sequence[Column]) -> tuple[dict[str, Any], dict[str, list]]:
+    """``(single runs: label -> curve, groups: label -> [curves])`` of the columns whose
+    runs have a non-empty ``learning_curve.csv``."""
+    from .callbacks import read_curve
+
+    def curve_of(result: dict[str, Any]) -> dict[str, np.ndarray] | None:
+        run_dir = result["policy"].get("run_dir")
+        path = os.path.join(run_dir, "learning_curve.csv") if run_dir else None
+        if not path or not os.path.isfile(path):
+            return None
+        curve = read_curve(path)
+        return curve if curve["timesteps"].size else None
+
+    singles: dict[str, Any] = {}
+    groups: dict[str, list] = {}
+    for c in columns:
+        curves = [cv for cv in (curve_of(r) for r in c.results) if cv is not None]
+        if curves and c.kind == "group":
+            groups[c.label] = curves
+        elif curves:
+            singles[c.label] = curves[0]
+    return singles, groups
+
+
+def compare(columns: list[Column], out_dir: str, metrics: Sequence[str] | None = None,
+            plots: bool = True, overlay_seed: int | None = None,
+            log: Any = print) -> dict[str, Any]:
+    """Write the tables, the comparison document and the plots of ``columns``.
 
     Returns:
         The comparison document (also written as ``comparison.json``).
     """
-    if not entries:
-        raise ValueError("input: nothing to compare (give result files, run directories or --run)")
-    entries = _experts_first(entries)
-    _label_entries(entries, labels)
-    results = [e.result for e in entries]
-    names = [e.label for e in entries]
-    if not check_same_seeds(results):
-        print("note: the results differ in scenario, overrides or seeds; the comparison is "
-              "not on the same episodes", file=sys.stderr)
+    if not columns:
+        raise ValueError("input: nothing to compare (give run directories, result files, "
+                         "--run or --group)")
     os.makedirs(out_dir, exist_ok=True)
-    doc = comparison_document(results, names, [e.source for e in entries])
+    doc = columns_document(columns)
+    if not doc["same_seeds"]:
+        print("note: the columns differ in scenario, split, overrides or seeds; the "
+              "comparison is not on the same episodes", file=sys.stderr)
     written = [os.path.join(out_dir, f) for f in ("comparison.md", "comparison.csv",
                                                   "comparison.json")]
-    title = (f"# Comparison on {results[0]['scenario']}\n\n{results[0]['episodes']} episodes "
-             f"per policy, seeds from {results[0]['seed']}; mean ± 95% CI (Student t). "
-             f"Reference: {names[0]}.\n\n")
-    write_text_atomic(written[0], title + markdown_table(results, names))
-    write_text_atomic(written[1], csv_table(results, names))
+    table = columns_markdown(columns)
+    write_text_atomic(written[0], comparison_header(columns) + table)
+    write_text_atomic(written[1], columns_csv(columns))
     write_json_atomic(written[2], doc)
     if plots:
-        from .callbacks import read_curve
         from .figures import plot_learning_curves, plot_metric_bars, plot_overlay
 
         if metrics is None:
             metrics = list(DEFAULT_BAR_METRICS)
-            if any(r["scenario_info"]["n_obstacles"] for r in results):
+            if any(r["scenario_info"]["n_obstacles"] for c in columns for r in c.results):
                 metrics += list(OBSTACLE_METRICS)
         path = os.path.join(out_dir, "metrics.png")
-        written.append(plot_metric_bars(results, names, metrics, path))
-        curves = {}
-        for e in entries:
-            curve_file = os.path.join(e.run_dir, "learning_curve.csv") if e.run_dir else None
-            if curve_file and os.path.isfile(curve_file):
-                curve = read_curve(curve_file)
-                if curve["timesteps"].size:
-                    curves[e.label] = curve
-        if curves:
-            reference = {f"{e.label} (evaluation)": e.result["aggregate"]["return"]["mean"]
-                         for e in entries if e.result["policy"]["kind"] == "expert"}
+        written.append(plot_metric_bars(columns, metrics, path))
+        singles, groups = learning_curves(columns)
+        if singles or groups:
+            reference = {f"{c.label} (evaluation)": c.stats["return"]["mean"]
+                         for c in columns[:1]
+                         if c.results[0]["policy"]["kind"] == "expert"}
             path = os.path.join(out_dir, "learning_curves.png")
-            written.append(plot_learning_curves(curves, path, reference))
-        if len(entries) >= 2:
-            seed = results[0]["seed"] if overlay_seed is None else overlay_seed
+            written.append(plot_learning_curves(singles, path, reference, groups=groups))
+        if len(columns) >= 2:
+            seed = columns[0].results[0]["seed"] if overlay_seed is None else overlay_seed
             path = os.path.join(out_dir, "overlay.png")
-            written.append(plot_overlay(overlay_rollouts(entries, seed), path))
-    log(markdown_table(results, names).rstrip())
+            written.append(plot_overlay(overlay_rollouts(columns, seed), path))
+    log(table.rstrip())
     for path in written:
         log(f"wrote {path}")
     return doc
 
 
-def evaluate_runs(specs: Sequence[str], scenario: str, episodes: int, seed: int,
-                  overrides: dict[str, Any], out_dir: str, algo: str | None = None) -> list[Entry]:
-    """Evaluate each policy spec on the same episodes; results saved under ``out_dir/results``."""
-    from .evaluate import evaluate
+class _Append(argparse.Action):
+    """Append ``(kind, value)`` to one list, so ``--run`` and ``--group`` keep their order."""
 
-    out = []
-    taken: set[str] = set()
-    for spec in specs:
-        _, result, info = evaluate(scenario, spec, episodes=episodes, seed=seed,
-                                   overrides=overrides, algo=algo)
-        name = _unique(_safe_name(info.label), taken)
-        path = os.path.join(out_dir, "results", f"{name}.json")
-        write_result(path, result)
-        out.append(Entry("", result, path, info.run_dir))
-    return out
+    def __call__(self, parser: Any, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        items = list(getattr(namespace, self.dest) or [])
+        items.append((self.const, values))
+        setattr(namespace, self.dest, items)
 
 
 def build_parser() -> ArgumentParser:
     parser = ArgumentParser(
         prog="python -m baselines.compare",
-        description="Compare policies: Markdown/CSV tables, metric bars, learning curves and "
-                    "trajectory overlays.",
+        description="Compare policies and groups of training runs on the same episodes: "
+                    "Markdown/CSV/JSON tables, metric bars, learning curves and trajectory "
+                    "overlays.",
     )
-    parser.add_argument("inputs", nargs="*", help="result JSON files or training run directories")
-    parser.add_argument("--run", action="append", default=[], metavar="POLICY",
-                        help="evaluate this policy first (expert, random, a model or run "
-                             "directory); repeatable")
-    parser.add_argument("--scenario", default="triangle", help="scenario for --run")
-    parser.add_argument("--episodes", type=positive_int, default=10, help="episodes for --run")
-    parser.add_argument("--seed", type=nonnegative_int, default=0, help="first seed for --run")
+    parser.add_argument("inputs", nargs="*",
+                        help="run directories or model files (evaluated as --run) and result "
+                             "JSON files (only if evaluated on the same episodes)")
+    parser.add_argument("--run", dest="columns", action=_Append, const="run", default=[],
+                        metavar="POLICY",
+                        help="one column: expert | random | zero | a model .zip | a run "
+                             "directory; repeatable")
+    parser.add_argument("--group", dest="columns", action=_Append, const="group", default=[],
+                        metavar="LABEL=DIR[,DIR...]",
+                        help="one column over several training runs (e.g. seeds); DIR may be "
+                             "a shell pattern (quote it); repeatable")
+    parser.add_argument("--scenario", default="triangle", help="scenario name or Gymnasium ID")
+    parser.add_argument("--split", choices=["train", "test"], default="train",
+                        help="scenario split: nominal (train) or held-out test conditions")
+    parser.add_argument("--episodes", type=positive_int, default=20,
+                        help="episodes per policy")
+    parser.add_argument("--seed", type=nonnegative_int, default=1000,
+                        help="seed of episode 0; episode k is seeded seed + k")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
-                        metavar="KEY=VALUE", help="config override for --run (repeatable)")
-    parser.add_argument("--algo", help="algorithm of --run models without run.json")
+                        metavar="KEY=VALUE", help="config override (repeatable)")
+    parser.add_argument("--algo", help="algorithm of models without run.json")
     parser.add_argument("--labels", help="comma-separated column names (reference first)")
     parser.add_argument("--metrics", help="comma-separated metrics for the bar plot")
     parser.add_argument("--overlay-seed", type=nonnegative_int,
@@ -254,13 +444,14 @@ def _main(args: argparse.Namespace) -> int:
         if unknown:
             raise ValueError(f"--metrics: unknown metric {unknown[0]!r}; "
                              f"available: {', '.join(METRICS)}")
-    entries = entries_from_inputs(args.inputs)
-    if args.run:
-        scenario = resolve_scenario(args.scenario)
-        entries += evaluate_runs(args.run, scenario, args.episodes, args.seed,
-                                 parse_overrides(args.overrides), args.out_dir, args.algo)
+    if not args.inputs and not args.columns:
+        raise ValueError("input: nothing to compare (give run directories, result files, "
+                         "--run or --group)")
+    setup = Setup(resolve_scenario(args.scenario), args.split, args.episodes, args.seed,
+                  parse_overrides(args.overrides), args.algo)
     labels = [s.strip() for s in args.labels.split(",")] if args.labels else None
-    compare(entries, args.out_dir, labels=labels, metrics=metrics, plots=not args.no_plots,
+    columns = build_columns(setup, args.out_dir, args.inputs, args.columns, labels)
+    compare(columns, args.out_dir, metrics=metrics, plots=not args.no_plots,
             overlay_seed=args.overlay_seed)
     return 0
 
