@@ -24,7 +24,8 @@ directory layout (``--run-dir``, default ``runs/<algo>_<scenario>_s<seed>``)::
     learning_curve.csv           episode returns over timesteps
     bc_history.csv               behaviour-cloning losses per epoch (bc / --init-from-expert)
     tb/                          TensorBoard logs
-    evaluation/{model,expert}.json, comparison.json, comparison.md
+    evaluation/{model,expert}.json, evaluation/{model,expert}_test.json (test split),
+                                 comparison.json, comparison.md
 
 ``--max-minutes 30`` bounds a run by wall time (then it is saved and compared as
 usual); without ``--timesteps`` the wall time alone decides (the config's default
@@ -45,6 +46,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from formation_envs.atomic import write_json_atomic, write_text_atomic
+from formation_envs.config import SPLITS
 
 from .algos import BC_MODEL_ALGO, ON_POLICY, algo_class, algo_names, sb3_kwargs
 from .cli import ArgumentParser, nonnegative_int, positive_float, positive_int, run
@@ -143,33 +145,40 @@ def compare_with_expert(run: Run, cfg: Mapping[str, Any], log: Log) -> dict[str,
     """Evaluate the saved model and the expert on the same seeds; write the comparison.
 
     Loads the model from the run directory exactly as ``evaluate`` does.
-    Writes ``evaluation/model.json``, ``evaluation/expert.json``,
+    Writes ``evaluation/model.json``, ``evaluation/expert.json`` (the training split),
+    ``evaluation/model_test.json``, ``evaluation/expert_test.json`` (the held-out test
+    split, same seeds),
     ``comparison.json`` and ``comparison.md``; returns the comparison document
     (``None`` when ``eval.episodes`` is 0).
     """
     from .evaluate import evaluate, format_table
     from .results import write_result
+    from .stats import INTERVAL_METHOD
     from .tables import comparison_document, markdown_table
 
     episodes, seed = cfg["eval"]["episodes"], cfg["eval"]["seed"]
     if episodes == 0:
         return None
     results, files = [], []
-    for spec, name in (("expert", "expert"), (run.path, "model")):
-        _, result, info = evaluate(cfg["scenario"], spec, episodes=episodes, seed=seed,
-                                   overrides=cfg["env"])
-        path = run.file(EVAL_DIR, f"{name}.json")
-        write_result(path, result)
-        results.append(result)
-        files.append(os.path.relpath(path, run.path))
-        log(f"{info.label} on {episodes} episodes (seeds {seed}..{seed + episodes - 1}):")
-        log(format_table(result))
+    for split in SPLITS:  # the table compares on the training split
+        for spec, name in (("expert", "expert"), (run.path, "model")):
+            _, result, info = evaluate(cfg["scenario"], spec, episodes=episodes, seed=seed,
+                                       overrides=cfg["env"], split=split)
+            path = run.file(EVAL_DIR, f"{name}.json" if split == "train" else
+                            f"{name}_{split}.json")
+            write_result(path, result)
+            log(f"{info.label} on {episodes} episodes (seeds {seed}..{seed + episodes - 1}, "
+                f"{split} split):")
+            log(format_table(result))
+            if split == "train":
+                results.append(result)
+                files.append(os.path.relpath(path, run.path))
     labels = ["expert", results[1]["policy"]["label"]]
     doc = comparison_document(results, labels, files)
     write_json_atomic(run.file("comparison.json"), doc)
     title = (f"# {labels[1]} vs expert on {results[0]['scenario']}\n\n"
-             f"{episodes} episodes, seeds {seed}..{seed + episodes - 1}; mean ± 95% CI "
-             "(Student t).\n\n")
+             f"{episodes} episodes, seeds {seed}..{seed + episodes - 1}, train split; "
+             f"{INTERVAL_METHOD}.\n\n")
     write_text_atomic(run.file("comparison.md"), title + markdown_table(results, labels))
     return doc
 

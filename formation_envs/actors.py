@@ -63,7 +63,7 @@ class Actor(Protocol):
 class _Mapping:
     """What the action mapping of one config needs, computed once per config."""
 
-    __slots__ = ("config", "scale", "residual", "beta", "layout", "params")
+    __slots__ = ("beta", "config", "layout", "params", "residual", "scale")
 
     def __init__(self, config: ScenarioConfig) -> None:
         self.config = config  # keeps the id used as the cache key alive

@@ -1,5 +1,7 @@
-"""Learning actually happens (slow; run with ``-m slow``): behaviour cloning with the shipped
-config matches the expert, and PPO from scratch learns to finish the triangle."""
+"""Learning actually happens. In the default run: a short PPO run from the shipped config
+(``baselines/configs/ppo.yaml``, no expert data) ends clearly above a random policy on the
+same episodes. Slow (``-m slow``): behaviour cloning matches the expert, and PPO from
+scratch reaches it on the triangle."""
 
 from __future__ import annotations
 
@@ -10,8 +12,25 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from baselines import train
+from baselines.evaluate import evaluate
 
-pytestmark = pytest.mark.slow
+
+def test_a_short_run_from_the_shipped_config_beats_random(tmp_path):
+    """About a minute of training on one core (600k robot-steps): the learned policy's
+    return must have closed at least a quarter of the gap from a random policy to the
+    expert, on the same 5 episodes (measured: about half of it, while random stays at
+    ~-1200 per robot and the expert at ~+100 on ``triangle``)."""
+    run = tmp_path / "short"
+    assert train.main(["--algo", "ppo", "--scenario", "triangle", "--timesteps", "600000",
+                       "--run-dir", str(run), "--eval-episodes", "0", "--no-progress"]) == 0
+    score = {spec: evaluate("triangle", spec, episodes=5, seed=77)[1]["aggregate"]["return"]["mean"]
+             for spec in ("random", "expert", str(run))}
+    gap = score["expert"] - score["random"]
+    assert gap > 0
+    assert score[str(run)] > score["random"] + 0.25 * gap, score
+
+
+@pytest.mark.slow
 
 
 def _comparison(run):
@@ -30,11 +49,17 @@ def test_bc_with_the_shipped_config_matches_the_expert_around_the_obstacle(tmp_p
     assert table["finish_rate"][1] == 1.0 and table["obstacle_collisions"][1] == 0
 
 
-def test_ppo_from_scratch_learns_the_triangle(tmp_path):
+@pytest.mark.slow
+def test_ppo_from_scratch_reaches_the_expert_on_the_triangle(tmp_path):
+    """The learning-results issue's bounds, with the shipped config's own budget (3M
+    robot-steps, ~4 minutes on one core): tail tracking error within 1.2x of the
+    expert's, control effort within 3x, every episode finished."""
     run = tmp_path / "ppo"
-    assert train.main(["--algo", "ppo", "--timesteps", "2500000", "--run-dir", str(run),
-                       "--eval-episodes", "10", "--no-progress"]) == 0
+    assert train.main(["--algo", "ppo", "--run-dir", str(run), "--eval-episodes", "10",
+                       "--no-progress"]) == 0
     table = _comparison(run)
     assert table["finish_rate"][1] == 1.0
-    expert, ppo = table["mean_tracking_error"]
-    assert ppo < 2.0 * expert
+    expert, ppo = table["tail_tracking_error"]
+    assert ppo <= 1.2 * expert
+    expert, ppo = table["control_effort"]
+    assert ppo <= 3.0 * expert

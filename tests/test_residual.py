@@ -82,8 +82,9 @@ def test_residual_mode_with_noise_uses_the_measured_observation():
                        seed=11, **kw)
     np.testing.assert_array_equal(np.stack(poses)[:39], traj.poses[1:])
     # and differs from the same residuals on noise-free measurements
-    clean = fe.simulate("triangle", policy=FunctionPolicy(lambda obs, it=iter(acts): next(it)),
-                        steps=39, seed=11, action_mode="residual")
+    again = iter(acts)
+    clean = fe.simulate("triangle", policy=FunctionPolicy(lambda obs: next(again)), steps=39,
+                        seed=11, action_mode="residual")
     assert not np.allclose(clean.poses, traj.poses)
 
 

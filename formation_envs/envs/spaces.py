@@ -3,8 +3,9 @@
 **Action mapping.** Each robot's action :math:`a \\in [-1, 1]^2` (``float32``) maps
 onto the control limits by :func:`formation_envs.actors.to_controls`, the one place
 that mapping is written (with ``action_mode="residual"``, as a bounded correction of
-Algorithm III.1's controls for the robots' current observations). Non-finite actions raise ``ValueError`` (or, with
-``invalid_actions="zero"``, are replaced by 0 and counted in ``info["invalid_actions"]``).
+Algorithm III.1's controls for the robots' current observations). Non-finite actions
+raise ``ValueError`` (or, with ``invalid_actions="zero"``, are replaced by 0 and
+counted in ``info["invalid_actions"]``).
 """
 
 from __future__ import annotations
