@@ -62,7 +62,7 @@ class RewardWeights:
 
     The reward of robot :math:`i` after a step is the sum of the terms below. Every
     term is bounded, so the total lies in :meth:`bounds` for every state and action
-    (with the default weights in [-8.6, 1], inside [-10, 10]). Tracking and formation
+    (with the default weights in [-26.6, 1]). Tracking and formation
     errors enter through the saturating map :math:`x / (1 + x)`, which keeps small
     errors apart (:math:`\rho = 0.01` m costs 0.09, :math:`\rho = 0.05` m costs 0.33
     with the default scale) and still grows with large ones without exceeding 1.
@@ -82,13 +82,13 @@ class RewardWeights:
                             controls over the limits (clipped to 1)
     ``smoothness``          :math:`-w\,\lVert\hat u_t-\hat u_{t-1}\rVert^2/8`,   [-w, 0]  0.5
                             change of the normalised controls (bang-bang: -w)
-    ``obstacle_margin``     :math:`-w\,\min(1,\max(0, 1 - c_i/d_s))`, clearance  [-w, 0]  1
+    ``obstacle_margin``     :math:`-w\,\min(1,\max(0, 1 - c_i/d_s))`, clearance  [-w, 0]  2
                             :math:`c_i` to the nearest obstacle's surface
                             below ``safety_distance`` :math:`d_s`
-    ``robot_margin``        the same for the gap between robot bodies            [-w, 0]  1
-    ``obstacle_collision``  :math:`-w` while robot :math:`i` overlaps an         {-w, 0}  2
+    ``robot_margin``        the same for the gap between robot bodies            [-w, 0]  2
+    ``obstacle_collision``  :math:`-w` while robot :math:`i` overlaps an         {-w, 0}  10
                             obstacle
-    ``robot_collision``     :math:`-w` while it overlaps another robot           {-w, 0}  2
+    ``robot_collision``     :math:`-w` while it overlaps another robot           {-w, 0}  10
     ======================  ===================================================  =======  ======
 
     Attributes:
@@ -106,10 +106,10 @@ class RewardWeights:
     progress: float = 1.0
     control: float = 0.1
     smoothness: float = 0.5
-    obstacle_margin: float = 1.0
-    robot_margin: float = 1.0
-    obstacle_collision: float = 2.0
-    robot_collision: float = 2.0
+    obstacle_margin: float = 2.0
+    robot_margin: float = 2.0
+    obstacle_collision: float = 10.0
+    robot_collision: float = 10.0
     tracking_scale: float = 0.1
     formation_scale: float = 0.1
     safety_distance: float = 0.1

@@ -21,10 +21,11 @@ W = RewardWeights()
 UNIT_RANGE = {t: (0.0, 1.0) if t == "progress" else (-1.0, 0.0) for t in REWARD_TERMS}
 
 
-def test_default_bounds_lie_in_plus_minus_ten():
+def test_default_bounds_are_the_sum_of_the_weights():
     low, high = W.bounds()
-    assert -10.0 <= low < 0.0 < high <= 10.0
     assert low == pytest.approx(-sum(W.weights[t] for t in REWARD_TERMS if t != "progress"))
+    assert high == W.weights["progress"]
+    assert (low, high) == pytest.approx((-26.6, 1.0))  # the documented default range
     assert set(W.weights) == set(REWARD_TERMS)
 
 

@@ -117,7 +117,7 @@ class FormationGymEnv(SimView, gym.Env):
     (tracking, formation, progress, control, smoothness, obstacle and robot margins
     and collisions; the table with formulas, ranges and weights is in the
     ParallelEnv's docstring), so every step's reward lies in
-    ``config.rewards.bounds()`` ([-8.6, 1] by default).
+    ``config.rewards.bounds()`` ([-26.6, 1] by default).
     ``info["reward_<term>"]`` (e.g. ``reward_tracking``) holds each term's mean over
     robots; ``info`` also has
     ``rho (m,)``, ``F_refs``, ``F_robots``, ``leader_s``, ``path_progress``,

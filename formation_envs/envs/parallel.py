@@ -67,7 +67,7 @@ class FormationParallelEnv(SimView, ParallelEnv):
     ## Rewards
 
     Per robot and step, the sum of nine named, bounded terms (weights and scales in
-    ``config.rewards``; the total lies in ``config.rewards.bounds()``, [-8.6, 1] with
+    ``config.rewards``; the total lies in ``config.rewards.bounds()``, [-26.6, 1] with
     the defaults, for every state and action). Each term is reported as
     ``infos[agent]["reward_<term>"]``. ρ̂ = ρ_i / 0.1 m, e = sqrt(F(x - x0) / F_s)
     with F_s the value of F for the shape grown by 10 %, â the commanded action
