@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# Regenerate results/: every training run, then the comparisons (see results/README.md).
+#
+#   bash results/regenerate.sh train     # the runs, two at a time (one core each), ~75 min on 2 cores
+#   bash results/regenerate.sh rllib     # the RLlib PPO run (run it with the rllib venv active)
+#   bash results/regenerate.sh compare   # the comparison tables and plots, both splits
+#
+# Every run uses a shipped config (baselines/configs/ppo.yaml, rllib/ppo.yaml) with the
+# default reward and no expert data; the only command-line settings are the scenario, the
+# seed, the wall-time budget and, for the residual rows, action_mode=residual.
+# Runs write into $OUT (default results/); checkpoints/ and tb/ are deleted afterwards.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${OUT:-results}
+JOBS=${JOBS:-2}
+EPISODES=20
+SEED=1000
+
+train_jobs() {
+  # scenario  row  minutes  extra settings           (longest first, for the job queue)
+  for s in 0 1 2; do echo "triangle_obstacle ppo 14"; done
+  for s in 0 1 2; do echo "procedural ppo 12"; done
+  for s in 0 1 2; do echo "triangle ppo 8"; done
+  for s in 0 1 2; do echo "triangle_obstacle residual 8 action_mode=residual"; done
+  for s in 0 1 2; do echo "triangle residual 6 action_mode=residual"; done
+}
+
+one_run() {  # scenario row minutes seed [KEY=VALUE]
+  local scenario=$1 row=$2 minutes=$3 seed=$4 set=${5:-}
+  local dir="$OUT/$scenario/${row}_s$seed"
+  local extra=()
+  [[ -n $set ]] && extra=(--set "$set")
+  python -m baselines.train --algo ppo --scenario "$scenario" --seed "$seed" \
+      --max-minutes "$minutes" --no-progress --run-dir "$dir" "${extra[@]}" > "$dir.log" 2>&1
+  rm -rf "$dir/checkpoints" "$dir/tb"
+  echo "done $dir"
+}
+export -f one_run
+export OUT
+
+case ${1:-} in
+  train)
+    train_jobs | awk '{c[$1" "$2]++; print $1, $2, $3, c[$1" "$2]-1, $4}' |
+      xargs -P "$JOBS" -L 1 bash -c 'mkdir -p "$OUT/$0"; one_run "$0" "$1" "$2" "$3" "${4:-}"'
+    ;;
+  rllib)
+    dir="$OUT/triangle/rllib_ppo_s0"
+    mkdir -p "$OUT/triangle"
+    python -m baselines.train --framework rllib --algo ppo --scenario triangle --seed 0 \
+        --num-env-runners 2 --max-minutes 14 --no-progress --run-dir "$dir" > "$dir.log" 2>&1
+    rm -rf "$dir/checkpoints" "$dir/tb"
+    ;;
+  compare)
+    for split in train test; do
+      rllib=()
+      [[ -d $OUT/triangle/rllib_ppo_s0 ]] && rllib=(--run "$OUT/triangle/rllib_ppo_s0")
+      python -m baselines.compare --scenario triangle --split "$split" \
+          --episodes "$EPISODES" --seed "$SEED" \
+          --group ppo="$OUT/triangle/ppo_s*" --group residual="$OUT/triangle/residual_s*" \
+          "${rllib[@]}" --run random --out-dir "$OUT/triangle/compare_$split"
+      python -m baselines.compare --scenario triangle_obstacle --split "$split" \
+          --episodes "$EPISODES" --seed "$SEED" \
+          --group ppo="$OUT/triangle_obstacle/ppo_s*" \
+          --group residual="$OUT/triangle_obstacle/residual_s*" \
+          --run random --out-dir "$OUT/triangle_obstacle/compare_$split"
+      python -m baselines.compare --scenario procedural --split "$split" \
+          --episodes "$EPISODES" --seed "$SEED" \
+          --group ppo="$OUT/procedural/ppo_s*" \
+          --run random --out-dir "$OUT/procedural/compare_$split"
+    done
+    ;;
+  *)
+    echo "usage: bash results/regenerate.sh train|rllib|compare" >&2
+    exit 2
+    ;;
+esac
