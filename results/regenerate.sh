@@ -40,7 +40,9 @@ export OUT
 
 case ${1:-} in
   train)
-    train_jobs | awk '{c[$1" "$2]++; print $1, $2, $3, c[$1" "$2]-1, $4}' |
+    # one line per run: scenario row minutes seed [setting] (no trailing blank: xargs -L
+    # would join the next line)
+    train_jobs | awk '{c[$1" "$2]++; printf "%s %s %s %d%s\n", $1, $2, $3, c[$1" "$2]-1, ($4 ? " " $4 : "")}' |
       xargs -P "$JOBS" -L 1 bash -c 'mkdir -p "$OUT/$0"; one_run "$0" "$1" "$2" "$3" "${4:-}"'
     ;;
   rllib)
