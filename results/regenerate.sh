@@ -49,7 +49,7 @@ case ${1:-} in
     dir="$OUT/triangle/rllib_ppo_s0"
     mkdir -p "$OUT/triangle"
     python -m baselines.train --framework rllib --algo ppo --scenario triangle --seed 0 \
-        --num-env-runners 2 --max-minutes 14 --no-progress --run-dir "$dir" > "$dir.log" 2>&1
+        --num-env-runners 2 --max-minutes 10 --no-progress --run-dir "$dir" > "$dir.log" 2>&1
     rm -rf "$dir/checkpoints" "$dir/tb"
     ;;
   compare)
