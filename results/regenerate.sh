@@ -18,7 +18,7 @@ SEED=1000
 
 train_jobs() {
   # scenario  row  minutes  extra settings           (longest first, for the job queue)
-  for s in 0 1 2; do echo "triangle_obstacle ppo 14"; done
+  for s in 0 1 2; do echo "triangle_obstacle ppo 15"; done
   for s in 0 1 2; do echo "procedural ppo 12"; done
   for s in 0 1 2; do echo "triangle ppo 8"; done
   for s in 0 1 2; do echo "triangle_obstacle residual 8 action_mode=residual"; done

@@ -4,7 +4,10 @@
 version: 1
 algo: ppo
 scenario: triangle
-env: {}
+# Starts drawn as widely as the test split's (any heading, +-0.25 m): a policy that has only
+# seen the nominal starts (+-0.1 rad) does not finish from a robot facing backwards. The
+# test split still holds out its perturbed paths, the sensor/actuation noise and the drift.
+env: {init_heading_noise: 3.141592653589793, init_position_noise: 0.25}
 n_envs: 16
 timesteps: 3000000
 seed: 0
