@@ -9,7 +9,7 @@ scenario: triangle
 # test split still holds out its perturbed paths, the sensor/actuation noise and the drift.
 env: {init_heading_noise: 3.141592653589793, init_position_noise: 0.25}
 n_envs: 16
-timesteps: 3000000
+timesteps: 8000000       # robot-steps (~8-10 minutes on one core); --max-minutes alone lifts it
 seed: 0
 torch_threads: 1
 vecnormalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 10.0}
