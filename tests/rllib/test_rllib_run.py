@@ -121,7 +121,8 @@ def test_evaluate_runs_the_module_on_the_expert_seeds(trained, tmp_path):
 
 
 def test_compare_accepts_the_run_folder(trained, tmp_path):
-    assert compare.main([str(trained), "--out-dir", str(tmp_path / "cmp"), "--no-plots"]) == 0
+    assert compare.main([str(trained), "--episodes", "2", "--set", "max_cycles=50",
+                         "--out-dir", str(tmp_path / "cmp"), "--no-plots"]) == 0
     doc = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
     assert doc["labels"] == ["expert", "rllib-ppo:run"]
 
