@@ -16,14 +16,14 @@ from baselines.evaluate import evaluate
 
 
 def test_a_short_run_from_the_shipped_config_beats_random(tmp_path):
-    """About a minute of training on one core (600k robot-steps) with the shipped PPO
-    hyperparameters, from the scenario's nominal starts (the shipped config draws starts
+    """About a minute and a half of training on one core (1M robot-steps) with the shipped
+    PPO hyperparameters, from the scenario's nominal starts (the shipped config draws starts
     as widely as the test split's, which takes a few minutes to pay off): the learned
     policy must have closed at least a quarter of the gap from a random policy to the
-    expert, on the same 5 episodes (random stays at ~-1150 per robot and the expert at
-    ~+100 on ``triangle``; the training curve passes -650 at ~560k robot-steps)."""
+    expert, on the same 5 episodes. Measured: random -1152 per robot, the expert +98,
+    the learned policy +147 (at 600k robot-steps it was still at -916)."""
     run = tmp_path / "short"
-    assert train.main(["--algo", "ppo", "--scenario", "triangle", "--timesteps", "600000",
+    assert train.main(["--algo", "ppo", "--scenario", "triangle", "--timesteps", "1000000",
                        "--set", "init_heading_noise=0.1", "--set", "init_position_noise=0.05",
                        "--run-dir", str(run), "--eval-episodes", "0", "--no-progress"]) == 0
     score = {spec: evaluate("triangle", spec, episodes=5, seed=77)[1]["aggregate"]["return"]["mean"]
