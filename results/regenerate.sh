@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerate results/: every training run, then the comparisons (see results/README.md).
 #
-#   bash results/regenerate.sh train     # the runs, two at a time (one core each), ~75 min on 2 cores
+#   bash results/regenerate.sh train [SCENARIO]  # the runs, two at a time (one core each),
+#                                                # ~75 min on 2 cores; SCENARIO: only its runs
 #   bash results/regenerate.sh rllib     # the RLlib PPO run (run it with the rllib venv active)
 #   bash results/regenerate.sh compare   # the comparison tables and plots, both splits
 #
@@ -19,7 +20,8 @@ SEED=1000
 train_jobs() {
   # scenario  row  minutes  extra settings           (longest first, for the job queue)
   for s in 0 1 2; do echo "triangle_obstacle ppo 15"; done
-  for s in 0 1 2; do echo "procedural ppo 12"; done
+  # procedural: its training spacings (0.5-0.75 m) leave no room for +-0.25 m starts
+  for s in 0 1 2; do echo "procedural ppo 12 init_position_noise=0.05"; done
   for s in 0 1 2; do echo "triangle ppo 8"; done
   for s in 0 1 2; do echo "triangle_obstacle residual 8 action_mode=residual"; done
   for s in 0 1 2; do echo "triangle residual 6 action_mode=residual"; done
@@ -30,8 +32,11 @@ one_run() {  # scenario row minutes seed [KEY=VALUE]
   local dir="$OUT/$scenario/${row}_s$seed"
   local extra=()
   [[ -n $set ]] && extra=(--set "$set")
-  python -m baselines.train --algo ppo --scenario "$scenario" --seed "$seed" \
-      --max-minutes "$minutes" --no-progress --run-dir "$dir" "${extra[@]}" > "$dir.log" 2>&1
+  if ! python -m baselines.train --algo ppo --scenario "$scenario" --seed "$seed" \
+      --max-minutes "$minutes" --no-progress --run-dir "$dir" "${extra[@]}" > "$dir.log" 2>&1; then
+    echo "FAILED $dir (see $dir.log)"
+    return 1
+  fi
   rm -rf "$dir/checkpoints" "$dir/tb"
   echo "done $dir"
 }
@@ -43,6 +48,7 @@ case ${1:-} in
     # one line per run: scenario row minutes seed [setting] (no trailing blank: xargs -L
     # would join the next line)
     train_jobs | awk '{c[$1" "$2]++; printf "%s %s %s %d%s\n", $1, $2, $3, c[$1" "$2]-1, ($4 ? " " $4 : "")}' |
+      awk -v only="${2:-}" 'only == "" || $1 == only' |
       xargs -P "$JOBS" -L 1 bash -c 'mkdir -p "$OUT/$0"; one_run "$0" "$1" "$2" "$3" "${4:-}"'
     ;;
   rllib)
