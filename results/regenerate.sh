@@ -17,23 +17,28 @@ JOBS=${JOBS:-2}
 EPISODES=20
 SEED=1000
 
+# The hyperparameters of ppo.yaml before gSDE (a plain Gaussian, mean clipped to the box):
+# the ppo_plain rows, and the residual and procedural rows, were trained with them.
+PLAIN="--hp use_sde=false --hp sde_sample_freq=-1 --hp policy_kwargs.log_std_init=-0.5 \
+--hp policy_kwargs.squash_output=false --hp policy_kwargs.ortho_init=true"
+
 train_jobs() {
-  # scenario  row  minutes  extra settings           (longest first, for the job queue)
-  for s in 0 1 2; do echo "triangle_obstacle ppo 15"; done
+  # scenario  row  minutes  [extra arguments]            (longest first, for the job queue)
+  for s in 0 1 2; do echo "triangle_obstacle ppo_plain 15 $PLAIN"; done
+  for s in 0 1 2; do echo "triangle_obstacle ppo 10"; done
   # procedural: its training spacings (0.5-0.75 m) leave no room for +-0.25 m starts
-  for s in 0 1 2; do echo "procedural ppo 12 init_position_noise=0.05"; done
+  for s in 0 1 2; do echo "procedural ppo_plain 8 --set init_position_noise=0.05 $PLAIN"; done
+  for s in 0 1 2; do echo "triangle ppo_plain 8 $PLAIN"; done
   for s in 0 1 2; do echo "triangle ppo 8"; done
-  for s in 0 1 2; do echo "triangle_obstacle residual 8 action_mode=residual"; done
-  for s in 0 1 2; do echo "triangle residual 6 action_mode=residual"; done
+  for s in 0 1 2; do echo "triangle_obstacle residual 8 --set action_mode=residual $PLAIN"; done
+  for s in 0 1 2; do echo "triangle residual 6 --set action_mode=residual $PLAIN"; done
 }
 
-one_run() {  # scenario row minutes seed [KEY=VALUE]
-  local scenario=$1 row=$2 minutes=$3 seed=$4 set=${5:-}
+one_run() {  # scenario row minutes seed [extra arguments...]
+  local scenario=$1 row=$2 minutes=$3 seed=$4
   local dir="$OUT/$scenario/${row}_s$seed"
-  local extra=()
-  [[ -n $set ]] && extra=(--set "$set")
   if ! python -m baselines.train --algo ppo --scenario "$scenario" --seed "$seed" \
-      --max-minutes "$minutes" --no-progress --run-dir "$dir" "${extra[@]}" > "$dir.log" 2>&1; then
+      --max-minutes "$minutes" --no-progress --run-dir "$dir" "${@:5}" > "$dir.log" 2>&1; then
     echo "FAILED $dir (see $dir.log)"
     return 1
   fi
@@ -45,11 +50,11 @@ export OUT
 
 case ${1:-} in
   train)
-    # one line per run: scenario row minutes seed [setting] (no trailing blank: xargs -L
-    # would join the next line)
-    train_jobs | awk '{c[$1" "$2]++; printf "%s %s %s %d%s\n", $1, $2, $3, c[$1" "$2]-1, ($4 ? " " $4 : "")}' |
-      awk -v only="${2:-}" 'only == "" || $1 == only' |
-      xargs -P "$JOBS" -L 1 bash -c 'mkdir -p "$OUT/$0"; one_run "$0" "$1" "$2" "$3" "${4:-}"'
+    # one line per run: scenario row minutes seed [arguments] (no trailing blank: xargs -L
+    # would join the next line); "train SCENARIO [ROW]" runs only those
+    train_jobs | awk '{c[$1" "$2]++; $3 = $3 " " c[$1" "$2]-1; print}' |
+      awk -v only="${2:-}" -v row="${3:-}" '(only == "" || $1 == only) && (row == "" || $2 == row)' |
+      xargs -P "$JOBS" -L 1 bash -c 'mkdir -p "$OUT/$0"; one_run "$0" "$@"'
     ;;
   rllib)
     dir="$OUT/triangle/rllib_ppo_s0"
@@ -64,16 +69,18 @@ case ${1:-} in
       [[ -d $OUT/triangle/rllib_ppo_s0 ]] && rllib=(--run "$OUT/triangle/rllib_ppo_s0")
       python -m baselines.compare --scenario triangle --split "$split" \
           --episodes "$EPISODES" --seed "$SEED" \
-          --group ppo="$OUT/triangle/ppo_s*" --group residual="$OUT/triangle/residual_s*" \
+          --group ppo="$OUT/triangle/ppo_s*" --group ppo_plain="$OUT/triangle/ppo_plain_s*" \
+          --group residual="$OUT/triangle/residual_s*" \
           "${rllib[@]}" --run random --out-dir "$OUT/triangle/compare_$split"
       python -m baselines.compare --scenario triangle_obstacle --split "$split" \
           --episodes "$EPISODES" --seed "$SEED" \
           --group ppo="$OUT/triangle_obstacle/ppo_s*" \
+          --group ppo_plain="$OUT/triangle_obstacle/ppo_plain_s*" \
           --group residual="$OUT/triangle_obstacle/residual_s*" \
           --run random --out-dir "$OUT/triangle_obstacle/compare_$split"
       python -m baselines.compare --scenario procedural --split "$split" \
           --episodes "$EPISODES" --seed "$SEED" \
-          --group ppo="$OUT/procedural/ppo_s*" \
+          --group ppo_plain="$OUT/procedural/ppo_plain_s*" \
           --run random --out-dir "$OUT/procedural/compare_$split"
     done
     ;;

@@ -24,10 +24,17 @@ hyperparams:
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
+  # gSDE exploration with tanh-squashed actions: without it (a Gaussian whose mean is only
+  # clipped to the box) 4 of 6 runs from scratch converged to bang-bang control, 7-17x the
+  # expert's control effort (results/*/ppo_plain_s*); with it the mean action is bounded.
+  use_sde: true
+  sde_sample_freq: 4
   policy_kwargs:
     net_arch: {pi: [64, 64], vf: [64, 64]}
     activation_fn: tanh
-    log_std_init: -0.5
+    log_std_init: -2.0
+    squash_output: true
+    ortho_init: false
 checkpoint: {every: 500000, keep: 3, replay_buffer: false}
 log: {every: 20000}
 eval: {episodes: 20, seed: 1000}
