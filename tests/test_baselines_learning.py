@@ -21,7 +21,7 @@ def test_a_short_run_from_the_shipped_config_beats_random(tmp_path):
     as widely as the test split's, which takes a few minutes to pay off): the learned
     policy must have closed at least a quarter of the gap from a random policy to the
     expert, on the same 5 episodes. Measured: random -1152 per robot, the expert +98,
-    the learned policy +147 (at 600k robot-steps it was still at -916)."""
+    the learned policy +31 (gSDE config; the plain-Gaussian config reached +147)."""
     run = tmp_path / "short"
     assert train.main(["--algo", "ppo", "--scenario", "triangle", "--timesteps", "1000000",
                        "--set", "init_heading_noise=0.1", "--set", "init_position_noise=0.05",
