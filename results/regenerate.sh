@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # Regenerate results/: every training run, then the comparisons (see results/README.md).
 #
-#   bash results/regenerate.sh train [SCENARIO]  # the runs, two at a time (one core each),
-#                                                # ~75 min on 2 cores; SCENARIO: only its runs
+#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the runs, two at a time (one core
+#                                      # each), ~2 hours on 2 cores; SCENARIO/ROW: only those
 #   bash results/regenerate.sh rllib     # the RLlib PPO run (run it with the rllib venv active)
 #   bash results/regenerate.sh compare   # the comparison tables and plots, both splits
 #
 # Every run uses a shipped config (baselines/configs/ppo.yaml, rllib/ppo.yaml) with the
-# default reward and no expert data; the only command-line settings are the scenario, the
-# seed, the wall-time budget and, for the residual rows, action_mode=residual.
+# default reward and no expert data; the command-line settings are the scenario, the seed,
+# the wall-time budget, action_mode=residual for the residual rows, and $PLAIN for the rows
+# trained with ppo.yaml's earlier plain-Gaussian hyperparameters.
 # Runs write into $OUT (default results/); checkpoints/ and tb/ are deleted afterwards.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -60,7 +61,7 @@ case ${1:-} in
     dir="$OUT/triangle/rllib_ppo_s0"
     mkdir -p "$OUT/triangle"
     python -m baselines.train --framework rllib --algo ppo --scenario triangle --seed 0 \
-        --num-env-runners 2 --max-minutes 10 --no-progress --run-dir "$dir" > "$dir.log" 2>&1
+        --num-env-runners 0 --max-minutes 5 --no-progress --run-dir "$dir" > "$dir.log" 2>&1
     rm -rf "$dir/checkpoints" "$dir/tb"
     ;;
   compare)
