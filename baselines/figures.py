@@ -225,8 +225,9 @@ def plot_overlay(rollouts: Mapping[str, Rollout], path: str | os.PathLike[str],
     the leader path and obstacles. Right: the mean tracking error over time.
     """
     plt = _pyplot()
-    first = next(iter(rollouts.values()))
-    cfg = first.config
+    rollout0 = next(iter(rollouts.values()))
+    first = rollout0.trajectory(k)
+    cfg = first.config  # episode k's own task (the procedural scenario draws one per episode)
     fig = plt.figure(figsize=(12, 5), constrained_layout=True)
     grid = fig.add_gridspec(1, 2, width_ratios=[1.6, 1.0])
     ax = fig.add_subplot(grid[0, 0])
@@ -252,7 +253,7 @@ def plot_overlay(rollouts: Mapping[str, Rollout], path: str | os.PathLike[str],
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.legend(fontsize=8, loc="best")
-    ax.set_title(f"{cfg.name}, seed {int(first.seeds[k])}")
+    ax.set_title(f"{cfg.name}, seed {int(rollout0.seeds[k])}")
     axr.set_xlabel("t [s]")
     axr.set_ylabel(r"mean tracking error $\rho$ [m]")
     axr.set_yscale("log")

@@ -185,3 +185,19 @@ def test_schema_version_is_checked(tmp_path, capsys):
     future.write_text(json.dumps(data))
     assert compare.main([str(future), "--no-plots", "--out-dir", str(tmp_path / "o")]) == 2
     assert "schema_version 99 is not supported" in capsys.readouterr().err
+
+
+def test_overlay_of_a_procedural_episode_draws_its_own_task(tmp_path):
+    """The procedural scenario draws a task per episode: the overlay shows episode k's own
+    obstacles and path (a batch of drawn obstacles is not one list of circles)."""
+    pytest.importorskip("matplotlib")
+    from baselines.figures import plot_overlay
+    from baselines.rollout import run_episodes
+    from formation_envs import ExpertPolicy, scenarios
+
+    cfg = scenarios.get("procedural", max_cycles=30)
+    ro = run_episodes(cfg, ExpertPolicy(cfg), 3, seed=5)
+    task = ro.trajectory(1).config
+    assert task.path is not cfg.path  # the drawn task, not the template
+    out = plot_overlay({"expert": ro}, tmp_path / "overlay.png", k=1)
+    assert os.path.getsize(out) > 0
