@@ -25,8 +25,9 @@ hyperparams:
   vf_coef: 0.5
   max_grad_norm: 0.5
   # gSDE exploration with tanh-squashed actions: without it (a Gaussian whose mean is only
-  # clipped to the box) 4 of 6 runs from scratch converged to bang-bang control, 7-17x the
-  # expert's control effort (results/*/ppo_plain_s*); with it the mean action is bounded.
+  # clipped to the box) 4 of 6 runs from scratch converged to bang-bang control, 11-19x the
+  # expert's control effort (results/*/ppo_plain_s*); with it the mean action is bounded
+  # (on triangle 1 of 3 runs within every bound, effort 1.8-6.6x; see the README).
   use_sde: true
   sde_sample_freq: 4
   policy_kwargs:
