@@ -81,17 +81,13 @@ class PolicyInfo:
         return out
 
 
-#: The config keys that define a model's action interface (not the task it is run on).
-ACTION_INTERFACE_KEYS = ("action_mode", "residual_scale")
-
-
 def action_interface(run: dict[str, Any] | None) -> dict[str, Any]:
-    """A run's action interface: its ``action_mode`` / ``residual_scale`` overrides
-    (``{}`` for the direct default, or without ``run.json``)."""
+    """A run's action interface as :class:`PolicyInfo` fields: its ``action_mode`` and
+    ``residual_scale`` overrides (``"direct"`` / ``None`` without them or ``run.json``)."""
     overrides = (run or {}).get("overrides") or {}
-    if overrides.get("action_mode", "direct") == "direct":
-        return {}
-    return {k: overrides[k] for k in ACTION_INTERFACE_KEYS if k in overrides}
+    mode = overrides.get("action_mode", "direct")
+    return {"action_mode": mode,
+            "residual_scale": None if mode == "direct" else overrides.get("residual_scale")}
 
 
 def policy_config(config: ScenarioConfig, info: PolicyInfo) -> ScenarioConfig:
@@ -254,9 +250,6 @@ def load_actor(spec: str, config: ScenarioConfig, algo: str | None = None,
     vn_path = vecnormalize_for(model_path)
     vn = load_vecnormalize(vn_path, config) if vn_path else None
     dtype = getattr(model.observation_space, "dtype", np.float32)
-    interface = action_interface(run)
     info = PolicyInfo(spec=spec, kind="model", algo=algo, model_path=model_path,
-                      vecnormalize_path=vn_path, run_dir=run_dir,
-                      action_mode=interface.get("action_mode", "direct"),
-                      residual_scale=interface.get("residual_scale"))
+                      vecnormalize_path=vn_path, run_dir=run_dir, **action_interface(run))
     return ModelPolicy(model, vn, deterministic=deterministic, obs_dtype=dtype), info

@@ -267,11 +267,8 @@ def load_rllib_actor(spec: str, module_dir: str, run_dir: str | None, config: Sc
     if algo is not None and str(algo).lower() != run_algo:
         raise ValueError(f"algo: {algo!r} given, but the RLlib model {module_dir} is {run_algo!r}")
     predictor = load_rllib_predictor(module_dir, config, run)
-    interface = action_interface(run)
     info = PolicyInfo(spec=spec, kind="model", algo=run_algo, model_path=module_dir,
-                      run_dir=run_dir, framework="rllib",
-                      action_mode=interface.get("action_mode", "direct"),
-                      residual_scale=interface.get("residual_scale"))
+                      run_dir=run_dir, framework="rllib", **action_interface(run))
     actor = ModelPolicy(predictor, None, deterministic=deterministic,
                        obs_dtype=predictor.observation_space.dtype)
     return actor, info

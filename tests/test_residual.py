@@ -115,3 +115,28 @@ def test_nonfinite_residuals_are_refused():
     bad = {a: np.array([np.nan, 0.0], dtype=np.float32) for a in env.agents}
     with pytest.raises(ValueError, match="non-finite"):
         env.step(bad)
+
+
+def test_a_residual_run_is_evaluated_with_its_action_interface(tmp_path):
+    """baselines.evaluate on the default (direct) config reads a residual model's actions as
+    residuals: the same episodes as an evaluation on an explicitly residual config."""
+    pytest.importorskip("stable_baselines3")
+    from baselines import train
+    from baselines.evaluate import evaluate
+
+    run = tmp_path / "res"
+    assert train.main(["--algo", "ppo", "--hp", "n_steps=32", "--hp", "batch_size=48",
+                       "--n-envs", "1", "--timesteps", "64", "--run-dir", str(run),
+                       "--set", "max_cycles=20", "--set", "action_mode=residual",
+                       "--eval-episodes", "0", "--no-progress"]) == 0
+    _, plain, info = evaluate("triangle", str(run), episodes=2, seed=3,
+                              overrides={"max_cycles": 20})
+    assert info.action_mode == "residual" and plain["policy"]["action_mode"] == "residual"
+    _, explicit, _ = evaluate("triangle", str(run), episodes=2, seed=3,
+                              overrides={"max_cycles": 20, "action_mode": "residual"})
+    assert plain["per_episode"] == explicit["per_episode"]
+    # a direct policy leaves the config alone; a residual one switches it
+    from baselines.models import PolicyInfo, policy_config
+    cfg = scenarios.get("triangle")
+    assert policy_config(cfg, PolicyInfo(spec="x", kind="model")) is cfg
+    assert policy_config(cfg, info).action_mode == "residual"
