@@ -81,7 +81,7 @@ class Coordination:
         self.descent_rtol = DESCENT_RTOL if self.dtype == np.float64 else DESCENT_RTOL_FLOAT32
 
 
-@kernel
+@kernel(inline=True)
 def robot_positions(pose: np.ndarray, u: np.ndarray, drift_x: float, drift_y: float, t: float,
                     half_turn: np.ndarray, xy: np.ndarray) -> None:
     """Robot positions ``xy (m, 2)`` at time ``t`` into the step: exact arcs of the applied
@@ -94,7 +94,7 @@ def robot_positions(pose: np.ndarray, u: np.ndarray, drift_x: float, drift_y: fl
         xy[i, 1] = y + drift_y * t
 
 
-@kernel
+@kernel(inline=True)
 def _turn(rot: np.ndarray, by: np.ndarray) -> None:
     """``rot[i] <- rot[i] * by[i]`` as unit complex numbers (angles add)."""
     for i in range(rot.shape[0]):
@@ -103,7 +103,7 @@ def _turn(rot: np.ndarray, by: np.ndarray) -> None:
         rot[i, 1] = s * by[i, 0] + c * by[i, 1]
 
 
-@kernel
+@kernel(inline=True)
 def rates(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, s0: float,
           xt: np.ndarray, xy: np.ndarray, rho: np.ndarray, wait: np.ndarray, grad: np.ndarray,
           xt_dot: np.ndarray, hold_refs: bool, buf: np.ndarray) -> tuple:
@@ -146,7 +146,7 @@ def rates(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, s0:
     return s0_dot, arc_dot, value, px, py, dpx, dpy, ddpx, ddpy
 
 
-@kernel
+@kernel(inline=True)
 def _axpy(out: np.ndarray, x: np.ndarray, a: float, y: np.ndarray) -> None:
     """``out = x + a y`` for ``(m, 2)`` arrays."""
     for i in range(x.shape[0]):
@@ -154,7 +154,7 @@ def _axpy(out: np.ndarray, x: np.ndarray, a: float, y: np.ndarray) -> None:
         out[i, 1] = x[i, 1] + a * y[i, 1]
 
 
-@kernel
+@kernel(inline=True)
 def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose: np.ndarray,
         u: np.ndarray, s0: float, arc: float, xt: np.ndarray, sd1: float, ad1: float,
         k1_xt_dot: np.ndarray, substeps: int, hold_refs: bool, out_xt: np.ndarray,
@@ -204,23 +204,37 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
         turn1[i, 0], turn1[i, 1] = math.cos(h1), math.sin(h1)
         turn[i, 0], turn[i, 1] = 1.0, 0.0
     s, a = s0, arc
+    sd2 = ad2 = sd3 = ad3 = sd4 = ad4 = 0.0
     for j in range(substeps):
-        if j > 0:  # xy: the robots at (2 j) tau, the previous substep's end
-            sd1, ad1 = rates(p, pf, pi, ff, fi, s, out_xt, xy, rho, wait, grad, acc1, hold_refs, buf)[:2]
-        _turn(turn, turn1)
-        robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j + 1) * tau, turn, xy)
-        _axpy(stage, out_xt, 0.5 * h, acc1)
-        sd2, ad2 = rates(p, pf, pi, ff, fi, s + 0.5 * h * sd1, stage, xy, rho, wait, grad, acc23,
-                         hold_refs, buf)[:2]
-        _axpy(stage, out_xt, 0.5 * h, acc23)
-        sd3, ad3 = rates(p, pf, pi, ff, fi, s + 0.5 * h * sd2, stage, xy, rho, wait, grad, k,
-                         hold_refs, buf)[:2]
-        _axpy(acc23, acc23, 1.0, k)  # k2 + k3
-        _turn(turn, turn1)
-        robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j + 2) * tau, turn, xy)
-        _axpy(stage, out_xt, h, k)
-        sd4, ad4 = rates(p, pf, pi, ff, fi, s + h * sd3, stage, xy, rho, wait, grad, k,
-                         hold_refs, buf)[:2]
+        for st in range(4):  # the four stages; one evaluation site of the right-hand side
+            if st == 1 or st == 3:  # xy: the robots at (2 j + 1) tau, then (2 j + 2) tau
+                _turn(turn, turn1)
+                robot_positions(pose, u, p.drift_x, p.drift_y, (2 * j + (st + 1) // 2) * tau,
+                                turn, xy)
+            if st == 0:
+                if j == 0:  # k1 of the first substep is given
+                    continue
+                s_in, y_in, k_out = s, out_xt, acc1  # xy: the previous substep's end
+            elif st == 1:
+                _axpy(stage, out_xt, 0.5 * h, acc1)
+                s_in, y_in, k_out = s + 0.5 * h * sd1, stage, acc23
+            elif st == 2:
+                _axpy(stage, out_xt, 0.5 * h, acc23)
+                s_in, y_in, k_out = s + 0.5 * h * sd2, stage, k
+            else:
+                _axpy(stage, out_xt, h, k)
+                s_in, y_in, k_out = s + h * sd3, stage, k
+            sd, ad = rates(p, pf, pi, ff, fi, s_in, y_in, xy, rho, wait, grad, k_out, hold_refs,
+                           buf)[:2]
+            if st == 0:
+                sd1, ad1 = sd, ad
+            elif st == 1:
+                sd2, ad2 = sd, ad
+            elif st == 2:
+                sd3, ad3 = sd, ad
+                _axpy(acc23, acc23, 1.0, k)  # k2 + k3
+            else:
+                sd4, ad4 = sd, ad
         w = h / 6.0
         s = s + w * (sd1 + 2.0 * (sd2 + sd3) + sd4)
         a = a + w * (ad1 + 2.0 * (ad2 + ad3) + ad4)
@@ -230,7 +244,7 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
     return min(s, p.length), a
 
 
-@kernel
+@kernel(inline=True)
 def advance(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray,
             pose: np.ndarray, u: np.ndarray, s0: float, arc: float, xt: np.ndarray, sd1: float,
             ad1: float, k1_xt_dot: np.ndarray, f_old: float, out_xt: np.ndarray, xy: np.ndarray,
@@ -254,18 +268,19 @@ def advance(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray,
         the step's end and ``turn`` their half-turns (see :func:`rk4`).
     """
     tol = f_old + p.rtol * (1.0 + f_old)
-    for level in range(MAX_REFINEMENTS + 1):
+    for level in range(MAX_REFINEMENTS + 2):  # one call site of rk4 (it is inlined)
+        hold = level > MAX_REFINEMENTS
         s, a = rk4(p, pf, pi, ff, fi, pose, u, s0, arc, xt, sd1, ad1, k1_xt_dot,
-                   p.substeps << level, False, out_xt, xy, stage, k, acc1, acc23, grad, rho, wait,
-                   buf, turn1, turn)
+                   p.substeps if hold else p.substeps << level, hold, out_xt, xy, stage, k, acc1,
+                   acc23, grad, rho, wait, buf, turn1, turn)
+        if hold:
+            return s, a, -1
         if tol >= value_gradient(p.form_kind, ff, fi, out_xt, grad):
             return s, a, level
-    s, a = rk4(p, pf, pi, ff, fi, pose, u, s0, arc, xt, sd1, ad1, k1_xt_dot, p.substeps, True,
-               out_xt, xy, stage, k, acc1, acc23, grad, rho, wait, buf, turn1, turn)
-    return s, a, -1
+    return s0, arc, -1  # not reached
 
 
-@kernel
+@kernel(inline=True)
 def reference_kinematics(p, ff: np.ndarray, fi: np.ndarray, lead: tuple, xt: np.ndarray,
                          xy: np.ndarray, rho: np.ndarray, wait: np.ndarray, grad: np.ndarray,
                          robot_vel: np.ndarray, vel: np.ndarray, acc: np.ndarray,

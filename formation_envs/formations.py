@@ -65,7 +65,7 @@ RIGID, OFFSET, NUMBA_CALLABLE, PYTHON_CALLABLE = range(4)
 #: Relative step of the central difference that stands in for a missing ``hvp_fn``.
 HVP_STEP = 1e-6
 
-@kernel
+@kernel(inline=True)
 def value_gradient(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray,
                    grad: np.ndarray) -> float:
     r""":math:`F(\tilde x)`, and :math:`\nabla F` written into ``grad (m, 2)``.
@@ -111,7 +111,7 @@ def value_gradient(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray,
     return call_value_gradient(fi[0], m, x, grad)
 
 
-@kernel
+@kernel(inline=True)
 def hvp(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray, v: np.ndarray,
         out: np.ndarray, shifted: np.ndarray, g_plus: np.ndarray) -> None:
     r"""Hessian-vector product :math:`(\nabla^2F(\tilde x))\,v` into ``out (m, 2)``.

@@ -167,7 +167,7 @@ class Geometry:
 # ----------------------------------------------------------------------------------------------
 
 
-@kernel
+@kernel(inline=True)
 def neighbor(xy: np.ndarray, i: int, k: int) -> tuple:
     """Robot ``i``'s ``k``-th neighbour in ring order (robot ``(i + 1 + k) mod m``):
     ``(dx, dy, distance)`` of its position relative to robot ``i`` [m]."""
@@ -176,7 +176,7 @@ def neighbor(xy: np.ndarray, i: int, k: int) -> tuple:
     return dx, dy, math.sqrt(dx * dx + dy * dy)
 
 
-@kernel
+@kernel(inline=True)
 def obstacle_offset(xy: np.ndarray, i: int, obstacles: np.ndarray, k: int,
                     robot_radius: float) -> tuple:
     """Obstacle ``k``'s centre relative to robot ``i`` and the clearance between the
@@ -185,7 +185,7 @@ def obstacle_offset(xy: np.ndarray, i: int, obstacles: np.ndarray, k: int,
     return dx, dy, math.sqrt(dx * dx + dy * dy) - (obstacles[k, 2] + robot_radius)
 
 
-@kernel
+@kernel(inline=True)
 def nearest_gaps(xy: np.ndarray, obstacles: np.ndarray, robot_radius: float,
                  clearance: np.ndarray, separation: np.ndarray) -> None:
     """Per robot: clearance to the nearest obstacle surface and centre distance to the
@@ -225,7 +225,7 @@ def pairwise_geometry(xy: np.ndarray, obstacles: np.ndarray, robot_radius: float
     return Geometry(*(a.astype(dtype, copy=False) for a in (nb_diff, nb_dist, ob_diff, ob_clear)))
 
 
-@kernel
+@kernel(inline=True)
 def _put_vector(out: np.ndarray, b: int, i: int, at: int, x: float, y: float, c: float, s: float,
                 bound: float) -> None:
     """Write the world vector ``(x, y)`` rotated into the body frame of heading
@@ -234,7 +234,7 @@ def _put_vector(out: np.ndarray, b: int, i: int, at: int, x: float, y: float, c:
     out[b, i, at + 1] = max(min(y * c - x * s, bound), -bound)
 
 
-@kernel
+@kernel(inline=True)
 def observe_robot(p, obstacles: np.ndarray, xy: np.ndarray, i: int, c: float, s: float, s0: float,
                   p0x: float, p0y: float, ref_x: float, ref_y: float, vel_x: float, vel_y: float,
                   acc_x: float, acc_y: float, v: float, omega: float, out: np.ndarray, b: int,
@@ -299,7 +299,7 @@ def observe_robot(p, obstacles: np.ndarray, xy: np.ndarray, i: int, c: float, s:
     out[b, i, p.o_prog] = min(s0 * (1.0 / p.length), 1.0)
 
 
-@kernel
+@kernel(inline=True)
 def _select_smallest(keys: np.ndarray, n_keys: int, n: int, order: np.ndarray) -> None:
     """``order[:n]``: indices of the ``n`` smallest of ``keys[:n_keys]``, ascending, ties by
     index (what a stable argsort gives)."""

@@ -63,7 +63,7 @@ def _placed(c: float, sn: float, x0: float, y0: float, px: float, py: float, dpx
             c * ddpx - sn * ddpy, sn * ddpx + c * ddpy)
 
 
-@kernel
+@kernel(inline=True)
 def path_at(kind: int, pf: np.ndarray, pi: np.ndarray, s: float, buf: np.ndarray) -> tuple:
     r""":math:`p_0(s)`, :math:`p_0'(s)`, :math:`p_0''(s)` as ``(x, y, x', y', x'', y'')``.
 

@@ -60,7 +60,7 @@ def margin_violation(gap: float, safety_distance: float) -> float:
     return min(max(1.0 - gap * (1.0 / safety_distance), 0.0), 1.0)
 
 
-@kernel
+@kernel(inline=True)
 def robot_terms(w: np.ndarray, rho: float, formation_error: float, progress: float, u0: float,
                 u1: float, prev0: float, prev1: float, obstacle_gap: float,
                 robot_gap: float) -> tuple:

@@ -130,7 +130,7 @@ def pack(config: ScenarioConfig, layout: ObservationLayout,
 # ----------------------------------------------------------------------------------------------
 
 
-@kernel
+@kernel(inline=True)
 def _scenario(p, tab_f: np.ndarray, tab_i: np.ndarray) -> tuple:
     """Views of the packed tables: path and formation parameters (``pf, pi, ff, fi``),
     obstacles ``(K, 3)`` and reward weights."""
@@ -144,7 +144,7 @@ def workspace_size(m: int) -> int:
     return 20 * 2 * m + 6 * m + 4 * m + 6
 
 
-@kernel
+@kernel(inline=True)
 def _workspace(row: np.ndarray, m: int) -> tuple:
     """One chunk's scratch as views of ``row``: 20 planar arrays ``(m, 2)``, 6 per-robot
     ``(m,)``, a pose ``(m, 4)`` (x, y, cos phi, sin phi) and a ``(6,)`` buffer."""
@@ -152,7 +152,7 @@ def _workspace(row: np.ndarray, m: int) -> tuple:
             row[46 * m:50 * m].reshape((m, 4)), row[50 * m:50 * m + 6])
 
 
-@kernel
+@kernel(inline=True)
 def _derive_env(p, pf, pi, ff, fi, obstacles, b: int, pose_w, xt, s0, applied, robot_d, env_d,
                 x, xy, grad, xt_dot, robot_vel, vel, acc, rel, hv, shifted, g_plus, rho, wait,
                 rho_dot, clearance, separation, buf) -> None:
