@@ -32,6 +32,7 @@ loop and the environment views. The simulator knows nothing of controllers.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
@@ -39,6 +40,7 @@ import numpy as np
 
 from .config import ScenarioConfig
 from .expert import ExpertParams, expert_controls
+from .jit import kernel
 from .observations import ObservationLayout
 
 #: A random policy's episode seeded ``s`` draws from ``default_rng(s + RANDOM_SEED_OFFSET)``
@@ -77,6 +79,22 @@ class _Mapping:
 _MAPPINGS: dict[int, _Mapping] = {}
 
 
+@kernel
+def _scale_actions(a: np.ndarray, v_max: float, omega_max: float, out: np.ndarray) -> int:
+    """``out = clip(a, -1, 1) * (v_max, omega_max)`` for ``a (N, 2)``, non-finite entries
+    copied unchanged; returns how many there were."""
+    bad = 0
+    for n in range(a.shape[0]):
+        for c in range(2):
+            x = a[n, c]
+            if math.isfinite(x):
+                out[n, c] = max(min(x, 1.0), -1.0) * (v_max if c == 0 else omega_max)
+            else:
+                out[n, c] = x
+                bad += 1
+    return bad
+
+
 def _mapping(config: ScenarioConfig) -> _Mapping:
     got = _MAPPINGS.get(id(config))
     if got is None or got.config is not config:
@@ -112,7 +130,9 @@ def to_controls(actions: np.ndarray, config: ScenarioConfig,
     if a.ndim == 0 or a.shape[-1] != 2:
         raise ValueError(f"action: expected a last axis of 2 (v, omega), got shape {a.shape}")
     mp = _mapping(config)
-    out = np.clip(a, -1.0, 1.0) * mp.scale
+    a = np.ascontiguousarray(a)
+    out = np.empty(a.shape)
+    bad = _scale_actions(a.reshape(-1, 2), mp.scale[0], mp.scale[1], out.reshape(-1, 2))
     if mp.residual:
         if observations is None:
             raise ValueError("observations: action_mode='residual' needs the robots' "
@@ -123,9 +143,9 @@ def to_controls(actions: np.ndarray, config: ScenarioConfig,
                              f"actions', got {obs.shape}")
         base = expert_controls(mp.layout.unpack(obs), mp.params)
         out = np.clip(base + mp.beta * out, -mp.scale, mp.scale)
-    if not np.isfinite(a.sum()):  # NaN/inf stay non-finite: the simulator refuses them,
-        bad = ~np.isfinite(a)     # or zeroes and counts them
-        out[bad] = a[bad]
+        if bad:  # NaN/inf stay non-finite: the simulator refuses them, or zeroes and counts them
+            nonfinite = ~np.isfinite(a)
+            out[nonfinite] = a[nonfinite]
     return out
 
 

@@ -106,7 +106,7 @@ def _turn(rot: np.ndarray, by: np.ndarray) -> None:
 @kernel(inline=True)
 def rates(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, s0: float,
           xt: np.ndarray, xy: np.ndarray, rho: np.ndarray, wait: np.ndarray, grad: np.ndarray,
-          xt_dot: np.ndarray, hold_refs: bool, buf: np.ndarray) -> tuple:
+          xt_dot: np.ndarray, hold_refs: bool, buf: np.ndarray, known_f: float) -> tuple:
     r"""The right-hand side of Section II at one state.
 
     .. math::
@@ -125,6 +125,8 @@ def rates(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, s0:
         grad, xt_dot: Out ``(m, 2)``: :math:`\nabla F` and :math:`\dot{\tilde x}_{id}` [m/s].
         hold_refs: References held (:math:`\dot{\tilde x}_{id} = 0`, ``F`` not evaluated).
         buf: Scratch ``(6,)`` for :func:`~formation_envs.paths.path_at`.
+        known_f: :math:`F(\tilde x_d)` when ``grad`` already holds :math:`\nabla F` at ``xt``
+            (the descent safeguard has just evaluated both), else NaN (evaluate them).
 
     Returns:
         ``(s0_dot, arc_dot, F, p0x, p0y, dp0x, dp0y, ddp0x, ddp0y)``.
@@ -138,7 +140,12 @@ def rates(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, s0:
         rho0 += rho[i]
     arc_dot = p.c0 * math.exp(-p.alpha0 * rho0) if s0 < p.length else 0.0
     s0_dot = arc_dot / max(math.sqrt(dpx * dpx + dpy * dpy), MIN_PATH_SPEED)
-    value = 0.0 if hold_refs else value_gradient(p.form_kind, ff, fi, xt, grad)
+    if hold_refs:
+        value = 0.0
+    elif math.isnan(known_f):
+        value = value_gradient(p.form_kind, ff, fi, xt, grad)
+    else:
+        value = known_f
     for i in range(m):
         wait[i] = p.c * math.exp(-p.alpha * rho[i])
         xt_dot[i, 0] = 0.0 if hold_refs else grad[i, 0] * -wait[i]
@@ -205,6 +212,7 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
         turn[i, 0], turn[i, 1] = 1.0, 0.0
     s, a = s0, arc
     sd2 = ad2 = sd3 = ad3 = sd4 = ad4 = 0.0
+    unknown = math.nan  # F and ∇F at the stages: to be evaluated
     for j in range(substeps):
         for st in range(4):  # the four stages; one evaluation site of the right-hand side
             if st == 1 or st == 3:  # xy: the robots at (2 j + 1) tau, then (2 j + 2) tau
@@ -225,7 +233,7 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
                 _axpy(stage, out_xt, h, k)
                 s_in, y_in, k_out = s + h * sd3, stage, k
             sd, ad = rates(p, pf, pi, ff, fi, s_in, y_in, xy, rho, wait, grad, k_out, hold_refs,
-                           buf)[:2]
+                           buf, unknown)[:2]
             if st == 0:
                 sd1, ad1 = sd, ad
             elif st == 1:
@@ -263,9 +271,10 @@ def advance(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray,
         f_old: :math:`F` of the references at the step's start; see :func:`rk4` for the rest.
 
     Returns:
-        ``(s0, arc, refinements)``: the leader after the step and the number of
-        doublings used (``-1``: references held); ``xy`` holds the robots' positions at
-        the step's end and ``turn`` their half-turns (see :func:`rk4`).
+        ``(s0, arc, refinements, F_new)``: the leader after the step, the number of
+        doublings used (``-1``: references held) and :math:`F(\tilde x_d^{new})` (NaN when
+        held); ``grad`` holds :math:`\nabla F(\tilde x_d^{new})` (unless held), ``xy`` the
+        robots' positions at the step's end and ``turn`` their half-turns (see :func:`rk4`).
     """
     tol = f_old + p.rtol * (1.0 + f_old)
     for level in range(MAX_REFINEMENTS + 2):  # one call site of rk4 (it is inlined)
@@ -274,10 +283,11 @@ def advance(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray,
                    p.substeps if hold else p.substeps << level, hold, out_xt, xy, stage, k, acc1,
                    acc23, grad, rho, wait, buf, turn1, turn)
         if hold:
-            return s, a, -1
-        if tol >= value_gradient(p.form_kind, ff, fi, out_xt, grad):
-            return s, a, level
-    return s0, arc, -1  # not reached
+            return s, a, -1, np.nan
+        f_new = value_gradient(p.form_kind, ff, fi, out_xt, grad)
+        if tol >= f_new:
+            return s, a, level, f_new
+    return s0, arc, -1, np.nan  # not reached
 
 
 @kernel(inline=True)

@@ -81,7 +81,8 @@ def value_gradient(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray,
     m = x.shape[0]
     if kind == RIGID:
         n_e = fi[0]
-        grad[:, :] = 0.0
+        for i in range(m):  # (a loop: a slice assignment calls memset)
+            grad[i, 0] = grad[i, 1] = 0.0
         value = 0.0
         for e in range(n_e):
             i, j = fi[1 + 2 * e], fi[2 + 2 * e]
@@ -127,7 +128,8 @@ def hvp(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray, v: np.ndarray,
     m = x.shape[0]
     if kind == RIGID:
         n_e = fi[0]
-        out[:, :] = 0.0
+        for i in range(m):
+            out[i, 0] = out[i, 1] = 0.0
         for e in range(n_e):
             i, j = fi[1 + 2 * e], fi[2 + 2 * e]
             rx, ry, dx, dy = x[i, 0], x[i, 1], v[i, 0], v[i, 1]

@@ -154,19 +154,26 @@ def _workspace(row: np.ndarray, m: int) -> tuple:
 
 @kernel(inline=True)
 def _derive_env(p, pf, pi, ff, fi, obstacles, b: int, pose_w, xt, s0, applied, robot_d, env_d,
-                x, xy, grad, xt_dot, robot_vel, vel, acc, rel, hv, shifted, g_plus, rho, wait,
-                rho_dot, clearance, separation, buf) -> None:
+                planar, per_robot, buf, known_f: float) -> None:
     """Everything the next step and the observations need at env ``b``'s current state
     (``pose_w``: its poses as x, y, cos phi, sin phi): the coordination rates, the
     references' velocity and acceleration under the last applied controls, F of the robots,
-    and each robot's nearest gaps; into ``robot_d[b]``, ``env_d[b]``. The rest is scratch."""
+    and each robot's nearest gaps; into ``robot_d[b]``, ``env_d[b]``. ``planar``,
+    ``per_robot``, ``buf``: the chunk's scratch (:func:`_workspace`; the slots are those of
+    :func:`_step_chunk`). ``known_f``: F of the references when ``planar[9]`` already holds
+    their ∇F (NaN: evaluate)."""
+    x, xy, grad, robot_vel, vel, acc, rel = (planar[0], planar[4], planar[9], planar[10],
+                                             planar[11], planar[12], planar[13])
+    xt_dot, hv, shifted, g_plus = planar[14], planar[15], planar[16], planar[17]
+    rho, wait, rho_dot, clearance, separation = (per_robot[0], per_robot[1], per_robot[2],
+                                                 per_robot[3], per_robot[4])
     m = pose_w.shape[0]
     for i in range(m):
         x[i, 0], x[i, 1] = xt[b, i, 0], xt[b, i, 1]
         xy[i, 0], xy[i, 1] = pose_w[i, 0], pose_w[i, 1]
         robot_vel[i, 0] = applied[b, i, 0] * pose_w[i, 2] + p.drift_x
         robot_vel[i, 1] = applied[b, i, 0] * pose_w[i, 3] + p.drift_y
-    lead = rates(p, pf, pi, ff, fi, s0[b], x, xy, rho, wait, grad, xt_dot, False, buf)
+    lead = rates(p, pf, pi, ff, fi, s0[b], x, xy, rho, wait, grad, xt_dot, False, buf, known_f)
     reference_kinematics(p, ff, fi, lead, x, xy, rho, wait, grad, robot_vel, vel, acc, xt_dot, hv,
                          rho_dot, shifted, g_plus)
     for i in range(m):
@@ -189,21 +196,19 @@ def _derive_env(p, pf, pi, ff, fi, obstacles, b: int, pose_w, xt, s0, applied, r
 @kernel
 def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: np.ndarray,
                 pose, xt, s0, arc, controls, applied, previous, steps, u_in, act_noise, robot_d,
-                env_d, out, done, refinements, max_cycles, scratch) -> int:
+                env_d, out, means, done, refinements, max_cycles, scratch) -> int:
     """Step the envs ``lo .. hi - 1`` (see the module docstring; ``scratch``: this chunk's
     :func:`workspace_size` floats); returns how many of them have a state or a reward
-    that is not finite."""
+    that is not finite. ``means (N_TERMS + 1, B)``: the rows of ``out`` averaged over the
+    robots, summed in robot order (the centralised views' joint reward and terms)."""
     p = model[0]
     pf, pi, ff, fi, obstacles, weights = _scenario(p, tab_f, tab_i)
     m = pose.shape[1]
     planar, per_robot, pose_w, buf = _workspace(scratch, m)
+    # planar slots 10-17 and per_robot 2-4: _derive_env's scratch
     x0, x_new, k1_xt_dot, u, xy, stage = planar[0], planar[1], planar[2], planar[3], planar[4], planar[5]
-    k, acc1, acc23, grad, robot_vel, vel = planar[6], planar[7], planar[8], planar[9], planar[10], planar[11]
-    acc, rel, xt_dot, hv, shifted, g_plus = (planar[12], planar[13], planar[14], planar[15],
-                                             planar[16], planar[17])
-    turn1, turn = planar[18], planar[19]
-    rho, wait, rho_dot, clearance, separation = (per_robot[0], per_robot[1], per_robot[2],
-                                                 per_robot[3], per_robot[4])
+    k, acc1, acc23, grad, turn1, turn = planar[6], planar[7], planar[8], planar[9], planar[18], planar[19]
+    rho, wait = per_robot[0], per_robot[1]
     bad = 0
     for b in range(lo, hi):
         for i in range(m):
@@ -220,7 +225,7 @@ def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: n
             k1_xt_dot[i, 0] = robot_d[b, i, R_GRAD] * -robot_d[b, i, R_WAIT]
             k1_xt_dot[i, 1] = robot_d[b, i, R_GRAD + 1] * -robot_d[b, i, R_WAIT]
         arc_before = arc[b]
-        s_new, a_new, level = advance(p, pf, pi, ff, fi, pose_w, u, s0[b], arc_before, x0,
+        s_new, a_new, level, f_new = advance(p, pf, pi, ff, fi, pose_w, u, s0[b], arc_before, x0,
                                       env_d[b, E_S0DOT], env_d[b, E_ARCDOT], k1_xt_dot,
                                       env_d[b, E_FREFS], x_new, xy, stage, k, acc1, acc23, grad,
                                       rho, wait, buf, turn1, turn)
@@ -239,9 +244,12 @@ def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: n
         s0[b], arc[b] = s_new, a_new
         steps[b] += 1
         refinements[b] = level
+        for i in range(m):  # F, ∇F of the safeguard's check hold for the stored references,
+            for c in range(2):  # unless storing rounded them (float32)
+                if xt[b, i, c] != x_new[i, c]:
+                    f_new = np.nan
         _derive_env(p, pf, pi, ff, fi, obstacles, b, pose_w, xt, s0, applied, robot_d, env_d,
-                    x0, xy, grad, xt_dot, robot_vel, vel, acc, rel, hv, shifted, g_plus, rho, wait,
-                    rho_dot, clearance, separation, buf)
+                    planar, per_robot, buf, f_new)
         # rewards and episode flags
         formation_error = math.sqrt(max(env_d[b, E_FROBOTS], 0.0) * (1.0 / p.formation_unit))
         progress = (arc[b] - arc_before) / (p.c0 * p.dt)
@@ -263,6 +271,11 @@ def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: n
             finite = (finite and math.isfinite(total) and math.isfinite(pose[b, i, 0])
                       and math.isfinite(pose[b, i, 1]) and math.isfinite(xt[b, i, 0])
                       and math.isfinite(xt[b, i, 1]))
+        for t in range(N_TERMS + 1):
+            total = 0.0
+            for i in range(m):
+                total += out[t, b, i]
+            means[t, b] = total / m
         terminated = s0[b] >= p.length or (p.terminate_on_collision != 0 and collided)
         done[0, b] = terminated
         done[1, b] = steps[b] >= max_cycles and not terminated
@@ -273,25 +286,25 @@ def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: n
 
 @kernel
 def step_serial(model, tab_f, tab_i, pose, xt, s0, arc, controls, applied, previous, steps, u_in,
-                act_noise, robot_d, env_d, out, done, refinements, max_cycles, chunks, scratch,
-                scratch_i) -> int:
+                act_noise, robot_d, env_d, out, means, done, refinements, max_cycles, chunks,
+                scratch, scratch_i) -> int:
     """Step every env (one thread; ``chunks`` is ignored); returns the number of envs whose
     state is not finite. ``scratch (chunks, workspace_size(m))``; ``scratch_i`` unused."""
     return _step_chunk(0, pose.shape[0], model, tab_f, tab_i, pose, xt, s0, arc, controls,
-                       applied, previous, steps, u_in, act_noise, robot_d, env_d, out, done,
-                       refinements, max_cycles, scratch[0])
+                       applied, previous, steps, u_in, act_noise, robot_d, env_d, out, means,
+                       done, refinements, max_cycles, scratch[0])
 
 
 @kernel(parallel=True)
 def _step_parallel(model, tab_f, tab_i, pose, xt, s0, arc, controls, applied, previous, steps,
-                   u_in, act_noise, robot_d, env_d, out, done, refinements, max_cycles,
+                   u_in, act_noise, robot_d, env_d, out, means, done, refinements, max_cycles,
                    chunks, scratch, scratch_i) -> None:
     n = pose.shape[0]
     for c in numba.prange(chunks):  # per chunk: its count of non-finite envs in scratch_i[c, 0]
         scratch_i[c, 0] = _step_chunk(c * n // chunks, (c + 1) * n // chunks, model, tab_f, tab_i,
                                       pose, xt, s0, arc, controls, applied, previous, steps, u_in,
-                                      act_noise, robot_d, env_d, out, done, refinements,
-                                      max_cycles, scratch[c])
+                                      act_noise, robot_d, env_d, out, means, done,
+                                      refinements, max_cycles, scratch[c])
 
 
 def step_parallel(*args: Any) -> int:
@@ -353,15 +366,14 @@ def derive(model, tab_f, tab_i, pose, xt, s0, applied, mask, robot_d, env_d, scr
     pf, pi, ff, fi, obstacles, _ = _scenario(p, tab_f, tab_i)
     m = pose.shape[1]
     planar, per_robot, pose_w, buf = _workspace(scratch[0], m)
+    unknown = math.nan  # F and ∇F of the references: not known yet
     for b in range(pose.shape[0]):
         if mask[b]:
             for i in range(m):
                 pose_w[i, 0], pose_w[i, 1] = pose[b, i, 0], pose[b, i, 1]
                 pose_w[i, 2], pose_w[i, 3] = math.cos(pose[b, i, 2]), math.sin(pose[b, i, 2])
             _derive_env(p, pf, pi, ff, fi, obstacles, b, pose_w, xt, s0, applied, robot_d, env_d,
-                        planar[0], planar[1], planar[2], planar[3], planar[4], planar[5],
-                        planar[6], planar[7], planar[8], planar[9], planar[10], per_robot[0],
-                        per_robot[1], per_robot[2], per_robot[3], per_robot[4], buf)
+                        planar, per_robot, buf, unknown)
 
 
 @kernel
@@ -425,6 +437,8 @@ class StepResult:
         truncated: ``(B,)`` time limit ``max_cycles`` reached (and not terminated).
         refinements: ``(B,)`` substep doublings used by the descent safeguard
             (``-1``: references held).
+        means: ``(N_TERMS + 1, B)`` the terms and the reward averaged over the robots, as the
+            step kernel computed them (``None``: :meth:`robot_means` computes them).
     """
 
     reward: np.ndarray
@@ -432,16 +446,14 @@ class StepResult:
     terminated: np.ndarray
     truncated: np.ndarray
     refinements: np.ndarray
+    means: np.ndarray | None = None
 
     def robot_means(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """``(reward (B,), terms by name (B,))``: means over the robots (the centralised
-        views' joint reward and its terms), in one compiled pass when the terms and the
-        reward are rows of one table (as :meth:`FormationSim.step` returns them)."""
-        table = self.reward.base
-        if (isinstance(table, np.ndarray) and table.ndim == 3 and table.shape[0] == N_TERMS + 1
-                and all(v.base is table for v in self.terms.values())):
-            means = robot_mean(table.reshape(-1, table.shape[2])).reshape(table.shape[:2])
-            return means[N_TERMS], dict(zip(REWARD_TERMS, means, strict=False))
+        views' joint reward and its terms; :func:`~formation_envs.rewards.robot_mean`'s
+        summation order), from the step kernel when it computed them."""
+        if self.means is not None:
+            return self.means[N_TERMS], dict(zip(REWARD_TERMS, self.means, strict=False))
         return robot_mean(self.reward), {k: robot_mean(v) for k, v in self.terms.items()}
 
 
@@ -538,9 +550,10 @@ class FormationSim:
         return (*self._model, self.pose, self.xt, self.s0, self.applied, mask, self._robot_d,
                 self._env_d, self._scratch)
 
-    def _new_outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _new_outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         b = self.num_envs
-        return (np.empty((N_TERMS + 1, b, self.m), dtype=self.dtype), np.empty((2, b), dtype=bool),
+        return (np.empty((N_TERMS + 1, b, self.m), dtype=self.dtype),
+                np.empty((N_TERMS + 1, b), dtype=self.dtype), np.empty((2, b), dtype=bool),
                 np.empty(b, dtype=np.int64))
 
     def _step_args(self, u: np.ndarray, outputs: tuple) -> tuple:
@@ -723,11 +736,11 @@ class FormationSim:
         self._derived = None
         if jit._ERRORS:
             jit.raise_callback_error()
-        out, done, refinements = outputs
+        out, means, done, refinements = outputs
         if bad:
             self._refuse_nonfinite(out[N_TERMS])
         terms = dict(zip(REWARD_TERMS, out, strict=False))
-        return StepResult(out[N_TERMS], terms, done[0], done[1], refinements)
+        return StepResult(out[N_TERMS], terms, done[0], done[1], refinements, means)
 
     def _refuse_nonfinite(self, reward: np.ndarray) -> None:
         """Refuse to go on from a non-finite state (instead of spreading NaN/inf)."""

@@ -47,15 +47,16 @@ def info_arrays(sim: FormationSim, result: StepResult | None) -> dict[str, Any]:
     task without any), ``separation`` (if m > 1),
     ``F_refs``, ``F_robots``, ``leader_s``, ``path_progress`` (s0 / L),
     ``invalid_actions``, ``refinements`` and ``rewards`` (dict term -> ``(B, m)``
-    array; zeros after a reset).
+    array; zeros after a reset). Every array is the caller's own (a copy or fresh), so a
+    view may hand them out without copying again.
     """
     met = sim.metrics(full=False)
     out: dict[str, Any] = {k: met[k] for k in AGENT_INFO_KEYS if k in met}
     if "clearance" in out:
         out["clearance"] = np.minimum(out["clearance"], NO_OBSTACLE_CLEARANCE)
-    out["F_refs"], out["F_robots"], out["leader_s"] = met["F_refs"], met["F_robots"], sim.s0
+    out["F_refs"], out["F_robots"], out["leader_s"] = met["F_refs"], met["F_robots"], met["leader_s"]
     out["path_progress"] = np.minimum(sim.s0 / sim.coordination.length, 1.0)
-    out["invalid_actions"] = sim.invalid_actions
+    out["invalid_actions"] = sim.invalid_actions.copy()
     shape = (sim.num_envs, sim.m)
     if result is None:
         out["refinements"] = np.zeros(sim.num_envs, dtype=np.int64)

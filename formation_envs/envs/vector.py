@@ -163,7 +163,7 @@ class FormationVectorEnv(SimView, VectorEnv):
             a = np.where(pending[:, None, None], 0.0, a)  # ignored: these copies reset now
         result = self.sim.step(decode_actions(self.sim, a), skip_noise=pending)
         reward, term_means = result.robot_means()
-        terminated, truncated = result.terminated.copy(), result.truncated.copy()
+        terminated, truncated = result.terminated, result.truncated  # this step's own arrays
         if self.max_episode_steps is not None:  # as TimeLimit: also on a terminating step
             truncated |= self.sim.steps >= self.max_episode_steps
         if pending.any():
@@ -200,17 +200,21 @@ class FormationVectorEnv(SimView, VectorEnv):
         return self.sim.observe(self._obs_dtype).reshape(self.num_envs, -1)
 
     def _infos(self, arrays: dict[str, Any]) -> dict[str, Any]:
-        """Vector infos shaped like ``SyncVectorEnv``'s over single envs."""
-        ones = np.ones(self.num_envs, dtype=bool)
+        """Vector infos shaped like ``SyncVectorEnv``'s over single envs (the arrays of
+        :func:`~formation_envs.envs.infos.info_arrays` are this step's own, so they are
+        handed out without another copy). Every copy has every key, so each ``_key`` mask is
+        all True: one row each of a single allocation."""
+        keys = [k for k in AGENT_INFO_KEYS if k in arrays]
+        masks = iter(np.ones((len(keys) + len(ENV_INFO_KEYS) + len(COUNTER_KEYS)
+                              + len(arrays["rewards"]), self.num_envs), dtype=bool))
         out: dict[str, Any] = {}
-        for k in AGENT_INFO_KEYS:
-            if k in arrays:
-                out[k], out[f"_{k}"] = np.array(arrays[k]), ones.copy()
+        for k in keys:
+            out[k], out[f"_{k}"] = arrays[k], next(masks)
         for k in ENV_INFO_KEYS:
-            out[k], out[f"_{k}"] = np.array(arrays[k], dtype=np.float64), ones.copy()
+            out[k], out[f"_{k}"] = np.asarray(arrays[k], dtype=np.float64), next(masks)
         for k in COUNTER_KEYS:
-            out[k], out[f"_{k}"] = np.array(arrays[k], dtype=np.int64), ones.copy()
+            out[k], out[f"_{k}"] = np.asarray(arrays[k], dtype=np.int64), next(masks)
         for t, v in arrays["rewards"].items():
             k = reward_info_key(t)
-            out[k], out[f"_{k}"] = v if v.ndim == 1 else robot_mean(v), ones.copy()
+            out[k], out[f"_{k}"] = v if v.ndim == 1 else robot_mean(v), next(masks)
         return out
