@@ -801,7 +801,9 @@ class ProceduralSim:
             except FloatingPointError as exc:
                 raise FloatingPointError(str(exc).replace("env 0:", f"env {i}:", 1)) from exc
         self._sync(range(self.num_envs))
-        return _stack(results)
+        stacked = _stack([dataclasses.replace(r, means=None) for r in results])
+        stacked.means = np.concatenate([r.means for r in results], axis=1)  # (terms, B)
+        return stacked
 
     # -- read-outs -------------------------------------------------------------------------
 

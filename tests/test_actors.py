@@ -30,6 +30,10 @@ def test_action_mapping_is_linear_onto_the_limits_and_clips():
     inside = a[:2]
     np.testing.assert_array_equal(to_actions(to_controls(inside, CFG), CFG), inside)
     np.testing.assert_array_equal(to_actions([[10.0, -10.0]], CFG), [[1.0, -1.0]])
+    # non-finite entries pass through unchanged (the simulator refuses or zeroes them)
+    bad = to_controls(np.array([[np.nan, 0.5], [np.inf, -np.inf], [0.5, 2.0]]), CFG)
+    np.testing.assert_array_equal(bad, [[np.nan, 2.0], [np.inf, -np.inf], [1.0, 4.0]])
+    assert to_controls(np.zeros((4, 5, 3, 2), dtype=np.float32), CFG).shape == (4, 5, 3, 2)
 
 
 def test_action_mapping_refuses_what_it_cannot_map():

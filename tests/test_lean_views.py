@@ -1,7 +1,7 @@
 """The views' fast paths give what the plain code gives: the ParallelEnv's infos (one
 ``tolist()`` per array) equal ``agent_info`` dict by dict, key order and types included;
 ``robot_mean`` is the mean over robots summed in robot order, and ``StepResult.robot_means``
-(one compiled pass over the result table) equals it array by array."""
+(computed by the step kernel) equals it array by array."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from formation_envs import scenarios
 from formation_envs.actors import ExpertPolicy
 from formation_envs.envs.infos import agent_info, agent_infos, info_arrays
 from formation_envs.rewards import robot_mean
-from formation_envs.sim import FormationSim
+from formation_envs.sim import make_sim
 
 
 @pytest.mark.parametrize("name", ["triangle", "triangle_obstacle", "grid_nine"])
@@ -45,11 +45,17 @@ def test_robot_mean_sums_in_robot_order():
     assert robot_mean(a.astype(np.float32)).dtype == np.float32
 
 
-def test_step_result_robot_means_match_each_array():
-    sim = FormationSim(scenarios.get("column_obstacles"), num_envs=5, seed=0)
+@pytest.mark.parametrize("name", ["column_obstacles", "procedural"])
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_step_result_robot_means_match_each_array(name, precision):
+    """The step kernel's means over the robots (``StepResult.means``) equal a plain sum of
+    each robot's stored value in robot order, divided by m, for every row of the table."""
+    sim = make_sim(scenarios.get(name, precision=precision), num_envs=5, seed=0)
     result = sim.step(ExpertPolicy(sim).controls(sim.observe()))
+    assert result.means is not None and result.means.dtype == np.dtype(precision)
     reward, terms = result.robot_means()
     np.testing.assert_array_equal(reward, robot_mean(result.reward))
     assert list(terms) == list(result.terms)
     for key, value in terms.items():
-        np.testing.assert_array_equal(value, robot_mean(result.terms[key]))
+        plain = np.array([sum(float(v) for v in row) / sim.m for row in result.terms[key]])
+        np.testing.assert_array_equal(value, plain.astype(precision))

@@ -67,6 +67,14 @@ def test_vector_infos_follow_gymnasium_layout():
     assert info["F_refs"].shape == (2,) and info["clearance"].shape == (2, 3)
     assert info["reward_tracking"].shape == (2,) and info["_reward_tracking"].all()
     assert "reward_progress" in info and "rewards" not in info
+    # every array is the caller's own: writing one changes no other, nor the next step's
+    arrays = [v for v in info.values() if isinstance(v, np.ndarray)]
+    assert all(v.flags.writeable for v in arrays)
+    assert not any(np.shares_memory(a, b) for k, a in enumerate(arrays) for b in arrays[k + 1:])
+    rho = info["rho"].copy()
+    info["rho"][:] = -1.0
+    info["_rho"][:] = False
+    assert info["_clearance"].all() and (envs.unwrapped.sim.metrics()["rho"] == rho).all()
 
 
 def test_sb3_vecenv_seeding_both_ways():
