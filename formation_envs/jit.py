@@ -13,6 +13,16 @@ to arrays. With the runtime, every array argument of every call and every array
 view was counted in and out with atomic operations, which cost most of a step's
 time and serialised the threads.
 
+**Inlined helpers.** The per-env helpers (path, formation, right-hand side, RK4, the
+safeguard, the derived state, rewards, observation) are ``kernel(inline=True)``: numba
+inlines them into the step and observation kernels, so a step is one compiled function
+without calls that pass arrays as exploded structs (1.5x the speed of calling them; the
+price is compile time, ~20 s for the step kernel). A helper with several calls of the
+same inlined function gets as many copies: :func:`~formation_envs.coordination.rk4` has
+one evaluation site of the right-hand side and :func:`~formation_envs.coordination.advance`
+one of RK4. An inlined function takes at most 30 arguments (CPython passes more as
+``*args``, which numba cannot inline).
+
 **Threads.** The batched kernels exist in a serial and a parallel (``prange``)
 version; :class:`~formation_envs.sim.FormationSim` uses the parallel one from
 :data:`PARALLEL_MIN_ENVS` envs on. The parallel kernels use numba's thread pool:
