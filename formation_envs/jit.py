@@ -137,7 +137,7 @@ def precompile() -> None:
     (float64 and float32, serial and parallel), filling the cache: what CI runs before its
     parallel test workers (``python -c "import formation_envs.jit as j; j.precompile()"``)."""
     from . import dynamics, expert, rewards, scenarios
-    from .actors import ExpertPolicy
+    from .actors import ExpertPolicy, to_controls
     from .sim import FormationSim
 
     with compile_notice("every kernel"):
@@ -161,6 +161,7 @@ def precompile() -> None:
             dynamics.wrap_angle(np.zeros(2, dtype=dtype))
             dynamics.saturate(np.zeros((2, 2), dtype=dtype), 1.0, 1.0)
             rewards.robot_mean(np.zeros((2, 3), dtype=dtype))
+        to_controls(np.zeros((2, cfg.m, 2)), cfg)
         dynamics.unicycle_step(np.zeros(3), np.zeros(2), 0.1)
         expert.smoothstep(np.zeros(3))
         expert.blended_bearing_rate(np.ones((2, 2)), np.ones((2, 2)), np.ones((2, 2)),

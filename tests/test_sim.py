@@ -96,3 +96,47 @@ def test_leader_waits_at_the_end_of_its_path():
     end = traj.config.path.length
     assert traj.leader_s.max() == end
     np.testing.assert_allclose(traj.leader[-1], traj.config.path.evaluate(np.array([end]))[0][0])
+
+
+def _example_iv1(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Example IV.1 written from the paper (METHOD.md, section 2): F of the equilateral
+    triangle of side 1 centred on the leader, and its gradient, for x (B, 3, 2)."""
+    f = np.zeros(x.shape[0])
+    g = np.zeros_like(x)
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        r = x[:, i] - x[:, j]
+        e = (r * r).sum(axis=1) - 1.0
+        f += e * e
+        g[:, i] += 4.0 * e[:, None] * r
+        g[:, j] -= 4.0 * e[:, None] * r
+    for i in range(3):
+        e = (x[:, i] * x[:, i]).sum(axis=1) - 1.0 / 3.0
+        f += e * e
+        g[:, i] += 4.0 * e[:, None] * x[:, i]
+    return f, g
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+@pytest.mark.parametrize("overrides", [{}, {"dt": 0.5, "gains": {"c": 8.0}}])
+def test_derived_formation_value_is_that_of_the_stored_references(precision, overrides):
+    """The step reuses the descent safeguard's F and ∇F of the new references for the
+    derived state when storing did not round them: after every step (random controls;
+    a huge time step that makes the safeguard refine or hold) the derived F and ∇F are
+    Example IV.1's at the stored references, and equal a fresh evaluation bit for bit."""
+    cfg = scenarios.get("triangle", precision=precision, **overrides)
+    sim = FormationSim(cfg, num_envs=6, seed=3)
+    rng = np.random.default_rng(0)
+    levels = set()
+    for _ in range(40):
+        result = sim.step(rng.uniform(-1, 1, (6, 3, 2)) * cfg.action_scale)
+        levels.update(result.refinements.tolist())
+        xt = sim.xt.astype(np.float64)
+        d = sim.derived
+        f_paper, g_paper = _example_iv1(xt)
+        np.testing.assert_allclose(d.F_refs, f_paper, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(d.grad, g_paper, rtol=1e-12, atol=1e-13)
+        f_fresh, g_fresh = cfg.formation.value_and_gradient(xt)
+        np.testing.assert_array_equal(d.F_refs, f_fresh)
+        np.testing.assert_array_equal(d.grad, g_fresh)
+    if overrides:
+        assert max(levels) > 0  # the safeguard refined steps
