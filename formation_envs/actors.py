@@ -39,6 +39,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from .config import ScenarioConfig
+from .dynamics import clip
 from .expert import ExpertParams, expert_controls
 from .jit import kernel
 from .observations import ObservationLayout
@@ -88,7 +89,7 @@ def _scale_actions(a: np.ndarray, v_max: float, omega_max: float, out: np.ndarra
         for c in range(2):
             x = a[n, c]
             if math.isfinite(x):
-                out[n, c] = max(min(x, 1.0), -1.0) * (v_max if c == 0 else omega_max)
+                out[n, c] = clip(x, 1.0) * (v_max if c == 0 else omega_max)
             else:
                 out[n, c] = x
                 bad += 1

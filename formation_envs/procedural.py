@@ -801,9 +801,9 @@ class ProceduralSim:
             except FloatingPointError as exc:
                 raise FloatingPointError(str(exc).replace("env 0:", f"env {i}:", 1)) from exc
         self._sync(range(self.num_envs))
-        stacked = _stack([dataclasses.replace(r, means=None) for r in results])
-        stacked.means = np.concatenate([r.means for r in results], axis=1)  # (terms, B)
-        return stacked
+        # _stack joins along the first axis; the means have the batch on their second
+        stacked = _stack([dataclasses.replace(r, means=r.means.T) for r in results])
+        return dataclasses.replace(stacked, means=np.ascontiguousarray(stacked.means.T))
 
     # -- read-outs -------------------------------------------------------------------------
 

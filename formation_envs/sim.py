@@ -43,7 +43,7 @@ from .formations import value_gradient
 from .jit import kernel
 from .observations import Geometry, ObservationLayout, nearest_gaps, observe_robot, pairwise_geometry
 from .paths import PYTHON_CALLABLE as PYTHON_PATH
-from .rewards import REWARD_TERMS, effort_scale, packed_weights, robot_mean, robot_terms
+from .rewards import REWARD_TERMS, effort_scale, packed_weights, robot_terms
 
 #: The scenario's scalar parameters as the kernels read them (``p.<field>``).
 MODEL = np.dtype([
@@ -437,8 +437,9 @@ class StepResult:
         truncated: ``(B,)`` time limit ``max_cycles`` reached (and not terminated).
         refinements: ``(B,)`` substep doublings used by the descent safeguard
             (``-1``: references held).
-        means: ``(N_TERMS + 1, B)`` the terms and the reward averaged over the robots, as the
-            step kernel computed them (``None``: :meth:`robot_means` computes them).
+        means: ``(N_TERMS + 1, B)`` the terms and then the reward averaged over the robots,
+            summed in robot order (:func:`~formation_envs.rewards.robot_mean`'s order) by the
+            step kernel.
     """
 
     reward: np.ndarray
@@ -446,15 +447,12 @@ class StepResult:
     terminated: np.ndarray
     truncated: np.ndarray
     refinements: np.ndarray
-    means: np.ndarray | None = None
+    means: np.ndarray
 
     def robot_means(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """``(reward (B,), terms by name (B,))``: means over the robots (the centralised
-        views' joint reward and its terms; :func:`~formation_envs.rewards.robot_mean`'s
-        summation order), from the step kernel when it computed them."""
-        if self.means is not None:
-            return self.means[N_TERMS], dict(zip(REWARD_TERMS, self.means, strict=False))
-        return robot_mean(self.reward), {k: robot_mean(v) for k, v in self.terms.items()}
+        """``(reward (B,), terms by name (B,))``: the rows of :attr:`means` (the centralised
+        views' joint reward and its terms)."""
+        return self.means[N_TERMS], dict(zip(REWARD_TERMS, self.means, strict=False))
 
 
 class FormationSim:

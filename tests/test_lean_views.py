@@ -52,7 +52,7 @@ def test_step_result_robot_means_match_each_array(name, precision):
     each robot's stored value in robot order, divided by m, for every row of the table."""
     sim = make_sim(scenarios.get(name, precision=precision), num_envs=5, seed=0)
     result = sim.step(ExpertPolicy(sim).controls(sim.observe()))
-    assert result.means is not None and result.means.dtype == np.dtype(precision)
+    assert result.means.dtype == np.dtype(precision)
     reward, terms = result.robot_means()
     np.testing.assert_array_equal(reward, robot_mean(result.reward))
     assert list(terms) == list(result.terms)

@@ -13,7 +13,6 @@ import gymnasium as gym
 import numpy as np
 
 from ..config import ScenarioConfig
-from ..rewards import robot_mean
 from .infos import info_arrays, joint_info
 from .spaces import action_box, decode_actions, observation_box
 from .view import RENDER_FPS, RENDER_MODES, SimView
@@ -208,7 +207,7 @@ class FormationGymEnv(SimView, gym.Env):
             self.render()
         return (
             self._observation(),
-            float(robot_mean(result.reward[:1])[0]),
+            float(result.robot_means()[0][0]),
             bool(result.terminated[0]),
             bool(result.truncated[0]),
             joint_info(info_arrays(self.sim, result), 0),
