@@ -4,8 +4,8 @@
 Random actions are drawn up front; every figure is the median of ``--reps`` repeats of
 about ``--seconds`` each. Printed, with the issue-10 targets:
 
-1. the PettingZoo ParallelEnv (``triangle``, m = 3) and MPE2's ``simple_formation_v1``
-   parallel env (target: at least 5x);
+1. the PettingZoo ParallelEnv (``triangle``, m = 3) and MPE2's ``simple_formation``
+   parallel env, N = 3 (target: at least 5x);
 2. the core step + observations (``FormationSim.step`` + ``observe(float32)``) at B = 1
    (target: at most 20 us) and at larger B, float64 and float32;
 3. ``gymnasium.make_vec`` at B = 4096 with 1 and 2 numba threads, float64 and float32,
@@ -16,9 +16,23 @@ about ``--seconds`` each. Printed, with the issue-10 targets:
    and with ``--cold`` the same with an empty numba cache (compiles every kernel).
 
 The peers run in their own interpreter (``--peers-python``, default the
-``.venv-peers`` beside this repository: torch 2.13.0 CPU, mpe2, vmas; see
-docs/performance.md), each in a subprocess, like every measurement here: the
-environments never share a process with torch.
+``.venv-peers`` beside this repository; see docs/performance.md), each in a
+subprocess, like every measurement here: the environments never share a process
+with torch. Make it with a current MPE2 (no pin)::
+
+    python3 -m venv .venv-peers && .venv-peers/bin/pip install torch==2.13.0 \
+        && .venv-peers/bin/pip install mpe2 vmas
+
+MPE2 renamed the scenario: 1.1.x ships ``simple_formation_v1``, 1.2 ships
+``simple_formation_v2`` only (its docstring: v2 reports success on the last
+allowed cycle as termination, not truncation; with the default
+``terminate_on_success=False``, which this script uses, the time limit behaves as
+in v1). Figures taken with the two are labelled with the name that ran, so they are
+not silently mixed. The script takes whichever is installed (v2 first); when neither
+is, the MPE2 row fails with a message naming both (the other rows still run). The versions it
+ran against (python, numba, numpy, gymnasium, pettingzoo, mpe2 and the scenario
+name, vmas, torch), for this interpreter and the peers', are printed first and
+written under ``"versions"`` in the ``--json`` file.
 
 Usage::
 
@@ -28,6 +42,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import statistics
@@ -41,6 +56,10 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 DEFAULT_PEERS_PYTHON = os.path.join(ROOT, ".venv-peers", "bin", "python")
+# MPE2's formation scenario, newest first: mpe2 >= 1.2 ships only v2, 1.1.x only v1
+MPE2_FORMATION_NAMES = ("simple_formation_v2", "simple_formation_v1")
+VERSION_PACKAGES = ("formation-envs", "numba", "numpy", "gymnasium", "pettingzoo", "mpe2",
+                    "vmas", "torch")
 
 
 def _time_loop(step, n_calls_hint: int, seconds: float) -> float:
@@ -80,10 +99,29 @@ def bench_parallel(seconds: float) -> float:
     return _time_loop(step, 200, seconds)
 
 
-def bench_mpe2(seconds: float) -> float:
-    from mpe2 import simple_formation_v1
+def mpe2_formation():
+    """``(name, module)`` of the installed MPE2 formation scenario, v2 before v1."""
+    try:
+        mpe2 = importlib.import_module("mpe2")
+    except ModuleNotFoundError as e:
+        if e.name != "mpe2":
+            raise
+        raise RuntimeError(f"mpe2 is not installed in {sys.executable} (need "
+                           f"{' or '.join(MPE2_FORMATION_NAMES)}; pip install mpe2)") from None
+    for name in MPE2_FORMATION_NAMES:
+        try:
+            return name, importlib.import_module(f"mpe2.{name}")
+        except ModuleNotFoundError as e:
+            if e.name != f"mpe2.{name}":  # the scenario is there but a dependency is not
+                raise
+    raise RuntimeError(f"mpe2 {getattr(mpe2, '__version__', '?')} in {sys.executable} has "
+                       f"neither {' nor '.join(MPE2_FORMATION_NAMES)} "
+                       "(1.1.x has v1, 1.2 has v2)")
 
-    env = simple_formation_v1.parallel_env(N=3, continuous_actions=True, max_cycles=10**9)
+
+def bench_mpe2(seconds: float) -> float:
+    _, scenario = mpe2_formation()
+    env = scenario.parallel_env(N=3, continuous_actions=True, max_cycles=10**9)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     pool = [{a: rng.uniform(0, 1, env.action_space(a).shape).astype(np.float32)
@@ -93,6 +131,8 @@ def bench_mpe2(seconds: float) -> float:
     def step():
         env.step(pool[k[0] & 255])
         k[0] += 1
+        if not env.agents:  # not reached with max_cycles = 10**9 and no early end
+            env.reset()
 
     return _time_loop(step, 200, seconds)
 
@@ -165,8 +205,29 @@ def start_up() -> float:
     return time.perf_counter() - t0
 
 
+def versions() -> str:
+    """JSON of this interpreter's python and package versions (``None``: not installed),
+    with the MPE2 formation scenario it would run (or why none)."""
+    from importlib import metadata
+
+    out = {"python": sys.version.split()[0], "executable": sys.executable}
+    for pkg in VERSION_PACKAGES:
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    if out["mpe2"] is not None:
+        try:
+            out["mpe2_formation_env"] = mpe2_formation()[0]
+        except Exception as e:  # reported here; the mpe2 measurement fails with it again
+            out["mpe2_formation_env"] = None
+            out["mpe2_formation_error"] = f"{type(e).__name__}: {e}"
+    return json.dumps(out)
+
+
 MEASUREMENTS = {"parallel": bench_parallel, "mpe2": bench_mpe2, "vmas": bench_vmas,
-                "core": bench_core, "vector": bench_vector, "start": start_up}
+                "core": bench_core, "vector": bench_vector, "start": start_up,
+                "versions": versions}
 
 
 def _run(python: str, name: str, *args, reps: int = 1, env: dict | None = None) -> float | None:
@@ -180,6 +241,32 @@ def _run(python: str, name: str, *args, reps: int = 1, env: dict | None = None) 
             return None
         values.append(float(out.stdout.strip().splitlines()[-1]))
     return statistics.median(values)
+
+
+def _versions_of(python: str) -> dict | None:
+    """:func:`versions` as seen by ``python`` (a subprocess), or ``None`` if it fails."""
+    out = subprocess.run([python, __file__, "--measure", "versions"], capture_output=True,
+                         text=True)
+    if out.returncode != 0:
+        print(f"  [versions of {python} failed: {out.stderr.strip().splitlines()[-1:]}]")
+        return None
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _versions_line(label: str, v: dict | None) -> str:
+    if v is None:
+        return f"versions ({label}): n/a"
+    parts = [f"python {v['python']}"]
+    for pkg in VERSION_PACKAGES:
+        if v.get(pkg) is None:
+            continue
+        extra = ""
+        if pkg == "mpe2":
+            extra = f" ({v.get('mpe2_formation_env') or v.get('mpe2_formation_error')})"
+        parts.append(f"{pkg} {v[pkg]}{extra}")
+    missing = [pkg for pkg in VERSION_PACKAGES if v.get(pkg) is None]
+    return (f"versions ({label}, {v['executable']}): {', '.join(parts)}"
+            + (f"; not installed: {', '.join(missing)}" if missing else ""))
 
 
 def main() -> None:
@@ -211,10 +298,14 @@ def main() -> None:
 
     print(f"machine: {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}; peers: "
           f"{peers or 'not found (--peers-python)'}")
+    vers = {"ours": _versions_of(me), "peers": _versions_of(peers) if peers else None}
+    print(_versions_line("ours", vers["ours"]))
+    print(_versions_line("peers", vers["peers"]))
+    formation = (vers["peers"] or {}).get("mpe2_formation_env") or "simple_formation"
     par = _run(me, "parallel", s, reps=r, env=env_with_threads(1))
     rows.append(("ParallelEnv triangle (PettingZoo)", 1, 1, par))
     mpe = _run(peers, "mpe2", s, reps=r) if peers else None
-    rows.append(("MPE2 simple_formation_v1 parallel_env (peer)", 1, 1, mpe))
+    rows.append((f"MPE2 {formation} parallel_env (peer)", 1, 1, mpe))
     for precision in ("float64", "float32"):
         for b in (1, 64, 1024, 4096):
             threads = 1 if b < 256 else 2
@@ -249,7 +340,7 @@ def main() -> None:
 
     ratio = par / mpe if par and mpe else None
     print(f"  ParallelEnv / MPE2: {ratio:.2f}x (target >= 5x): {verdict(ratio and ratio >= 5)}"
-          if ratio else "  ParallelEnv / MPE2: n/a (no peers)")
+          if ratio else "  ParallelEnv / MPE2: n/a (no MPE2 figure)")
     us = 1e6 / core1 if core1 else None
     print(f"  core step + observe at B = 1: {us:.1f} us (target <= 20 us): "
           f"{verdict(us is not None and us <= 20)}")
@@ -267,7 +358,7 @@ def main() -> None:
         print(f"  cold (empty numba cache) import + make + first step: {cold:.1f} s")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"rows": [{"what": n, "B": b, "threads": t, "env_steps_per_s": e}
+            json.dump({"versions": vers, "rows": [{"what": n, "B": b, "threads": t, "env_steps_per_s": e}
                                 for n, b, t, e in rows],
                        "warm_start_s": warm, "cold_start_s": cold,
                        "load_before": os.getloadavg()[0]}, fh, indent=2)
