@@ -180,9 +180,7 @@ def _describe_view(env: Any) -> tuple[ScenarioConfig, bool, Any]:
 
     if isinstance(env, ScenarioConfig):
         return env, False, None
-    from .procedural import ProceduralSim
-
-    if isinstance(env, (FormationSim, ProceduralSim)):
+    if isinstance(env, FormationSim):
         return env.config, False, None  # a simulator: per-robot observations
     normalizer = None
     probe = env

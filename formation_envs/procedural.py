@@ -100,10 +100,6 @@ from . import formations as fm
 from . import paths
 from . import validation as val
 from .config import SPLITS, ObservationConfig, ScenarioConfig, _replace, with_overrides
-from .expert import ExpertParams
-from .observations import ObservationLayout
-from .rewards import effort_scale
-from .sim import Derived, FormationSim, StepResult
 
 #: Path kinds the generator draws from.
 PATH_KINDS: tuple[str, ...] = ("straight", "sine", "arc", "lemniscate", "waypoints")
@@ -558,326 +554,43 @@ def procedural_config(split: str = "train", **overrides: Any) -> ScenarioConfig:
 
 
 # ----------------------------------------------------------------------------------------------
-# The simulator
+# What the simulator checks
 # ----------------------------------------------------------------------------------------------
 
-#: Batch-1 arrays of a child that are not per-env state (never stacked).
-_NOT_STATE = frozenset({"obstacles", "initial_poses"})
 
+def check_template(config: ScenarioConfig) -> None:
+    """Refuse a procedural config whose drawn tasks could not share one batch: the
+    observation layout (slot counts, bounds) must be the same for every draw.
 
-def _stack(values: list[Any]) -> Any:
-    """Concatenate the batch-1 pieces of a result along the batch axis (recursively)."""
-    first = values[0]
-    if first is None:
-        return None
-    if isinstance(first, np.ndarray):
-        return np.concatenate(values)
-    if isinstance(first, dict):
-        return {k: _stack([v[k] for v in values]) for k in first}
-    if dataclasses.is_dataclass(first):
-        return type(first)(**{f.name: _stack([getattr(v, f.name) for v in values])
-                              for f in dataclasses.fields(first)})
-    return np.array(values)
-
-
-class _Coordinations:
-    """The children's :class:`~formation_envs.coordination.Coordination` objects.
-
-    Attributes:
-        length: ``(B,)`` each env's path end ``L`` (path parameter).
-        members: The ``B`` coordination objects.
+    Raises:
+        ValueError: ``procedural.m`` differs from the config's ``m``, no fixed number of
+            obstacle slots, or an obstacle-radius bound below the largest drawn radius.
     """
-
-    def __init__(self, b: int) -> None:
-        self.length = np.zeros(b)
-        self.members: list[Any] = [None] * b
-
-
-class ProceduralSim:
-    """``B`` envs of the procedural scenario: each a batch-1 :class:`FormationSim` of its
-    own drawn task, rebuilt at every reset of that env.
-
-    The public interface is :class:`FormationSim`'s. Every per-env state array of the
-    children (``pose``, ``xt``, ``s0``, ``arc``, ``controls``, ``steps``, ... whatever
-    :class:`FormationSim` holds with a leading batch axis) lives in one ``(B, ...)`` array
-    here, and each child works on a view of its row, so reading ``sim.pose`` costs
-    nothing and writing into it reaches the child. The children draw their start noise
-    and measurement/actuation noise from this simulator's per-env generators
-    (:attr:`rngs`), after the task itself: the same seed gives the same task and the same
-    episode in every view. :meth:`step`, :meth:`observe` and
-    :meth:`metrics` loop over the children in Python (see the module docstring).
-
-    Args:
-        config: A ``procedural`` config (:func:`procedural_config`).
-        num_envs: Batch size ``B``.
-        seed: Seed of env 0; env ``i`` is seeded ``seed + i`` (``None``: fresh entropy).
-
-    Attributes:
-        tasks: ``B`` drawn task configs (ordinary :class:`ScenarioConfig`).
-        task_params: ``B`` :class:`TaskParams`, what was drawn.
-        obstacles: ``(B, K, 3)`` each env's obstacles (x [m], y [m], radius [m]) padded
-            with zero rows to ``K = max_obstacles``.
-        coordination: ``coordination.length`` is ``(B,)``: each env's path end.
-    """
-
-    # bookkeeping shared with FormationSim (no physics in them)
-    seed = FormationSim.seed
-    check_controls = FormationSim.check_controls
-    rngs = FormationSim.rngs
-
-    def __init__(self, config: ScenarioConfig, num_envs: int = 1, seed: int | None = None):
-        if not isinstance(config, ScenarioConfig) or not isinstance(config.procedural,
-                                                                    ProceduralSpec):
-            raise ValueError("config: expected a procedural ScenarioConfig "
-                             "(formation_envs.scenarios.get('procedural'))")
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs: expected an integer >= 1, got {num_envs!r}")
-        spec = config.procedural
-        if spec.m != config.m:
-            raise ValueError(f"procedural.m: {spec.m} differs from the config's m = {config.m}; "
-                             "build it with formation_envs.scenarios.get('procedural', "
-                             f"procedural={{'m': {spec.m}}})")
-        oc = config.observation
-        if oc.n_obstacles is None:
-            raise ValueError("observation.n_obstacles: the procedural scenario needs a fixed "
-                             f"number of obstacle slots (an integer; default {spec.max_obstacles})")
-        if oc.max_obstacle_radius is None or oc.max_obstacle_radius < spec.radius_bound:
-            raise ValueError(f"observation.max_obstacle_radius: must be >= the largest drawn "
-                             f"radius {spec.radius_bound:g} m, got {oc.max_obstacle_radius}")
-        self.__dict__["_state"] = {}
-        self.config = config
-        self.spec = spec
-        self.num_envs = b = int(num_envs)
-        self.m = config.m
-        self.dtype = np.dtype(config.precision)
-        self.layout = ObservationLayout.from_config(config)
-        self.expert_params = ExpertParams.from_config(config)
-        self.effort_scale = effort_scale(config).astype(self.dtype)
-        self.obstacles = np.zeros((b, spec.max_obstacles, 3), dtype=self.dtype)
-        self.coordination = _Coordinations(b)
-        self.tasks: list[ScenarioConfig] = [config] * b
-        self.task_params: list[TaskParams | None] = [None] * b
-        self._children: list[FormationSim] = []
-        self._max_cycles = config.max_cycles
-        self._derived: Derived | None = None
-        self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(b)]
-        self.reset(seeds=None if seed is None else [seed + i for i in range(b)])
-
-    # -- per-env state ---------------------------------------------------------------------
-
-    def __getattr__(self, name: str) -> Any:
-        state = self.__dict__.get("_state", {})
-        if name in state:
-            return state[name]
-        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        state = self.__dict__.get("_state", {})
-        if name in state:
-            state[name][...] = value  # in place: the children hold views of the rows
-        else:
-            object.__setattr__(self, name, value)
-
-    def _sync(self, idx: Sequence[int]) -> None:
-        """Copy the children ``idx``'s state arrays into the batch arrays; give them views."""
-        state = self._state
-        for i in idx:
-            child = self._children[i]
-            for name, arr in list(vars(child).items()):
-                if (name.startswith("_") or name in _NOT_STATE or not isinstance(arr, np.ndarray)
-                        or arr.ndim == 0 or arr.shape[0] != 1):
-                    continue
-                if name not in state:
-                    state[name] = np.zeros((self.num_envs, *arr.shape[1:]), dtype=arr.dtype)
-                row = state[name][i:i + 1]
-                if arr is not row:
-                    row[...] = arr
-                    setattr(child, name, row)
-        self._derived = None
-
-    @property
-    def max_cycles(self) -> int:
-        """Episode length before truncation [steps], shared by every env (settable)."""
-        return self._max_cycles
-
-    @max_cycles.setter
-    def max_cycles(self, value: int) -> None:
-        self._max_cycles = value
-        for child in self._children:
-            child.max_cycles = value
-
-    # -- reset -----------------------------------------------------------------------------
-
-    def _build(self, i: int) -> None:
-        """Draw env ``i``'s next task from its generator and start its simulator."""
-        rng = self._rngs[i]
-        task, params = draw_task(self.config, rng)
-        child = FormationSim(task, num_envs=1, seed=0)
-        if (child.layout.shapes != self.layout.shapes
-                or ExpertParams.from_config(child.config) != self.expert_params
-                or not np.array_equal(child.layout.high, self.layout.high)):
-            raise RuntimeError("procedural: a drawn task changed the observation layout or the "
-                               "expert's constants; every task must share the template's")
-        child.rngs[0] = rng
-        child.max_cycles = self._max_cycles
-        child.reset()
-        if i < len(self._children):
-            self._children[i] = child
-        else:
-            self._children.append(child)
-        self.tasks[i], self.task_params[i] = task, params
-        k = len(task.obstacles)
-        self.obstacles[i] = 0.0
-        self.obstacles[i, :k] = child.obstacles
-        self.coordination.members[i] = child.coordination
-        self.coordination.length[i] = child.coordination.length
-
-    def reset(
-        self, mask: np.ndarray | None = None, seeds: Sequence[int | None] | None = None
-    ) -> None:
-        """Draw new tasks and start new episodes in the envs selected by ``mask``
-        (``(B,)`` bool; default all), as :meth:`FormationSim.reset`.
-
-        Args:
-            mask: Which envs to reset.
-            seeds: Optional seeds, one per selected env (``None`` entries keep the
-                env's generator running).
-        """
-        if mask is None:
-            idx = np.arange(self.num_envs)
-        else:
-            mask = np.asarray(mask)
-            if mask.shape != (self.num_envs,):
-                raise ValueError(f"mask: expected shape ({self.num_envs},), got {mask.shape}")
-            idx = np.flatnonzero(mask)
-        if seeds is not None:
-            self.seed(seeds, idx)
-        for i in idx:
-            self._build(int(i))
-        self._sync(idx)
-
-    def set_state(
-        self,
-        pose: np.ndarray,
-        xt: np.ndarray,
-        s0: np.ndarray,
-        controls: np.ndarray | None = None,
-    ) -> None:
-        """Place every env in a given state (:meth:`FormationSim.set_state`, env by env;
-        ``s0[b]`` must lie in ``[0, coordination.length[b]]``)."""
-        b, m = self.num_envs, self.m
-        arrays = {"pose": (pose, (b, m, 3)), "xt": (xt, (b, m, 2)), "s0": (s0, (b,))}
-        if controls is not None:
-            arrays["controls"] = (controls, (b, m, 2))
-        checked = {}
-        for name, (value, shape) in arrays.items():
-            checked[name] = np.asarray(value, dtype=self.dtype)
-            if checked[name].shape != shape:
-                raise ValueError(f"{name}: expected a finite array of shape {shape}, got "
-                                 f"{checked[name].shape}")
-        for i, child in enumerate(self._children):
-            row = {k: v[i:i + 1] for k, v in checked.items()}
-            child.set_state(row["pose"], row["xt"], row["s0"], row.get("controls"))
-        self._sync(range(b))
-
-    # -- step ------------------------------------------------------------------------------
-
-    def step(self, controls: np.ndarray, **options: Any) -> StepResult:
-        """Advance every env by one step (:meth:`FormationSim.step` of each child).
-
-        Args:
-            controls: ``(B, m, 2)`` physical controls (v [m/s], omega [rad/s]).
-            **options: :meth:`FormationSim.step`'s other arguments (per-env arrays such
-                as ``skip_noise`` are split by env).
-        """
-        u = self.check_controls(controls)
-        results = []
-        for i, child in enumerate(self._children):
-            child.rngs[0] = self._rngs[i]  # a view may have installed a new generator
-            row = {k: (v if v is None or np.ndim(v) == 0 else np.asarray(v)[i:i + 1])
-                   for k, v in options.items()}
-            try:
-                results.append(child.step(u[i:i + 1], **row))
-            except FloatingPointError as exc:
-                raise FloatingPointError(str(exc).replace("env 0:", f"env {i}:", 1)) from exc
-        self._sync(range(self.num_envs))
-        # _stack joins along the first axis; the means have the batch on their second
-        stacked = _stack([dataclasses.replace(r, means=r.means.T) for r in results])
-        return dataclasses.replace(stacked, means=np.ascontiguousarray(stacked.means.T))
-
-    # -- read-outs -------------------------------------------------------------------------
-
-    def observe(self, dtype: np.dtype | str = np.float64) -> np.ndarray:
-        """``(B, m, D)`` observations (one layout for every task: :attr:`layout`)."""
-        return np.concatenate([c.observe(dtype) for c in self._children])
-
-    def metrics(self, full: bool = True) -> dict[str, np.ndarray]:
-        """:meth:`FormationSim.metrics` of every env; ``clearance`` is present whenever
-        ``max_obstacles > 0`` and ``inf`` in envs without obstacles."""
-        parts = [c.metrics(full) for c in self._children]
-        keys = list(dict.fromkeys(k for p in parts for k in p))
-        if self.spec.max_obstacles and "clearance" not in keys:
-            keys.insert(4, "clearance")
-        out = {}
-        for key in keys:
-            like = next((p[key] for p in parts if key in p), np.zeros((1, self.m)))
-            out[key] = np.concatenate([p[key] if key in p else np.full_like(like, np.inf)
-                                       for p in parts])
-        return out
-
-    @property
-    def derived(self) -> Derived:
-        """The children's :class:`~formation_envs.sim.Derived` stacked, obstacle axes
-        padded to ``max_obstacles`` (clearance ``inf``, offsets 0)."""
-        if self._derived is None:
-            k = self.spec.max_obstacles
-            parts = []
-            for c in self._children:
-                d, g = c.derived, c.derived.geometry
-                pad = k - g.obstacle_clearance.shape[-1]
-                if pad:
-                    b, m = g.obstacle_clearance.shape[:2]
-                    g = dataclasses.replace(
-                        g,
-                        obstacle_diff=np.concatenate(
-                            [g.obstacle_diff, np.zeros((b, m, pad, 2), g.obstacle_diff.dtype)], 2),
-                        obstacle_clearance=np.concatenate(
-                            [g.obstacle_clearance,
-                             np.full((b, m, pad), np.inf, g.obstacle_clearance.dtype)], 2))
-                    d = dataclasses.replace(d, geometry=g)
-                parts.append(d)
-            self._derived = _stack(parts)
-        return self._derived
-
-    @property
-    def leader_xy(self) -> np.ndarray:
-        """``(B, 2)`` leader positions [m]."""
-        return np.concatenate([c.leader_xy for c in self._children])
-
-    @property
-    def refs_world(self) -> np.ndarray:
-        """``(B, m, 2)`` virtual references in the world frame [m]."""
-        return np.concatenate([c.refs_world for c in self._children])
-
-    @property
-    def formation_unit(self) -> np.ndarray:
-        """``(B,)`` each task's formation-error unit (:attr:`FormationSim.formation_unit`)."""
-        return np.array([c.formation_unit for c in self._children])
-
-    @property
-    def initial_poses(self) -> np.ndarray:
-        """``(B, m, 3)`` each env's drawn nominal start poses (before the start noise)."""
-        return np.stack([c.initial_poses for c in self._children])
+    spec = config.procedural
+    if not isinstance(spec, ProceduralSpec):
+        raise ValueError("config: expected a procedural ScenarioConfig "
+                         "(formation_envs.scenarios.get('procedural'))")
+    if spec.m != config.m:
+        raise ValueError(f"procedural.m: {spec.m} differs from the config's m = {config.m}; "
+                         "build it with formation_envs.scenarios.get('procedural', "
+                         f"procedural={{'m': {spec.m}}})")
+    oc = config.observation
+    if oc.n_obstacles is None:
+        raise ValueError("observation.n_obstacles: the procedural scenario needs a fixed "
+                         f"number of obstacle slots (an integer; default {spec.max_obstacles})")
+    if oc.max_obstacle_radius is None or oc.max_obstacle_radius < spec.radius_bound:
+        raise ValueError(f"observation.max_obstacle_radius: must be >= the largest drawn "
+                         f"radius {spec.radius_bound:g} m, got {oc.max_obstacle_radius}")
 
 
 __all__ = [
     "DRAWN_FIELDS",
     "PATH_KINDS",
     "SHAPE_KINDS",
-    "ProceduralSim",
     "ProceduralSpec",
     "SplitRanges",
     "TaskParams",
+    "check_template",
     "draw_task",
     "max_curvature",
     "path_geometry",

@@ -196,7 +196,7 @@ class Renderer:
         return self.draw(
             sim.pose[b], sim.refs_world[b], sim.leader_xy[b],
             float(sim.steps[b] * sim.config.dt), float(sim.derived.F_robots[b]),
-            sim.tasks[b] if hasattr(sim, "tasks") else None,
+            sim.tasks[b] if sim.tasks is not None else None,
         )
 
     def restart(self, sim, b: int = 0) -> None:

@@ -232,7 +232,7 @@ def record_episodes(
         arrays[key] = a
     return Recording(config, list(seeds), arrays, lengths, terminated_at, refinements,
                      sim.obstacles.astype(np.float64),
-                     list(sim.tasks) if hasattr(sim, "tasks") else None)
+                     None if sim.tasks is None else list(sim.tasks))
 
 
 def simulate(

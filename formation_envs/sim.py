@@ -26,6 +26,7 @@ packed tables (path, formation, obstacle and reward parameters), built once by
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -43,6 +44,7 @@ from .formations import value_gradient
 from .jit import kernel
 from .observations import Geometry, ObservationLayout, nearest_gaps, observe_robot, pairwise_geometry
 from .paths import PYTHON_CALLABLE as PYTHON_PATH
+from .procedural import TaskParams, check_template, draw_task
 from .rewards import REWARD_TERMS, effort_scale, packed_weights, robot_terms
 
 #: The scenario's scalar parameters as the kernels read them (``p.<field>``).
@@ -201,8 +203,6 @@ def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: n
     :func:`workspace_size` floats); returns how many of them have a state or a reward
     that is not finite. ``means (N_TERMS + 1, B)``: the rows of ``out`` averaged over the
     robots, summed in robot order (the centralised views' joint reward and terms)."""
-    p = model[0]
-    pf, pi, ff, fi, obstacles, weights = _scenario(p, tab_f, tab_i)
     m = pose.shape[1]
     planar, per_robot, pose_w, buf = _workspace(scratch, m)
     # planar slots 10-17 and per_robot 2-4: _derive_env's scratch
@@ -211,6 +211,8 @@ def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: n
     rho, wait = per_robot[0], per_robot[1]
     bad = 0
     for b in range(lo, hi):
+        p = model[b]  # env b's task: its parameters and its rows of the tables
+        pf, pi, ff, fi, obstacles, weights = _scenario(p, tab_f[b], tab_i[b])
         for i in range(m):
             pose_w[i, 0], pose_w[i, 1] = pose[b, i, 0], pose[b, i, 1]
             pose_w[i, 2], pose_w[i, 3] = robot_d[b, i, R_COS], robot_d[b, i, R_SIN]
@@ -319,11 +321,11 @@ def _observe_chunk(lo: int, hi: int, model, tab_f, tab_i, pose, xt, s0, controls
     """Every robot's observation of the envs ``lo .. hi - 1``, from measured positions and
     headings (true ones plus ``noise``, zero without measurement noise). ``scratch``,
     ``scratch_i``: this chunk's float and int scratch (``>= max(m, K)`` each beyond ``2 m``)."""
-    p = model[0]
-    obstacles = _scenario(p, tab_f, tab_i)[4]
     m = pose.shape[1]
     xy, keys, order = scratch[:2 * m].reshape((m, 2)), scratch[2 * m:], scratch_i
     for b in range(lo, hi):
+        p = model[b]
+        obstacles = _scenario(p, tab_f[b], tab_i[b])[4]
         p0x, p0y = env_d[b, E_P0], env_d[b, E_P0 + 1]
         for i in range(m):
             xy[i, 0] = pose[b, i, 0] + noise[b, i, 0]
@@ -362,13 +364,13 @@ def observe_parallel(model, tab_f, tab_i, pose, xt, s0, controls, noise, robot_d
 @kernel
 def derive(model, tab_f, tab_i, pose, xt, s0, applied, mask, robot_d, env_d, scratch) -> None:
     """Recompute the derived quantities of the envs selected by ``mask`` (reset, set_state)."""
-    p = model[0]
-    pf, pi, ff, fi, obstacles, _ = _scenario(p, tab_f, tab_i)
     m = pose.shape[1]
     planar, per_robot, pose_w, buf = _workspace(scratch[0], m)
     unknown = math.nan  # F and ∇F of the references: not known yet
     for b in range(pose.shape[0]):
         if mask[b]:
+            p = model[b]
+            pf, pi, ff, fi, obstacles, _ = _scenario(p, tab_f[b], tab_i[b])
             for i in range(m):
                 pose_w[i, 0], pose_w[i, 1] = pose[b, i, 0], pose[b, i, 1]
                 pose_w[i, 2], pose_w[i, 3] = math.cos(pose[b, i, 2]), math.sin(pose[b, i, 2])
@@ -455,8 +457,51 @@ class StepResult:
         return self.means[N_TERMS], dict(zip(REWARD_TERMS, self.means, strict=False))
 
 
+class TaskTables:
+    """Every env's task as rows of the kernels' tables (the kernels read env ``b``'s task
+    from row ``b`` of each).
+
+    Attributes:
+        record: ``(B,)`` of :data:`MODEL`: each env's scalar parameters and where its path,
+            formation, obstacles and reward weights sit in its rows of the tables.
+        floats: ``(B, W_f)`` each env's float parameters (zero-padded).
+        ints: ``(B, W_i)`` each env's integer parameters (zero-padded).
+    """
+
+    def __init__(self, num_envs: int, packed: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        rec, floats, ints = packed
+        self.record = np.repeat(rec, num_envs)
+        self.floats = np.tile(floats, (num_envs, 1))
+        self.ints = np.tile(ints, (num_envs, 1))
+
+    def put(self, b: int, packed: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        """Make ``packed`` (:func:`pack`) env ``b``'s task; the tables widen as needed."""
+        rec, floats, ints = packed
+        for name, row in (("floats", floats), ("ints", ints)):
+            table = getattr(self, name)
+            if row.size > table.shape[1]:
+                wider = np.zeros((table.shape[0], row.size), dtype=table.dtype)
+                wider[:, :table.shape[1]] = table
+                setattr(self, name, wider)
+                table = wider
+            table[b, :row.size] = row
+            table[b, row.size:] = 0
+        self.record[b] = rec[0]
+
+    def args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(record, floats, ints)``: the kernels' first three arguments."""
+        return self.record, self.floats, self.ints
+
+
 class FormationSim:
-    """``B`` copies of one scenario, stepped together.
+    """``B`` envs of one scenario, stepped together by one compiled kernel call.
+
+    Each env's task (path, formation, obstacles, start poses and the scalars derived from
+    them) is a row of the kernels' tables (:class:`TaskTables`), so the envs of a batch may
+    hold different tasks: for a ``procedural`` config (``config.procedural`` set) every
+    reset of an env draws a new task for it from its own generator
+    (:func:`~formation_envs.procedural.draw_task`) and writes it into its rows; a fixed
+    scenario has the same task in every row.
 
     Args:
         config: The validated scenario.
@@ -478,6 +523,13 @@ class FormationSim:
         steps: ``(B,)`` steps since the last reset.
         invalid_actions: ``(B,)`` non-finite action entries replaced this episode
             (``invalid_actions="zero"`` only).
+        path_length: ``(B,)`` each env's path end ``L`` (path parameter).
+        obstacles: ``(K, 3)`` the scenario's obstacles (x [m], y [m], radius [m]);
+            procedural: ``(B, K, 3)`` each env's, padded with zero rows to
+            ``K = procedural.max_obstacles``.
+        tasks: Procedural: the ``B`` drawn tasks (ordinary configs); else ``None``.
+        task_params: Procedural: the ``B`` :class:`~formation_envs.procedural.TaskParams`
+            (what was drawn); else ``None``.
 
     The state arrays are updated in place by every step (copy what you keep); any of
     them may be replaced by an array of the same shape and dtype.
@@ -488,18 +540,27 @@ class FormationSim:
             raise ValueError("config: expected a ScenarioConfig (see formation_envs.scenarios.get)")
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs: expected an integer >= 1, got {num_envs!r}")
+        spec = config.procedural
+        if spec is not None:
+            check_template(config)
         self.config = config
         self.num_envs = b = int(num_envs)
         self.m = m = config.m
         self.dtype = dt = np.dtype(config.precision)
-        self.coordination = Coordination(config.path, config.formation, config.gains, dt)
         self.layout = ObservationLayout.from_config(config)
-        self.obstacles = np.asarray(config.obstacles, dtype=dt).reshape(-1, 3)
-        self.initial_poses = np.asarray(config.initial_poses, dtype=np.float64)
-        #: F of the shape grown by ``rewards.formation_scale``: formation error 1 (reward).
-        self.formation_unit = max(config.formation.scaled_value(config.rewards.formation_scale),
-                                  1e-12)
-        self._model = pack(config, self.layout, self.formation_unit)
+        #: Procedural: the generator's spec (each reset draws a task); else ``None``.
+        self.procedural = spec
+        self.coordination = Coordination(config.path, config.formation, config.gains, dt)
+        self.tasks: list[ScenarioConfig] | None = None if spec is None else [config] * b
+        self.task_params: list[TaskParams | None] | None = None if spec is None else [None] * b
+        k_max = config.n_obstacles if spec is None else spec.max_obstacles
+        self._obstacles = np.zeros((b, k_max, 3), dtype=dt)
+        self._start_poses = np.zeros((b, m, 3))
+        self._start_leader = np.zeros((b, 2), dtype=dt)
+        self._formation_unit = np.zeros(b)
+        self.path_length = np.zeros(b)
+        self._tables = TaskTables(b, self._pack(config))
+        self._set_task(np.arange(b), config)
         self.pose = np.zeros((b, m, 3), dtype=dt)
         self.xt = np.zeros((b, m, 2), dtype=dt)
         self.s0 = np.zeros(b, dtype=dt)
@@ -515,7 +576,7 @@ class FormationSim:
         self._act_noise = np.zeros((b, m, 2), dtype=dt)
         # per-chunk scratch of the kernels (they allocate nothing)
         self._max_chunks = min(b, 4 * numba.config.NUMBA_NUM_THREADS)
-        n_keys = max(m, self.obstacles.shape[0], 1)
+        n_keys = max(m, k_max, 1)
         self._scratch = np.zeros((self._max_chunks, max(workspace_size(m), 2 * m + n_keys)))
         self._scratch_i = np.zeros((self._max_chunks, n_keys), dtype=np.int64)
         nc = config.noise
@@ -542,11 +603,59 @@ class FormationSim:
                                                                   self._new_outputs()))
         self.reset(seeds=None if seed is None else [seed + i for i in range(b)])
 
+    # -- tasks -----------------------------------------------------------------------------
+
+    def _pack(self, task: ScenarioConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``task`` for the kernels (:func:`pack`), with its formation-error unit."""
+        #: F of the shape grown by ``rewards.formation_scale``: formation error 1 (reward).
+        unit = max(task.formation.scaled_value(task.rewards.formation_scale), 1e-12)
+        return pack(task, self.layout, unit)
+
+    def _set_task(self, idx: np.ndarray, task: ScenarioConfig,
+                  packed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
+        """Make ``task`` the task of the envs ``idx``: their rows of the tables and the
+        Python-side read-outs (start poses, leader start, path end, obstacles)."""
+        packed = self._pack(task) if packed is None else packed
+        for i in idx:
+            self._tables.put(int(i), packed)
+        self._formation_unit[idx] = packed[0][0]["formation_unit"]
+        self._start_poses[idx] = np.asarray(task.initial_poses, dtype=np.float64)
+        self._start_leader[idx] = task.path.evaluate(np.zeros(1, dtype=self.dtype), order=0)[0][0]
+        self.path_length[idx] = task.path.length
+        k = task.n_obstacles
+        self._obstacles[idx] = 0.0
+        self._obstacles[idx, :k] = np.asarray(task.obstacles, dtype=self.dtype).reshape(-1, 3)
+
+    def _draw_tasks(self, idx: np.ndarray) -> None:
+        """Procedural: draw a new task for each env of ``idx`` from its own generator."""
+        for i in idx:
+            task, params = draw_task(self.config, self._rngs[int(i)])
+            self._set_task(np.array([i]), task)
+            self.tasks[int(i)], self.task_params[int(i)] = task, params
+
+    @property
+    def obstacles(self) -> np.ndarray:
+        """Obstacles (x [m], y [m], radius [m]): ``(K, 3)``, procedural ``(B, K, 3)`` padded."""
+        return self._obstacles if self.procedural is not None else self._obstacles[0]
+
+    @property
+    def initial_poses(self) -> np.ndarray:
+        """Nominal start poses before the start noise: ``(m, 3)``, procedural ``(B, m, 3)``
+        (each env's drawn ones)."""
+        return self._start_poses.copy() if self.procedural is not None else self._start_poses[0]
+
+    @property
+    def formation_unit(self) -> float | np.ndarray:
+        """F of the shape grown by ``rewards.formation_scale`` (formation error 1 in the
+        reward); procedural: ``(B,)``, each task's."""
+        return self._formation_unit.copy() if self.procedural is not None else float(
+            self._formation_unit[0])
+
     # -- kernel arguments ------------------------------------------------------------------
 
     def _derive_args(self, mask: np.ndarray) -> tuple:
-        return (*self._model, self.pose, self.xt, self.s0, self.applied, mask, self._robot_d,
-                self._env_d, self._scratch)
+        return (*self._tables.args(), self.pose, self.xt, self.s0, self.applied, mask,
+                self._robot_d, self._env_d, self._scratch)
 
     def _new_outputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         b = self.num_envs
@@ -555,10 +664,10 @@ class FormationSim:
                 np.empty(b, dtype=np.int64))
 
     def _step_args(self, u: np.ndarray, outputs: tuple) -> tuple:
-        return (*self._model, self.pose, self.xt, self.s0, self.arc, self.controls, self.applied,
-                self.previous_controls, self.steps, u, self._act_noise, self._robot_d,
-                self._env_d, *outputs, int(self.max_cycles), self._chunks(), self._scratch,
-                self._scratch_i)
+        return (*self._tables.args(), self.pose, self.xt, self.s0, self.arc, self.controls,
+                self.applied, self.previous_controls, self.steps, u, self._act_noise,
+                self._robot_d, self._env_d, *outputs, int(self.max_cycles), self._chunks(),
+                self._scratch, self._scratch_i)
 
     def _chunks(self) -> int:
         """Pieces the parallel kernels split the batch into (4 per numba thread)."""
@@ -607,17 +716,18 @@ class FormationSim:
             self.seed(seeds, idx)
         if idx.size == 0:
             return
+        if self.procedural is not None:
+            self._draw_tasks(idx)
         cfg = self.config
         noise = np.zeros((idx.size, self.m, 3))
         if cfg.init_position_noise > 0 or cfg.init_heading_noise > 0:
             bound = np.array([cfg.init_position_noise] * 2 + [cfg.init_heading_noise])
             for row, i in enumerate(idx):
                 noise[row] = self._rngs[int(i)].uniform(-1.0, 1.0, size=(self.m, 3)) * bound
-        pose = (self.initial_poses + noise).astype(self.dtype)
+        pose = (self._start_poses[idx] + noise).astype(self.dtype)
         pose[..., 2] = wrap_angle(pose[..., 2])
-        p0 = self.coordination.path.evaluate(np.zeros(idx.size, dtype=self.dtype), order=0)[0]
         self.pose[idx] = pose
-        self.xt[idx] = pose[..., :2] - p0[:, None, :]
+        self.xt[idx] = pose[..., :2] - self._start_leader[idx][:, None, :]
         for name in ("s0", "arc", "controls", "applied", "previous_controls",
                      "measurement_noise", "steps", "invalid_actions"):
             getattr(self, name)[idx] = 0
@@ -657,8 +767,9 @@ class FormationSim:
                                  f"{a.shape}")
             checked[name] = a
         s0 = checked["s0"]
-        if np.any(s0 < 0) or np.any(s0 > self.coordination.length):
-            raise ValueError(f"s0: must lie in [0, L = {self.coordination.length:g}]")
+        if np.any(s0 < 0) or np.any(s0 > self.path_length):
+            raise ValueError(f"s0: must lie in [0, L] (each env's path end L: "
+                             f"{np.unique(self.path_length)})")
         pose = checked["pose"].copy()
         pose[..., 2] = wrap_angle(pose[..., 2])
         self.pose[...], self.xt[...], self.s0[...] = pose, checked["xt"], s0
@@ -761,7 +872,7 @@ class FormationSim:
                 config's ``observation.dtype``).
         """
         out = np.empty(self._obs_shape, dtype=dtype)
-        args = (*self._model, self.pose, self.xt, self.s0, self.controls, self.measurement_noise,
+        args = (*self._tables.args(), self.pose, self.xt, self.s0, self.controls, self.measurement_noise,
                 self._robot_d, self._env_d, out, self._chunks(), self._scratch, self._scratch_i)
         if out.dtype not in self._observe_ready:
             jit.ensure_compiled(self._observe_kernel, args)
@@ -776,7 +887,6 @@ class FormationSim:
         """The derived quantities of the current state (:class:`Derived`, copies)."""
         if self._derived is None:
             e, r = self._env_d, self._robot_d
-            b, m = self.num_envs, self.m
             self._derived = Derived(
                 p0=e[:, E_P0:E_P0 + 2].copy(), dp0=e[:, E_DP0:E_DP0 + 2].copy(),
                 ddp0=e[:, E_DDP0:E_DDP0 + 2].copy(), s0_dot=e[:, E_S0DOT].copy(),
@@ -785,10 +895,27 @@ class FormationSim:
                 wait=r[..., R_WAIT].copy(), grad=r[..., R_GRAD:R_GRAD + 2].copy(),
                 ref_vel=r[..., R_VEL:R_VEL + 2].copy(), ref_acc=r[..., R_ACC:R_ACC + 2].copy(),
                 clearance=r[..., R_CLEAR].copy(), separation=r[..., R_SEP].copy(),
-                geometry=pairwise_geometry(self.pose[..., :2].reshape(b, m, 2), self.obstacles,
-                                           self.config.robot_radius),
+                geometry=self._geometry(),
             )
         return self._derived
+
+    def _geometry(self) -> Geometry:
+        """:func:`~formation_envs.observations.pairwise_geometry` of every env with its own
+        obstacles; obstacle axes padded to ``K`` (clearance ``inf``, offsets 0) where an env
+        has fewer (procedural)."""
+        xy, r = self.pose[..., :2], self.config.robot_radius
+        if self.procedural is None:
+            return pairwise_geometry(xy, self.obstacles, r)
+        k_max, parts = self._obstacles.shape[1], []
+        for b, task in enumerate(self.tasks):
+            g = pairwise_geometry(xy[b:b + 1], self._obstacles[b, :task.n_obstacles], r)
+            pad = k_max - task.n_obstacles
+            parts.append(dataclasses.replace(
+                g, obstacle_diff=np.pad(g.obstacle_diff, ((0, 0), (0, 0), (0, pad), (0, 0))),
+                obstacle_clearance=np.pad(g.obstacle_clearance, ((0, 0), (0, 0), (0, pad)),
+                                          constant_values=np.inf)))
+        return Geometry(*(np.concatenate([getattr(g, f.name) for g in parts])
+                          for f in dataclasses.fields(Geometry)))
 
     @property
     def leader_xy(self) -> np.ndarray:
@@ -812,7 +939,7 @@ class FormationSim:
         e, r = self._env_d, self._robot_d
         out = {"rho": r[..., R_RHO].copy(), "F_refs": e[:, E_FREFS].copy(),
                "F_robots": e[:, E_FROBOTS].copy(), "leader_s": self.s0.copy()}
-        if self.obstacles.shape[0]:
+        if self._obstacles.shape[1]:  # inf in an env without obstacles (procedural)
             out["clearance"] = r[..., R_CLEAR].copy()
         if self.m > 1:
             out["separation"] = r[..., R_SEP].copy()
@@ -837,12 +964,5 @@ class FormationSim:
 def make_sim(
     config: ScenarioConfig, num_envs: int = 1, seed: int | None = None
 ) -> FormationSim:
-    """The simulator of ``config``: a :class:`FormationSim`, or for a procedural config
-    (``config.procedural`` set) a :class:`~formation_envs.procedural.ProceduralSim`,
-    which draws a new task for every env at every reset. Every view builds its
-    simulator here."""
-    if getattr(config, "procedural", None) is not None:
-        from .procedural import ProceduralSim
-
-        return ProceduralSim(config, num_envs=num_envs, seed=seed)
+    """The simulator of ``config`` (every view builds its simulator here)."""
     return FormationSim(config, num_envs=num_envs, seed=seed)

@@ -55,7 +55,7 @@ def info_arrays(sim: FormationSim, result: StepResult | None) -> dict[str, Any]:
     if "clearance" in out:
         out["clearance"] = np.minimum(out["clearance"], NO_OBSTACLE_CLEARANCE)
     out["F_refs"], out["F_robots"], out["leader_s"] = met["F_refs"], met["F_robots"], met["leader_s"]
-    out["path_progress"] = np.minimum(sim.s0 / sim.coordination.length, 1.0)
+    out["path_progress"] = np.minimum(sim.s0 / sim.path_length, 1.0)
     out["invalid_actions"] = sim.invalid_actions.copy()
     shape = (sim.num_envs, sim.m)
     if result is None:

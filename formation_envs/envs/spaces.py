@@ -82,7 +82,7 @@ def global_state(sim: FormationSim, box: spaces.Box) -> np.ndarray:
         sim.pose.reshape(b, -1),
         sim.refs_world.reshape(b, -1),
         sim.leader_xy,
-        (sim.s0 / sim.coordination.length)[:, None],
+        (sim.s0 / sim.path_length)[:, None],
         np.broadcast_to(sim.obstacles, (b, *sim.obstacles.shape[-2:])).reshape(b, -1),
     ]
     out = np.concatenate(parts, axis=1)
