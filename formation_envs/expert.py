@@ -23,7 +23,7 @@ with the bearing rate (invariant under the rotation into the body frame)
 where :math:`v` is the speed actually applied (after the control limits; the
 paper's :math:`\dot\varphi_d` is the bearing rate under the applied motion),
 blended inside the ball :math:`\rho \le \varepsilon` with the smoothstep
-:math:`S(x) = 3x^2 - 2x^3`, :math:`x = \rho/\varepsilon` (METHOD.md §5):
+:math:`S(x) = 3x^2 - 2x^3`, :math:`x = \rho/\varepsilon` (docs/method.md §7.4):
 
 .. math::
 
@@ -115,7 +115,7 @@ def smoothstep_at(x: float) -> float:
 @kernel
 def bearing_rate(rx: float, ry: float, dx: float, dy: float, ux: float, uy: float, ax: float,
                  ay: float, eps: float) -> float:
-    r""":math:`\dot\varphi_a` of METHOD.md §5: reference at :math:`r`, moving at
+    r""":math:`\dot\varphi_a` of docs/method.md §7.4: reference at :math:`r`, moving at
     :math:`\dot r = d` relative to the robot and at :math:`u` (acceleration :math:`a`)
     over the ground; :math:`S(x)\dot\varphi_d = (3-2x)(r\times\dot r)/\varepsilon^2`
     inside the ball."""
@@ -197,7 +197,7 @@ def _smoothstep_all(x: np.ndarray, out: np.ndarray) -> None:
 def blended_bearing_rate(
     ref_pos: np.ndarray, rel_vel: np.ndarray, ref_vel: np.ndarray, ref_acc: np.ndarray, eps: float
 ) -> np.ndarray:
-    r""":math:`\dot\varphi_a` of METHOD.md §5 (:func:`bearing_rate`), shape ``(...)``.
+    r""":math:`\dot\varphi_a` of docs/method.md §7.4 (:func:`bearing_rate`), shape ``(...)``.
 
     Args:
         ref_pos: Reference relative to the robot ``(..., 2)`` [m].

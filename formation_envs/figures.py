@@ -8,10 +8,16 @@ Usage::
 ``--out`` is relative to the working directory (default ``docs/figures``); the
 absolute path of every PNG written is printed.
 
-Each PNG shows the trajectories of the robots (solid), their virtual
-references (dotted) and the leader (dashed), the formation at a few instants,
-the obstacles, and beside it :math:`F(\\tilde x_d)`, :math:`F(x - x_0)` and
-:math:`\\rho_i` over time. Requires the ``render`` extra (matplotlib).
+Each PNG shows, on the left, the leader's path (grey band), the trajectories of
+the robots (solid, one colour each), their virtual references (dotted, same
+colour) and the leader (dashed); at four instants evenly spaced from the start to
+the end (``snapshots``), the robots joined in index order (thin grey outline),
+the leader (+) and each robot's heading (arrow); the obstacles (dark discs) with
+the distance at which avoidance acts (dotted circles). On the right:
+:math:`F(\\tilde x_d)` of the references and :math:`F(x - x_0)` of the robots over
+time (log scale, floored at 1e-30), and each robot's tracking error
+:math:`\\rho_i` beside :math:`c_0/\\gamma` (dotted) and, with obstacles, the
+smallest obstacle clearance (dashed). Requires the ``render`` extra (matplotlib).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-r"""An independent oracle for Algorithm III.1 (paper, Section III; METHOD.md §5, §6).
+r"""An independent oracle for Algorithm III.1 (paper, Section III; docs/method.md §7, §8).
 
 The package computes the expert from body-frame observations
 (:mod:`formation_envs.expert`), with the reference's velocity and acceleration
@@ -219,7 +219,7 @@ def algorithm_iii1(pose, ref, ref_vel, ref_acc, obstacles, p: LawParams,
         phi_dot_d = (dx * ddy - dy * ddx) / rho**2
         if rho > eps:
             phi_dot_a = phi_dot_d
-        else:  # METHOD.md §5, the paper's cubic blend written out
+        else:  # docs/method.md §7.4, the paper's cubic blend written out
             phi_dot_a = (phi_dot_d * (-2 * rho**3 + 3 * eps * rho**2)
                          + phi_dot_r * (-2 * (eps - rho) ** 3 + 3 * eps * (eps - rho) ** 2)) / eps**3
     avoid = 0.0

@@ -99,7 +99,7 @@ def test_leader_waits_at_the_end_of_its_path():
 
 
 def _example_iv1(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Example IV.1 written from the paper (METHOD.md, section 2): F of the equilateral
+    """Example IV.1 written from the paper (docs/method.md §3.3): F of the equilateral
     triangle of side 1 centred on the leader, and its gradient, for x (B, 3, 2)."""
     f = np.zeros(x.shape[0])
     g = np.zeros_like(x)

@@ -6,7 +6,7 @@ path (every kind in the path library, random parameters), the gains and the
 time step are drawn at random.
 
 The quantities checked are computed here, not read from the package: F from the
-formula of METHOD.md §2 written out below (its agreement with the package's F
+formula of docs/method.md §3.2 written out below (its agreement with the package's F
 is itself a test), its gradient by a finite difference of that formula, and the
 tracking errors from the poses, the references and ``config.path.evaluate``.
 
@@ -42,7 +42,7 @@ def _settings(n: int):
 
 
 # ------------------------------------------------------------------------------------------
-# F of METHOD.md §2, written out
+# F of docs/method.md §3.2, written out
 # ------------------------------------------------------------------------------------------
 
 
