@@ -51,7 +51,11 @@ import sys
 import tempfile
 import time
 
-import numpy as np
+_T_NUMPY = time.perf_counter()
+import numpy as np  # noqa: E402
+
+#: Seconds this process spent importing numpy (counted in :func:`import_only`).
+IMPORT_NUMPY_S = time.perf_counter() - _T_NUMPY
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -159,11 +163,11 @@ def bench_vmas(seconds: float, batch: int, threads: int) -> float:
     return batch * _time_loop(step, max(2, 2000 // batch), seconds)
 
 
-def bench_core(seconds: float, batch: int, precision: str) -> float:
+def bench_core(seconds: float, batch: int, precision: str, scenario: str = "triangle") -> float:
     import formation_envs as fe
     from formation_envs.sim import FormationSim
 
-    cfg = fe.scenarios.get("triangle", precision=precision, max_cycles=10**9)
+    cfg = fe.scenarios.get(scenario, precision=precision, max_cycles=10**9)
     sim = FormationSim(cfg, num_envs=batch, seed=0)
     pool = np.random.default_rng(0).uniform(-1, 1, (8, batch, cfg.m, 2)) * cfg.action_scale
     k = [0]
@@ -174,6 +178,15 @@ def bench_core(seconds: float, batch: int, precision: str) -> float:
         k[0] += 1
 
     return batch * _time_loop(step, max(5, 2000 // batch), seconds)
+
+
+def bench_reset(seconds: float, batch: int, scenario: str) -> float:
+    """Seconds one ``reset()`` of all ``batch`` envs takes (procedural: ``batch`` fresh draws)."""
+    import formation_envs as fe
+    from formation_envs.sim import FormationSim
+
+    sim = FormationSim(fe.scenarios.get(scenario, max_cycles=10**9), num_envs=batch, seed=0)
+    return 1.0 / _time_loop(sim.reset, 1, seconds)
 
 
 def bench_vector(seconds: float, batch: int, precision: str) -> float:
@@ -202,7 +215,18 @@ def start_up() -> float:
     env = fe.parallel_env("triangle")
     env.reset(seed=0)
     env.step({a: np.zeros(2, dtype=np.float32) for a in env.possible_agents})
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0 + IMPORT_NUMPY_S
+
+
+def import_only() -> float:
+    """Seconds a process needs to import what every user of the package imports anyway
+    (numpy, numba, gymnasium, pettingzoo): the yardstick of the start-up targets."""
+    t0 = time.perf_counter()
+    import gymnasium  # noqa: F401
+    import numba  # noqa: F401
+    import pettingzoo  # noqa: F401
+
+    return time.perf_counter() - t0 + IMPORT_NUMPY_S
 
 
 def versions() -> str:
@@ -226,7 +250,8 @@ def versions() -> str:
 
 
 MEASUREMENTS = {"parallel": bench_parallel, "mpe2": bench_mpe2, "vmas": bench_vmas,
-                "core": bench_core, "vector": bench_vector, "start": start_up,
+                "core": bench_core, "reset": bench_reset, "vector": bench_vector,
+                "start": start_up, "import": import_only,
                 "versions": versions}
 
 
@@ -311,6 +336,15 @@ def main() -> None:
             threads = 1 if b < 256 else 2
             rows.append((f"core step + observe, {precision}", b, threads,
                          _run(me, "core", s, b, precision, reps=r, env=env_with_threads(threads))))
+    core4096_1 = _run(me, "core", s, 4096, "float64", reps=r, env=env_with_threads(1))
+    rows.append(("core step + observe, float64", 4096, 1, core4096_1))
+    # one simulator for every task (issue 17): procedural against a fixed 4-robot scenario
+    tasks = {}
+    for name in ("procedural", "column_obstacles"):
+        tasks[name] = _run(me, "core", s, 1024, "float64", name, reps=r,
+                           env=env_with_threads(2))
+        rows.append((f"core step + observe, {name}", 1024, 2, tasks[name]))
+    reset_s = _run(me, "reset", s, 1024, "procedural", reps=r, env=env_with_threads(2))
     vector, vmas = {}, {}
     for threads in (1, 2):
         for precision in ("float64", "float32"):
@@ -321,6 +355,7 @@ def main() -> None:
         vmas[threads] = _run(peers, "vmas", s, 4096, threads, reps=r) if peers else None
         rows.append(("VMAS navigation, CPU (peer)", 4096, threads, vmas[threads]))
     warm = _run(me, "start", reps=max(r, 3))
+    imports = _run(me, "import", reps=max(r, 3))
     cold = None
     if args.cold:
         with tempfile.TemporaryDirectory() as cache:
@@ -356,11 +391,38 @@ def main() -> None:
           f"{verdict(warm < 1.0)}" if warm else "  warm start: n/a")
     if cold:
         print(f"  cold (empty numba cache) import + make + first step: {cold:.1f} s")
+    print("\ntargets (issue 17):")
+    proc, fixed = tasks["procedural"], tasks["column_obstacles"]
+    if proc and fixed:
+        print(f"  procedural / column_obstacles (m = 4) at B = 1024, 2 threads: {proc / fixed:.2f}x "
+              f"(target >= 0.5x): {verdict(proc / fixed >= 0.5)}")
+    if reset_s and proc:
+        steps100 = 100 * 1024 / proc
+        print(f"  reset of 1024 procedural envs (fresh draws): {reset_s * 1e3:.1f} ms, 100 steps "
+              f"of that batch {steps100 * 1e3:.1f} ms: {reset_s / steps100:.2f}x (target <= 1x): "
+              f"{verdict(reset_s <= steps100)}")
+    core_by = {(b, t): e for n, b, t, e in rows if n == "core step + observe, float64"}
+    for threads in (1, 2):
+        v64, core = vector[threads, "float64"], core_by.get((4096, threads))
+        if v64 and core:
+            print(f"  make_vec / core at B = 4096, {threads} thread(s): {v64 / core:.2f}x "
+                  f"(target >= 0.8x): {verdict(v64 / core >= 0.8)}")
+    if par and core1:
+        print(f"  ParallelEnv step / core step + observe at B = 1: {core1 / par:.2f}x the time "
+              f"({1e6 / par:.1f} vs {1e6 / core1:.1f} us; target <= 2x): "
+              f"{verdict(core1 / par <= 2.0)}")
+    if warm and imports:
+        print(f"  warm start / import numpy+numba+gymnasium+pettingzoo ({imports:.2f} s): "
+              f"{warm / imports:.2f}x (target <= 2x): {verdict(warm / imports <= 2.0)}")
+    if cold and imports:
+        print(f"  cold start / that import: {cold / imports:.1f}x (target <= 20x): "
+              f"{verdict(cold / imports <= 20.0)}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"versions": vers, "rows": [{"what": n, "B": b, "threads": t, "env_steps_per_s": e}
                                 for n, b, t, e in rows],
-                       "warm_start_s": warm, "cold_start_s": cold,
+                       "warm_start_s": warm, "cold_start_s": cold, "import_only_s": imports,
+                       "procedural_reset_1024_s": reset_s,
                        "load_before": os.getloadavg()[0]}, fh, indent=2)
 
 

@@ -41,6 +41,7 @@ from formation_envs import scenarios
 from formation_envs.actors import ExpertPolicy
 from formation_envs.config import ScenarioConfig
 from formation_envs.expert import OBSTACLE_D_MIN, REF_SPEED_EPS
+from formation_envs.procedural import draw_task
 from formation_envs.sim import FormationSim
 
 # ------------------------------------------------------------------------------------------
@@ -429,6 +430,8 @@ def _rho(cfg, states):
 @pytest.mark.parametrize("name", scenarios.names())
 def test_unsaturated_expert_matches_the_oracle(name):
     cfg = scenarios.get(name, **F64, **UNSATURATED)
+    if cfg.procedural is not None:  # one drawn task: a fixed scenario with obstacles
+        cfg = draw_task(cfg, np.random.default_rng(5))[0]
     states = random_states(cfg, 12, seed=sum(map(ord, name)))
     rho = _rho(cfg, states)
     assert (rho == 0).any() and ((rho > 0) & (rho < cfg.gains.eps)).any() and (rho > 0.3).any()

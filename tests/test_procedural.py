@@ -19,7 +19,6 @@ from formation_envs.actors import ExpertPolicy
 from formation_envs.config import UnknownConfigKeyError, with_overrides
 from formation_envs.envs.vector import FormationVectorEnv
 from formation_envs.procedural import (
-    ProceduralSim,
     ProceduralSpec,
     draw_task,
     max_curvature,
@@ -85,13 +84,13 @@ def test_drawn_fields_cannot_be_overridden(field):
 def test_simulator_refuses_templates_it_cannot_keep_fixed_shapes_for():
     cfg = scenarios.get("procedural")
     with pytest.raises(ValueError, match=r"observation\.n_obstacles: the procedural scenario"):
-        ProceduralSim(with_overrides(cfg, observation={"n_obstacles": None}))
+        FormationSim(with_overrides(cfg, observation={"n_obstacles": None}))
     with pytest.raises(ValueError, match=r"observation\.max_obstacle_radius: must be >="):
-        ProceduralSim(with_overrides(cfg, observation={"max_obstacle_radius": 0.1}))
+        FormationSim(with_overrides(cfg, observation={"max_obstacle_radius": 0.1}))
     with pytest.raises(ValueError, match=r"procedural\.m: 6 differs from the config's m = 4"):
-        ProceduralSim(with_overrides(cfg, procedural={"m": 6}))
+        FormationSim(with_overrides(cfg, procedural={"m": 6}))
     with pytest.raises(ValueError, match="num_envs"):
-        ProceduralSim(cfg, num_envs=0)
+        FormationSim(cfg, num_envs=0)
 
 
 def test_generator_gives_up_with_a_clear_error():
@@ -150,16 +149,38 @@ def test_any_number_of_robots(m):
     assert sim.pose.shape == (3, m, 3)
 
 
-def test_tasks_are_ordinary_configs_run_by_formation_sims():
+def test_tasks_are_ordinary_configs_in_the_rows_of_one_simulator():
     sim = make_sim(scenarios.get("procedural"), num_envs=4, seed=11)
-    assert isinstance(sim, ProceduralSim)
+    assert type(sim) is FormationSim
+    assert len({(t.path, t.formation) for t in sim.tasks}) == 4  # four different tasks
     for b, task in enumerate(sim.tasks):
         assert task.procedural is None and task.name == "procedural"
-        assert isinstance(sim._children[b], FormationSim) and sim._children[b].config is task
-        assert sim.coordination.length[b] == task.path.length
+        assert sim.path_length[b] == task.path.length
         k = len(task.obstacles)
         np.testing.assert_array_equal(sim.obstacles[b, :k], np.reshape(task.obstacles, (k, 3)))
         assert not sim.obstacles[b, k:].any()  # padding
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_a_batch_of_different_tasks_equals_each_task_alone(precision):
+    """Oracle: env b of a heterogeneous batch (one kernel call for all) follows exactly the
+    trajectory of a batch-1 simulator of its drawn task, a fixed scenario."""
+    cfg = scenarios.get("procedural", precision=precision)
+    sim = make_sim(cfg, num_envs=5, seed=3)
+    singles = [FormationSim(task, num_envs=1, seed=0) for task in sim.tasks]
+    for b, single in enumerate(singles):
+        single.set_state(sim.pose[b:b + 1], sim.xt[b:b + 1], sim.s0[b:b + 1])
+    sim.set_state(sim.pose.copy(), sim.xt.copy(), sim.s0.copy())
+    expert = ExpertPolicy(cfg)
+    for _ in range(60):
+        u = expert.controls(sim.observe())
+        result = sim.step(u)
+        for b, single in enumerate(singles):
+            alone = single.step(u[b:b + 1])
+            np.testing.assert_array_equal(sim.pose[b], single.pose[0])
+            np.testing.assert_array_equal(sim.xt[b], single.xt[0])
+            np.testing.assert_array_equal(result.reward[b], alone.reward[0])
+            np.testing.assert_array_equal(sim.observe()[b], single.observe()[0])
 
 
 # ------------------------------------------------------------------------------------------
@@ -281,10 +302,8 @@ def test_reset_by_mask_draws_only_those_envs():
     assert single.tasks[0] == sim.tasks[1]
 
 
-def test_state_arrays_are_shared_with_the_tasks_simulators():
+def test_set_state_and_copies_of_a_procedural_simulator():
     sim = make_sim(scenarios.get("procedural"), num_envs=2, seed=2)
-    sim.pose[1, 0, :2] += 0.5  # written through to env 1's simulator (as in FormationSim)
-    np.testing.assert_array_equal(sim._children[1].pose[0], sim.pose[1])
     pose = sim.pose.copy()
     pose[0, :, 2] = 1.0
     sim.set_state(pose, pose[..., :2] - sim.leader_xy[:, None], np.zeros(2))
@@ -292,11 +311,12 @@ def test_state_arrays_are_shared_with_the_tasks_simulators():
     assert np.all(sim.metrics()["rho"] < 1e-12)
     with pytest.raises(ValueError, match=r"pose: expected a finite array of shape \(2, 4, 3\)"):
         sim.set_state(pose[:1], pose[:1, :, :2], np.zeros(1))
-    twin = copy.deepcopy(sim)  # copies keep the sharing (e.g. PettingZoo's seed test)
+    with pytest.raises(ValueError, match=r"s0: must lie in \[0, L\]"):
+        sim.set_state(pose, sim.xt, sim.path_length + 1.0)
+    twin = copy.deepcopy(sim)  # a copy steps alike and shares nothing (PettingZoo's seed test)
     twin.step(ExpertPolicy(twin).controls(twin.observe()))
     sim.step(ExpertPolicy(sim).controls(sim.observe()))
     np.testing.assert_array_equal(twin.pose, sim.pose)
-    assert np.shares_memory(twin._children[0].pose, twin.pose)
     assert not np.shares_memory(twin.pose, sim.pose)
 
 
