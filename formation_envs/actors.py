@@ -5,25 +5,8 @@ has SB3's ``predict(observation, state=None, episode_start=None, deterministic=T
 -> (action, state)`` (:class:`Actor`, as SB3's ``PolicyPredictor``), over per-robot
 observations with any leading batch shape ``(..., D)`` and normalised actions
 ``(..., 2)`` in :math:`[-1, 1]`. The map between normalised actions and physical
-controls is written once, here:
-
-.. math::
-
-    v = \operatorname{clip}(a_0, -1, 1)\,v_{max}, \qquad
-    \omega = \operatorname{clip}(a_1, -1, 1)\,\omega_{max}
-
-(:func:`to_controls`; :func:`to_actions` is its inverse on the box). With
-``action_mode="residual"`` (:class:`~formation_envs.config.ScenarioConfig`) the action
-is instead a bounded correction of Algorithm III.1's controls
-:math:`u_{III.1}(o)`, computed from the robot's own (measured) observation :math:`o`:
-
-.. math::
-
-    u = \operatorname{sat}\big(u_{III.1}(o) + \beta\,\operatorname{clip}(a, -1, 1)
-        \odot (v_{max}, \omega_{max})\big),
-
-so :math:`a = 0` is the paper's controller and :math:`\beta` (``residual_scale``)
-bounds how far a learned policy may move away from it. An actor that
+controls is written once, in :mod:`~formation_envs.actions` (below the views, which
+decode actions with it). An actor that
 computes physical controls itself (the expert, which stays exact with unlimited
 limits) also has ``controls(observation)``; :func:`actor_controls` is the one
 adapter from any actor to the simulator's physical controls, used by the rollout
@@ -32,17 +15,16 @@ loop and the environment views. The simulator knows nothing of controllers.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from .actions import to_actions, to_controls
 from .config import ScenarioConfig
-from .dynamics import clip
 from .expert import ExpertParams, expert_controls
-from .jit import kernel
 from .observations import ObservationLayout
+from .sim import FormationSim
 
 #: A random policy's episode seeded ``s`` draws from ``default_rng(s + RANDOM_SEED_OFFSET)``
 #: (an offset keeps its stream apart from the env's own generator seeded ``s``).
@@ -63,100 +45,6 @@ class Actor(Protocol):
         """``(actions, state)`` for observations ``(..., D)`` (actions ``(..., 2)``)."""
 
 
-class _Mapping:
-    """What the action mapping of one config needs, computed once per config."""
-
-    __slots__ = ("beta", "config", "layout", "params", "residual", "scale")
-
-    def __init__(self, config: ScenarioConfig) -> None:
-        self.config = config  # keeps the id used as the cache key alive
-        self.scale = config.action_scale
-        self.residual = config.action_mode == "residual"
-        self.beta = config.residual_scale
-        self.layout = ObservationLayout.from_config(config) if self.residual else None
-        self.params = ExpertParams.from_config(config) if self.residual else None
-
-
-_MAPPINGS: dict[int, _Mapping] = {}
-
-
-@kernel
-def _scale_actions(a: np.ndarray, v_max: float, omega_max: float, out: np.ndarray) -> int:
-    """``out = clip(a, -1, 1) * (v_max, omega_max)`` for ``a (N, 2)``, non-finite entries
-    copied unchanged; returns how many there were."""
-    bad = 0
-    for n in range(a.shape[0]):
-        for c in range(2):
-            x = a[n, c]
-            if math.isfinite(x):
-                out[n, c] = clip(x, 1.0) * (v_max if c == 0 else omega_max)
-            else:
-                out[n, c] = x
-                bad += 1
-    return bad
-
-
-def _mapping(config: ScenarioConfig) -> _Mapping:
-    got = _MAPPINGS.get(id(config))
-    if got is None or got.config is not config:
-        if len(_MAPPINGS) > 256:
-            _MAPPINGS.clear()
-        got = _MAPPINGS[id(config)] = _Mapping(config)
-    return got
-
-
-def to_controls(actions: np.ndarray, config: ScenarioConfig,
-                observations: np.ndarray | None = None) -> np.ndarray:
-    """Physical controls (v [m/s], omega [rad/s]) ``(..., 2)`` of normalised actions
-    ``(..., 2)``: clipped to ``[-1, 1]``, times ``(v_max, omega_max)``; with
-    ``config.action_mode="residual"`` that is a correction, scaled by ``residual_scale``,
-    added to Algorithm III.1's controls for ``observations`` and saturated (module
-    docstring). Non-finite entries stay non-finite (the simulator refuses them, or
-    zeroes and counts them).
-
-    Args:
-        actions: ``(..., 2)`` normalised actions.
-        config: The scenario (limits, action mode).
-        observations: ``(..., D)`` the robots' raw (unnormalised) observations, with the
-            same leading shape; needed by the residual mode only.
-
-    Raises:
-        ValueError: non-numeric actions, unlimited control limits, or a residual mode
-            without observations.
-    """
-    try:
-        a = np.asarray(actions, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"action: expected numeric actions, got {actions!r:.80}") from exc
-    if a.ndim == 0 or a.shape[-1] != 2:
-        raise ValueError(f"action: expected a last axis of 2 (v, omega), got shape {a.shape}")
-    mp = _mapping(config)
-    a = np.ascontiguousarray(a)
-    out = np.empty(a.shape)
-    bad = _scale_actions(a.reshape(-1, 2), mp.scale[0], mp.scale[1], out.reshape(-1, 2))
-    if mp.residual:
-        if observations is None:
-            raise ValueError("observations: action_mode='residual' needs the robots' "
-                             "observations to compute Algorithm III.1's controls")
-        obs = np.asarray(observations, dtype=np.float64)
-        if obs.shape[:-1] != a.shape[:-1]:
-            raise ValueError(f"observations: expected a leading shape {a.shape[:-1]} like the "
-                             f"actions', got {obs.shape}")
-        base = expert_controls(mp.layout.unpack(obs), mp.params)
-        out = np.clip(base + mp.beta * out, -mp.scale, mp.scale)
-        if bad:  # NaN/inf stay non-finite: the simulator refuses them, or zeroes and counts them
-            nonfinite = ~np.isfinite(a)
-            out[nonfinite] = a[nonfinite]
-    return out
-
-
-def to_actions(controls: np.ndarray, config: ScenarioConfig) -> np.ndarray:
-    """Normalised actions ``(..., 2)`` of physical controls: ``u / (v_max, omega_max)``,
-    clipped to ``[-1, 1]`` (the inverse of :func:`to_controls` inside the limits, in the
-    direct action mode)."""
-    return np.clip(np.asarray(controls, dtype=np.float64) / _mapping(config).scale, -1.0, 1.0)
-
-
 def actor_controls(actor: Any, observations: np.ndarray, config: ScenarioConfig) -> np.ndarray:
     """Physical controls ``(N, m, 2)`` of any actor for per-robot observations ``(N, m, D)``.
 
@@ -172,12 +60,13 @@ def actor_controls(actor: Any, observations: np.ndarray, config: ScenarioConfig)
 
 
 def _describe_view(env: Any) -> tuple[ScenarioConfig, bool, Any]:
-    """``(config, joint, normalizer)`` of any environment view (wrapped or not)."""
-    from .envs.gym_env import FormationGymEnv
-    from .envs.parallel import FormationParallelEnv
-    from .envs.vector import FormationVectorEnv
-    from .sim import FormationSim
+    """``(config, joint, normalizer)`` of any environment view (wrapped or not).
 
+    Views are recognised by what they declare, not by their classes (which sit above this
+    module): every view of :mod:`formation_envs.envs` has a ``config`` and a class attribute
+    ``joint_observations`` (True where one observation holds every robot's, as in the
+    centralised Gymnasium views; False for per-robot rows).
+    """
     if isinstance(env, ScenarioConfig):
         return env, False, None
     if isinstance(env, FormationSim):
@@ -188,14 +77,14 @@ def _describe_view(env: Any) -> tuple[ScenarioConfig, bool, Any]:
         if normalizer is None and hasattr(probe, "unnormalize_obs") and hasattr(probe, "obs_rms"):
             normalizer = probe
         probe = getattr(probe, "venv", None)
-    base = getattr(env, "unwrapped", env)
-    if isinstance(base, (FormationGymEnv, FormationVectorEnv)):
-        return base.config, True, normalizer
-    if isinstance(base, FormationParallelEnv):
-        return base.config, False, normalizer
+    base = env
+    while base is not None and not hasattr(base, "joint_observations"):
+        # Gymnasium wrappers (.unwrapped) and SB3 VecEnv wrappers (.venv)
+        inner = getattr(base, "unwrapped", None)
+        base = getattr(base, "venv", None) if inner is None or inner is base else inner
     config = getattr(base, "config", None)
-    if isinstance(config, ScenarioConfig):  # FormationSB3VecEnv (imported only with SB3)
-        return config, False, normalizer
+    if base is not None and isinstance(config, ScenarioConfig):
+        return config, bool(base.joint_observations), normalizer
     raise ValueError(
         f"env: expected a formation_envs environment (ParallelEnv, Gymnasium env, vector env, "
         f"SB3 VecEnv) or a ScenarioConfig, got {type(env).__name__}"

@@ -16,14 +16,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, ClassVar
 
 import numpy as np
 
 from . import validation as val
-from .formations import Formation
+from .formations import Formation, shape_points
 from .paths import Path
 
 
@@ -222,6 +223,156 @@ SPLITS: tuple[str, ...] = ("train", "test")
 #: How the env views read an action (``ScenarioConfig.action_mode``).
 ACTION_MODES: tuple[str, ...] = ("direct", "residual")
 
+#: Held-out conditions shared by every scenario's ``"test"`` split
+#: (:mod:`formation_envs.scenarios`): headings anywhere, a wider start spread, measurement
+#: and actuation noise and a constant cross-drift.
+TEST_CONDITIONS: Mapping[str, Any] = MappingProxyType({
+    "init_position_noise": 0.25,
+    "init_heading_noise": math.pi,
+    "noise": {"position": 0.01, "heading": 0.02, "speed": 0.02, "turn_rate": 0.05},
+    "disturbance": (0.0, 0.02),
+})
+
+# -- the procedural generator's spec (what formation_envs.procedural draws) ---------------
+
+#: Path kinds the generator draws from.
+PATH_KINDS: tuple[str, ...] = ("straight", "sine", "arc", "lemniscate", "waypoints")
+#: Shape kinds (keys of :data:`formation_envs.formations.SHAPES` valid for every m).
+SHAPE_KINDS: tuple[str, ...] = ("polygon", "line", "column", "wedge", "grid")
+
+Band = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class SplitRanges:
+    """The ranges one split draws from (``(low, high)`` each, inclusive).
+
+    Attributes:
+        spacing: Nearest-neighbour spacing of the formation shape [m].
+        curvature: Largest curvature of the leader's path [1/m].
+        obstacle_radius: Obstacle radii [m].
+    """
+
+    spacing: Band
+    curvature: Band
+    obstacle_radius: Band
+
+
+#: Allowed bounds of each :class:`SplitRanges` field.
+RANGE_LIMITS: dict[str, tuple[float, float]] = {
+    "spacing": (0.2, 5.0),
+    "curvature": (0.0, 2.0),
+    "obstacle_radius": (0.01, 1.0),
+}
+
+
+def _band(name: str, value: Any, low: float, high: float) -> Band:
+    """A validated ``(lo, hi)`` range with ``low <= lo <= hi <= high``."""
+    arr = val.array(name, value, (2,))
+    lo, hi = float(arr[0]), float(arr[1])
+    if not (low <= lo <= hi <= high):
+        raise ValueError(f"{name}: expected (low, high) with {low:g} <= low <= high <= {high:g}, "
+                         f"got ({lo:g}, {hi:g})")
+    return lo, hi
+
+
+def _kinds(name: str, value: Any, options: Sequence[str]) -> tuple[str, ...]:
+    if isinstance(value, str) or not isinstance(value, Sequence) or len(value) == 0:
+        raise ValueError(f"{name}: expected a non-empty list of names from {list(options)}, "
+                         f"got {value!r:.80}")
+    out = tuple(val.choice(name, v, options) for v in value)
+    if len(set(out)) != len(out):
+        raise ValueError(f"{name}: names must not repeat, got {list(out)}")
+    return out
+
+
+@dataclass(frozen=True)
+class ProceduralSpec:
+    """What the ``procedural`` scenario draws (validated, frozen).
+
+    Override it field by field through the scenario:
+    ``scenarios.get("procedural", procedural={"m": 6, "train": {"spacing": (0.6, 0.8)}})``.
+
+    Attributes:
+        m: Number of robots, >= 2.
+        max_obstacles: Most obstacles in a task, in [0, 3] (also the number of obstacle
+            slots of every observation).
+        path_kinds: Path kinds drawn (:data:`PATH_KINDS`).
+        shapes: Formation shapes drawn (:data:`SHAPE_KINDS`).
+        path_length: Range of the path's length along the curve [m], in [1, 50].
+        jitter: Largest per-axis displacement of a shape point, relative to the
+            spacing, in [0, 0.1].
+        train: Ranges of the train split (:class:`SplitRanges`).
+        test: Ranges of the test split; every range disjoint from the train split's.
+        max_tries: Draws per reset before the generator gives up, in [1, 10000].
+    """
+
+    m: int = 4
+    max_obstacles: int = 3
+    path_kinds: tuple[str, ...] = PATH_KINDS
+    shapes: tuple[str, ...] = SHAPE_KINDS
+    path_length: Band = (4.0, 7.0)
+    jitter: float = 0.05
+    train: SplitRanges = field(default_factory=lambda: SplitRanges(
+        spacing=(0.5, 0.75), curvature=(0.0, 0.45), obstacle_radius=(0.15, 0.3)))
+    test: SplitRanges = field(default_factory=lambda: SplitRanges(
+        spacing=(1.0, 1.2), curvature=(0.55, 0.9), obstacle_radius=(0.32, 0.42)))
+    max_tries: int = 100
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "m", val.integer("procedural.m", self.m, low=2))
+        set_(self, "max_obstacles", val.integer("procedural.max_obstacles", self.max_obstacles,
+                                                low=0, high=3))
+        set_(self, "path_kinds", _kinds("procedural.path_kinds", self.path_kinds, PATH_KINDS))
+        set_(self, "shapes", _kinds("procedural.shapes", self.shapes, SHAPE_KINDS))
+        set_(self, "path_length", _band("procedural.path_length", self.path_length, 1.0, 50.0))
+        set_(self, "jitter", val.real("procedural.jitter", self.jitter, low=0.0, high=0.1))
+        set_(self, "max_tries", val.integer("procedural.max_tries", self.max_tries, low=1,
+                                            high=10000))
+        for split in SPLITS:
+            ranges = getattr(self, split)
+            if not isinstance(ranges, SplitRanges):
+                raise ValueError(f"procedural.{split}: expected a SplitRanges or a dict of its "
+                                 "fields (spacing, curvature, obstacle_radius)")
+            set_(self, split, SplitRanges(**{
+                name: _band(f"procedural.{split}.{name}", getattr(ranges, name), *limits)
+                for name, limits in RANGE_LIMITS.items()
+            }))
+        for name in RANGE_LIMITS:
+            (a, b), (c, d) = getattr(self.train, name), getattr(self.test, name)
+            if not (b < c or d < a):
+                raise ValueError(
+                    f"procedural.test.{name}: must not overlap procedural.train.{name} = "
+                    f"({a:g}, {b:g}) (the test split draws what the train split never does), "
+                    f"got ({c:g}, {d:g})")
+        for split in SPLITS:
+            lo = getattr(self, split).curvature[0]
+            if lo > 0 and self.path_kinds == ("straight",):
+                raise ValueError(
+                    f"procedural.path_kinds: a straight path has curvature 0, outside "
+                    f"procedural.{split}.curvature = {getattr(self, split).curvature}; add a "
+                    "curved kind")
+
+    def ranges(self, split: str) -> SplitRanges:
+        """The ranges of ``split`` (``"train"`` or ``"test"``)."""
+        return getattr(self, val.choice("split", split, list(SPLITS)))
+
+    @property
+    def radius_bound(self) -> float:
+        """The largest obstacle radius either split draws [m] (``observation.max_obstacle_radius``)."""
+        return max(self.train.obstacle_radius[1], self.test.obstacle_radius[1])
+
+    @property
+    def extent(self) -> float:
+        """A bound on ``|x|`` and ``|y|`` of every path point, start position and obstacle [m]
+        (every path starts at the origin)."""
+        spacing = max(self.train.spacing[1], self.test.spacing[1])
+        shape = max(float(np.abs(shape_points(s, self.m, spacing)).max()) for s in self.shapes)
+        return float(self.path_length[1] + 1.3 * shape * (1.0 + 2.0 * self.jitter) + 1.5)
+
+
+
 
 def _obstacles(value: Any) -> tuple[tuple[float, float, float], ...]:
     if value is None or (isinstance(value, (list, tuple)) and len(value) == 0):
@@ -311,7 +462,7 @@ class ScenarioConfig:
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     disturbance: tuple[float, float] = (0.0, 0.0)
     split: str = "train"
-    procedural: Any = None
+    procedural: ProceduralSpec | None = None
     rewards: RewardWeights = field(default_factory=RewardWeights)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     description: str = ""
@@ -357,12 +508,9 @@ class ScenarioConfig:
             raise ValueError(f"disturbance: |d| must be <= 10 m/s, got {np.hypot(*drift):g}")
         set_(self, "disturbance", (float(drift[0]), float(drift[1])))
         val.choice("split", self.split, list(SPLITS))
-        if self.procedural is not None:
-            from .procedural import ProceduralSpec
-
-            if not isinstance(self.procedural, ProceduralSpec):
-                raise ValueError("procedural: expected a formation_envs.procedural.ProceduralSpec "
-                                 "or None")
+        if self.procedural is not None and not isinstance(self.procedural, ProceduralSpec):
+            raise ValueError("procedural: expected a formation_envs.procedural.ProceduralSpec "
+                             "or None")
         if not isinstance(self.description, str):
             raise ValueError("description: expected a string")
         if math.isinf(self.v_max) and self.gains.gamma * self.dt >= 2.0:

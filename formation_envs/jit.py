@@ -32,9 +32,9 @@ numba's default (``NUMBA_THREADING_LAYER``).
 
 **Cache.** Compiled kernels are stored beside the sources (``__pycache__``) or,
 where that is not writable, in numba's user cache directory; ``NUMBA_CACHE_DIR``
-overrides both. :func:`precompile` fills the cache for every kernel the
-simulator uses (CI runs it once before the parallel test workers start, so that
-they only read the cache). A first use that compiles for longer than
+overrides both. :func:`formation_envs.precompile.precompile` (a module above the
+simulator) fills the cache for every kernel the simulator uses (CI runs it once before the
+parallel test workers start, so that they only read the cache). A first use that compiles for longer than
 :data:`NOTICE_AFTER_S` prints one line to stderr.
 
 **User functions.** User path and formation functions reach the kernels as C
@@ -130,47 +130,6 @@ def ensure_compiled(dispatcher: Any, args: tuple) -> None:
         with compile_notice():
             dispatcher.compile(sig)
     _READY.add(key)
-
-
-def precompile() -> None:
-    """Compile every kernel the simulator, its views and the Python-facing functions use
-    (float64 and float32, serial and parallel), filling the cache: what CI runs before its
-    parallel test workers (``python -c "import formation_envs.jit as j; j.precompile()"``)."""
-    from . import dynamics, expert, rewards, scenarios
-    from .actors import ExpertPolicy, to_controls
-    from .sim import FormationSim
-
-    with compile_notice("every kernel"):
-        for precision in ("float64", "float32"):
-            dtype = np.dtype(precision)
-            cfg = scenarios.get("triangle_obstacle", precision=precision)
-            for b in (1, PARALLEL_MIN_ENVS):
-                sim = FormationSim(cfg, num_envs=b, seed=0)
-                for obs_dtype in (np.float32, np.float64):
-                    obs = sim.observe(obs_dtype)
-                    ExpertPolicy(cfg).controls(obs)
-                result = sim.step(ExpertPolicy(cfg).controls(sim.observe()))
-                result.robot_means()
-                sim.reset(mask=np.arange(b) % 2 == 0)
-                sim.metrics()
-                _ = sim.derived
-            cfg.path.evaluate(np.zeros(2, dtype=dtype))
-            x = np.zeros((2, cfg.m, 2), dtype=dtype)
-            cfg.formation.value_and_gradient(x)
-            cfg.formation.hvp(x, x)
-            dynamics.wrap_angle(np.zeros(2, dtype=dtype))
-            dynamics.saturate(np.zeros((2, 2), dtype=dtype), 1.0, 1.0)
-            rewards.robot_mean(np.zeros((2, 3), dtype=dtype))
-        to_controls(np.zeros((2, cfg.m, 2)), cfg)
-        dynamics.unicycle_step(np.zeros(3), np.zeros(2), 0.1)
-        expert.smoothstep(np.zeros(3))
-        expert.blended_bearing_rate(np.ones((2, 2)), np.ones((2, 2)), np.ones((2, 2)),
-                                    np.ones((2, 2)), 0.1)
-        zeros = np.zeros((1, 3))
-        rewards.reward_terms(cfg.rewards, rho=zeros, formation_error=np.zeros(1),
-                             progress=np.zeros(1), controls=np.zeros((1, 3, 2)),
-                             previous_controls=np.zeros((1, 3, 2)), obstacle_gap=zeros,
-                             robot_gap=None)
 
 
 # ----------------------------------------------------------------------------------------------

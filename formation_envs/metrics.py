@@ -12,15 +12,12 @@ statistics in :mod:`baselines.stats`.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .config import ScenarioConfig
 from .rewards import effort_scale
-
-if TYPE_CHECKING:
-    from .rollout import Trajectory
+from .rollout import Trajectory
 
 #: ``metric -> definition [unit]``, in report order.
 METRICS_DOC: dict[str, str] = {

@@ -25,6 +25,8 @@ import gymnasium as gym
 
 from . import scenarios
 from .config import ScenarioConfig
+from .envs.gym_env import NO_TIME_LIMIT, FormationGymEnv, sets_max_cycles
+from .envs.vector import FormationVectorEnv
 
 NAMESPACE = "FormationEnvs"
 VERSION = 1
@@ -44,8 +46,6 @@ def make_env(scenario: str | ScenarioConfig = "triangle", render_mode: str | Non
              **overrides: Any):
     """``gymnasium.make``'s entry point: a :class:`~formation_envs.envs.gym_env.FormationGymEnv`
     that leaves truncation to ``make``'s ``TimeLimit``, unless ``max_cycles`` was given."""
-    from .envs.gym_env import NO_TIME_LIMIT, FormationGymEnv, sets_max_cycles
-
     env = FormationGymEnv(scenario, render_mode=render_mode, **overrides)
     if not sets_max_cycles(scenario, overrides):
         env.sim.max_cycles = NO_TIME_LIMIT
@@ -58,8 +58,6 @@ def make_vector_env(scenario: str | ScenarioConfig = "triangle", num_envs: int =
     """``gymnasium.make_vec``'s entry point: a :class:`~formation_envs.envs.vector.FormationVectorEnv`
     whose time limit is ``max_episode_steps`` as ``gymnasium.make`` reads it (``None``: the
     registered value, ``-1``: none), with ``max_cycles``, if given, as its own limit."""
-    from .envs.vector import FormationVectorEnv
-
     if max_episode_steps is None:  # what register_envs() registered for this scenario
         max_episode_steps = (scenario if isinstance(scenario, ScenarioConfig)
                              else scenarios.get(scenario)).max_cycles

@@ -36,16 +36,8 @@ import numpy as np
 
 from . import formations as fm
 from . import paths
-from .config import SPLITS, Gains, ScenarioConfig, with_overrides
+from .config import SPLITS, TEST_CONDITIONS, Gains, ScenarioConfig, with_overrides
 from .validation import as_tuple, choice
-
-#: Held-out conditions shared by every scenario's ``"test"`` split (module docstring).
-TEST_CONDITIONS: Mapping[str, Any] = MappingProxyType({
-    "init_position_noise": 0.25,
-    "init_heading_noise": math.pi,
-    "noise": {"position": 0.01, "heading": 0.02, "speed": 0.02, "turn_rate": 0.05},
-    "disturbance": (0.0, 0.02),
-})
 
 
 @dataclass(frozen=True)

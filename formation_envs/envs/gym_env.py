@@ -159,6 +159,8 @@ class FormationGymEnv(SimView, gym.Env):
     * v0: initial release.
     """
 
+    joint_observations = True
+
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": RENDER_FPS}
 
     def __init__(

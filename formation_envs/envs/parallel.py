@@ -129,6 +129,8 @@ class FormationParallelEnv(SimView, ParallelEnv):
     * v0: initial release.
     """
 
+    joint_observations = False
+
     metadata = {
         "render_modes": list(RENDER_MODES),
         "name": "formation_v1",

@@ -111,6 +111,8 @@ class FormationSB3VecEnv(SimView, VecEnv):
         **overrides: Config fields.
     """
 
+    joint_observations = False
+
     def __init__(
         self,
         scenario: str | ScenarioConfig = "triangle",

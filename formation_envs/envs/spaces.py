@@ -1,7 +1,7 @@
 """Spaces of the environment views, the action decoding and the global state.
 
 **Action mapping.** Each robot's action :math:`a \\in [-1, 1]^2` (``float32``) maps
-onto the control limits by :func:`formation_envs.actors.to_controls`, the one place
+onto the control limits by :func:`formation_envs.actions.to_controls`, the one place
 that mapping is written (with ``action_mode="residual"``, as a bounded correction of
 Algorithm III.1's controls for the robots' current observations). Non-finite actions
 raise ``ValueError`` (or, with ``invalid_actions="zero"``, are replaced by 0 and
@@ -15,7 +15,7 @@ import math
 import numpy as np
 from gymnasium import spaces
 
-from ..actors import to_controls
+from ..actions import to_controls
 from ..config import ScenarioConfig
 from ..observations import ObservationLayout
 from ..sim import FormationSim
@@ -35,7 +35,7 @@ def action_box(copies: int = 1) -> spaces.Box:
 
 def decode_actions(sim: FormationSim, actions: np.ndarray) -> np.ndarray:
     """Normalised actions ``(B, m, 2)`` to physical controls (v [m/s], omega [rad/s]),
-    with :func:`formation_envs.actors.to_controls`. Shape and finiteness are checked once,
+    with :func:`formation_envs.actions.to_controls`. Shape and finiteness are checked once,
     by ``sim.step`` (non-finite entries stay non-finite here). In the residual action
     mode the base controls come from ``sim.observe()`` (float64, the measured state the
     robots observe now: the same observations the rollout loop gives an actor).

@@ -79,6 +79,8 @@ class FormationVectorEnv(SimView, VectorEnv):
         **overrides: Config fields.
     """
 
+    joint_observations = True
+
     metadata = {
         "render_modes": list(RENDER_MODES),
         "render_fps": RENDER_FPS,

@@ -34,12 +34,19 @@ RENDER_FPS = 20
 class SimView:
     """What every view builds first: config, simulator, layout, dtype, renderer.
 
+    Every view declares ``joint_observations`` (a class attribute): True where one
+    observation holds every robot's (the centralised Gymnasium views), False for
+    per-robot observations. Actors (:class:`~formation_envs.actors.ExpertPolicy`) read it
+    to recognise a view without importing its class.
+
     Args:
         scenario: Scenario name or config.
         overrides: Config field overrides.
         num_envs: Batch size of the simulator.
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
     """
+
+    joint_observations: bool = False
 
     def _init_view(
         self,

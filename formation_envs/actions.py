@@ -1,0 +1,133 @@
+r"""The action mapping: normalised actions to physical controls, written once.
+
+Every view decodes actions and every actor maps its actions here (this module sits below
+the environment views, which use it, and below :mod:`~formation_envs.actors`). Each
+robot's action :math:`a \in [-1, 1]^2` maps onto the control limits:
+
+.. math::
+
+    v = \operatorname{clip}(a_0, -1, 1)\,v_{max}, \qquad
+    \omega = \operatorname{clip}(a_1, -1, 1)\,\omega_{max}
+
+(:func:`to_controls`; :func:`to_actions` is its inverse on the box). With
+``action_mode="residual"`` (:class:`~formation_envs.config.ScenarioConfig`) the action
+is instead a bounded correction of Algorithm III.1's controls
+:math:`u_{III.1}(o)`, computed from the robot's own (measured) observation :math:`o`:
+
+.. math::
+
+    u = \operatorname{sat}\big(u_{III.1}(o) + \beta\,\operatorname{clip}(a, -1, 1)
+        \odot (v_{max}, \omega_{max})\big),
+
+so :math:`a = 0` is the paper's controller and :math:`\beta` (``residual_scale``)
+bounds how far a learned policy may move away from it (docs/method.md §7).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .config import ScenarioConfig
+from .dynamics import clip
+from .expert import ExpertParams, expert_controls
+from .jit import kernel
+from .observations import ObservationLayout
+
+
+class _Mapping:
+    """What the action mapping of one config needs, computed once per config."""
+
+    __slots__ = ("beta", "config", "layout", "params", "residual", "scale")
+
+    def __init__(self, config: ScenarioConfig) -> None:
+        self.config = config  # keeps the id used as the cache key alive
+        self.scale = config.action_scale
+        self.residual = config.action_mode == "residual"
+        self.beta = config.residual_scale
+        self.layout = ObservationLayout.from_config(config) if self.residual else None
+        self.params = ExpertParams.from_config(config) if self.residual else None
+
+
+_MAPPINGS: dict[int, _Mapping] = {}
+
+
+@kernel
+def _scale_actions(a: np.ndarray, v_max: float, omega_max: float, out: np.ndarray) -> int:
+    """``out = clip(a, -1, 1) * (v_max, omega_max)`` for ``a (N, 2)``, non-finite entries
+    copied unchanged; returns how many there were."""
+    bad = 0
+    for n in range(a.shape[0]):
+        for c in range(2):
+            x = a[n, c]
+            if math.isfinite(x):
+                out[n, c] = clip(x, 1.0) * (v_max if c == 0 else omega_max)
+            else:
+                out[n, c] = x
+                bad += 1
+    return bad
+
+
+def _mapping(config: ScenarioConfig) -> _Mapping:
+    got = _MAPPINGS.get(id(config))
+    if got is None or got.config is not config:
+        if len(_MAPPINGS) > 256:
+            _MAPPINGS.clear()
+        got = _MAPPINGS[id(config)] = _Mapping(config)
+    return got
+
+
+def to_controls(actions: np.ndarray, config: ScenarioConfig,
+                observations: np.ndarray | None = None) -> np.ndarray:
+    """Physical controls (v [m/s], omega [rad/s]) ``(..., 2)`` of normalised actions
+    ``(..., 2)``: clipped to ``[-1, 1]``, times ``(v_max, omega_max)``; with
+    ``config.action_mode="residual"`` that is a correction, scaled by ``residual_scale``,
+    added to Algorithm III.1's controls for ``observations`` and saturated (module
+    docstring). Non-finite entries stay non-finite (the simulator refuses them, or
+    zeroes and counts them).
+
+    Args:
+        actions: ``(..., 2)`` normalised actions.
+        config: The scenario (limits, action mode).
+        observations: ``(..., D)`` the robots' raw (unnormalised) observations, with the
+            same leading shape; needed by the residual mode only.
+
+    Raises:
+        ValueError: non-numeric actions, unlimited control limits, or a residual mode
+            without observations.
+    """
+    try:
+        a = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"action: expected numeric actions, got {actions!r:.80}") from exc
+    if a.ndim == 0 or a.shape[-1] != 2:
+        raise ValueError(f"action: expected a last axis of 2 (v, omega), got shape {a.shape}")
+    mp = _mapping(config)
+    a = np.ascontiguousarray(a)
+    out = np.empty(a.shape)
+    bad = _scale_actions(a.reshape(-1, 2), mp.scale[0], mp.scale[1], out.reshape(-1, 2))
+    if mp.residual:
+        if observations is None:
+            raise ValueError("observations: action_mode='residual' needs the robots' "
+                             "observations to compute Algorithm III.1's controls")
+        obs = np.asarray(observations, dtype=np.float64)
+        if obs.shape[:-1] != a.shape[:-1]:
+            raise ValueError(f"observations: expected a leading shape {a.shape[:-1]} like the "
+                             f"actions', got {obs.shape}")
+        base = expert_controls(mp.layout.unpack(obs), mp.params)
+        out = np.clip(base + mp.beta * out, -mp.scale, mp.scale)
+        if bad:  # NaN/inf stay non-finite: the simulator refuses them, or zeroes and counts them
+            nonfinite = ~np.isfinite(a)
+            out[nonfinite] = a[nonfinite]
+    return out
+
+
+def to_actions(controls: np.ndarray, config: ScenarioConfig) -> np.ndarray:
+    """Normalised actions ``(..., 2)`` of physical controls: ``u / (v_max, omega_max)``,
+    clipped to ``[-1, 1]`` (the inverse of :func:`to_controls` inside the limits, in the
+    direct action mode)."""
+    return np.clip(np.asarray(controls, dtype=np.float64) / _mapping(config).scale, -1.0, 1.0)
+
+
+__all__ = ["to_actions", "to_controls"]

@@ -1,0 +1,61 @@
+"""Fill the numba cache for every kernel before first use: ``python -m formation_envs.precompile``.
+
+This sits above the simulator, its views and the actors (it builds them to compile what
+they call), so no lower layer imports it. CI runs it once before the parallel test
+workers start, so that they only read the cache.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import dynamics, expert, jit, rewards, scenarios
+from .actions import to_controls
+from .actors import ExpertPolicy
+from .sim import FormationSim
+
+
+def precompile() -> None:
+    """Compile every kernel the simulator, its views and the Python-facing functions use
+    (float64 and float32, serial and parallel), filling the cache: what CI runs before its
+    parallel test workers (``python -m formation_envs.precompile``)."""
+    with jit.compile_notice("every kernel"):
+        for precision in ("float64", "float32"):
+            dtype = np.dtype(precision)
+            cfg = scenarios.get("triangle_obstacle", precision=precision)
+            for b in (1, jit.PARALLEL_MIN_ENVS):
+                sim = FormationSim(cfg, num_envs=b, seed=0)
+                for obs_dtype in (np.float32, np.float64):
+                    obs = sim.observe(obs_dtype)
+                    ExpertPolicy(cfg).controls(obs)
+                result = sim.step(ExpertPolicy(cfg).controls(sim.observe()))
+                result.robot_means()
+                sim.reset(mask=np.arange(b) % 2 == 0)
+                sim.metrics()
+                _ = sim.derived
+            cfg.path.evaluate(np.zeros(2, dtype=dtype))
+            x = np.zeros((2, cfg.m, 2), dtype=dtype)
+            cfg.formation.value_and_gradient(x)
+            cfg.formation.hvp(x, x)
+            dynamics.wrap_angle(np.zeros(2, dtype=dtype))
+            dynamics.saturate(np.zeros((2, 2), dtype=dtype), 1.0, 1.0)
+            rewards.robot_mean(np.zeros((2, 3), dtype=dtype))
+        to_controls(np.zeros((2, cfg.m, 2)), cfg)
+        dynamics.unicycle_step(np.zeros(3), np.zeros(2), 0.1)
+        expert.smoothstep(np.zeros(3))
+        expert.blended_bearing_rate(np.ones((2, 2)), np.ones((2, 2)), np.ones((2, 2)),
+                                    np.ones((2, 2)), 0.1)
+        zeros = np.zeros((1, 3))
+        rewards.reward_terms(cfg.rewards, rho=zeros, formation_error=np.zeros(1),
+                             progress=np.zeros(1), controls=np.zeros((1, 3, 2)),
+                             previous_controls=np.zeros((1, 3, 2)), obstacle_gap=zeros,
+                             robot_gap=None)
+
+
+if __name__ == "__main__":
+    t0 = time.perf_counter()
+    precompile()
+    print(f"formation_envs: every kernel compiled or loaded from the cache in "
+          f"{time.perf_counter() - t0:.1f} s")
