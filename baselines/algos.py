@@ -67,7 +67,7 @@ def algo_class(name: str) -> type:
 _NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
 
 
-def _number(value: Any) -> Any:
+def yaml_number(value: Any) -> Any:
     """YAML 1.1 reads ``3e-4`` (no dot) as a string: such strings become numbers."""
     if isinstance(value, str) and _NUMBER.match(value.strip()):
         x = float(value)
@@ -147,7 +147,7 @@ def sb3_kwargs(algo: str, hyperparams: Mapping[str, Any], n_envs: int) -> dict[s
         if key not in allowed:
             raise ValueError(f"hyperparams.{key}: unknown for {cls.__name__} "
                              f"(allowed: {', '.join(sorted(allowed))})")
-        value = _number(value)
+        value = yaml_number(value)
         if key == "policy_kwargs":
             if not isinstance(value, Mapping):
                 raise ValueError("hyperparams.policy_kwargs: expected a mapping")

@@ -57,7 +57,9 @@ from formation_envs.atomic import write_json_atomic, write_text_atomic
 
 from .cli import ArgumentParser, nonnegative_int, positive_int, run
 from .overrides import json_safe, parse_overrides, resolve_scenario
+from .policies import is_named
 from .results import load_result, write_result
+from .runs import CURVE_FILE, read_curve
 from .tables import (
     Column,
     columns_csv,
@@ -76,8 +78,6 @@ from .tables import (
 DEFAULT_BAR_METRICS = ("return", "mean_tracking_error", "tail_tracking_error",
                        "mean_robot_formation_error", "path_progress", "control_effort")
 OBSTACLE_METRICS = ("obstacle_collisions", "min_obstacle_clearance")
-#: Policy specs that name no file.
-SIMPLE_POLICIES = ("expert", "random", "zero")
 
 
 @dataclass(frozen=True)
@@ -131,7 +131,7 @@ def _safe_name(label: str) -> str:
 
 
 def _spec_key(spec: str) -> str:
-    return spec if spec in SIMPLE_POLICIES else os.path.realpath(spec)
+    return spec if is_named(spec) else os.path.realpath(spec)
 
 
 class Evaluator:
@@ -318,11 +318,9 @@ def overlay_rollouts(columns: Sequence[Column], seed: int) -> dict[str, Any]:
 def learning_curves(columns: Sequence[Column]) -> tuple[dict[str, Any], dict[str, list]]:
     """``(single runs: label -> curve, groups: label -> [curves])`` of the columns whose
     runs have a non-empty ``learning_curve.csv``."""
-    from .callbacks import read_curve
-
     def curve_of(result: dict[str, Any]) -> dict[str, np.ndarray] | None:
         run_dir = result["policy"].get("run_dir")
-        path = os.path.join(run_dir, "learning_curve.csv") if run_dir else None
+        path = os.path.join(run_dir, CURVE_FILE) if run_dir else None
         if not path or not os.path.isfile(path):
             return None
         curve = read_curve(path)

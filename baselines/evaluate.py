@@ -19,16 +19,19 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from formation_envs.atomic import write_json_atomic, write_text_atomic
+from formation_envs.config import SPLITS
 from formation_envs.metrics import METRICS
 
 from .cli import ArgumentParser, nonnegative_int, positive_int, run
-from .models import PolicyInfo, find_model, load_actor, policy_config, read_run_file
 from .overrides import make_config, parse_overrides, resolve_scenario
+from .policies import NAMED_POLICIES, PolicyInfo, find_model, is_named, load_actor, policy_config
 from .results import make_result, write_result
 from .rollout import Rollout, run_episodes
+from .runs import EVAL_DIR, Run, read_run_file
 
 #: Scenario when neither ``--scenario`` nor the model's run says one.
 DEFAULT_SCENARIO = "triangle"
@@ -58,7 +61,7 @@ def format_table(result: Mapping[str, Any]) -> str:
 
 def training_run(policy: str) -> dict[str, Any] | None:
     """The ``run.json`` of a model policy's training run, if it has one."""
-    if policy in ("expert", "random", "zero"):
+    if is_named(policy):
         return None
     _, run_dir = find_model(policy)
     return read_run_file(run_dir) if run_dir else None
@@ -98,6 +101,47 @@ def evaluate(
     return rollout, make_result(rollout, info, overrides, deterministic), info
 
 
+def compare_with_expert(run: Run, cfg: Mapping[str, Any],
+                        log: Callable[[str], None] = print) -> dict[str, Any] | None:
+    """The final evaluation of a training run (SB3 or RLlib): its saved model and the
+    expert on the same seeds, both splits; writes the comparison.
+
+    Loads the model from the run directory exactly as ``evaluate --policy RUN_DIR`` does.
+    Writes ``evaluation/model.json``, ``evaluation/expert.json`` (the training split),
+    ``evaluation/model_test.json``, ``evaluation/expert_test.json`` (the held-out test
+    split, same seeds), ``comparison.json`` and ``comparison.md``; returns the comparison
+    document (``None`` when ``eval.episodes`` is 0).
+    """
+    from .stats import INTERVAL_METHOD
+    from .tables import comparison_document, markdown_table
+
+    episodes, seed = cfg["eval"]["episodes"], cfg["eval"]["seed"]
+    if episodes == 0:
+        return None
+    results, files = [], []
+    for split in SPLITS:  # the table compares on the training split
+        for spec, name in (("expert", "expert"), (run.path, "model")):
+            _, result, info = evaluate(cfg["scenario"], spec, episodes=episodes, seed=seed,
+                                       overrides=cfg["env"], split=split)
+            path = run.file(EVAL_DIR, f"{name}.json" if split == "train" else
+                            f"{name}_{split}.json")
+            write_result(path, result)
+            log(f"{info.label} on {episodes} episodes (seeds {seed}..{seed + episodes - 1}, "
+                f"{split} split):")
+            log(format_table(result))
+            if split == "train":
+                results.append(result)
+                files.append(os.path.relpath(path, run.path))
+    labels = ["expert", results[1]["policy"]["label"]]
+    doc = comparison_document(results, labels, files)
+    write_json_atomic(run.file("comparison.json"), doc)
+    title = (f"# {labels[1]} vs expert on {results[0]['scenario']}\n\n"
+             f"{episodes} episodes, seeds {seed}..{seed + episodes - 1}, train split; "
+             f"{INTERVAL_METHOD}.\n\n")
+    write_text_atomic(run.file("comparison.md"), title + markdown_table(results, labels))
+    return doc
+
+
 def build_parser() -> ArgumentParser:
     parser = ArgumentParser(
         prog="python -m baselines.evaluate",
@@ -106,7 +150,8 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--scenario", help="scenario name or Gymnasium ID (default: the model's "
                         f"training scenario, else {DEFAULT_SCENARIO})")
     parser.add_argument("--policy", default="expert",
-                        help="expert | random | zero | PATH of a model .zip or run directory")
+                        help=f"{' | '.join(NAMED_POLICIES)} | PATH of a model .zip, a "
+                             "checkpoint or a run directory (SB3 or RLlib)")
     parser.add_argument("--algo", help="algorithm of a model without run.json (ppo, sac, ...)")
     parser.add_argument("--episodes", type=positive_int, default=10,
                         help="number of episodes")

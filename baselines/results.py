@@ -37,8 +37,8 @@ import formation_envs
 from formation_envs.atomic import write_json_atomic
 from formation_envs.metrics import METRICS, METRICS_DOC
 
-from .models import PolicyInfo
 from .overrides import json_safe
+from .policies import PolicyInfo
 from .rollout import Rollout
 
 SCHEMA_VERSION = 1

@@ -17,14 +17,18 @@ SB3 path); ``policies: per_robot`` trains one module per robot
 ``-o`` and ``--set`` as for SB3; ``timesteps`` counts robot-steps, as the SB3
 configs do (one env step of an m-robot scenario is m timesteps).
 
-Run directory layout (beside ``config.yaml`` and ``run.json``, which records
-``framework: rllib``; ``learning_curve.csv``, ``tb/`` and ``evaluation/`` as for SB3)::
+The run directory, ``run.json`` (which records ``framework: rllib``), resume, the config
+and the learning curve are the run layer's, shared with SB3 (:mod:`baselines.runs`,
+:mod:`baselines.training_config`); the trained modules are loaded for evaluation by
+:mod:`baselines.policies`. RLlib's own folders in a run directory::
 
     model/                       the final modules (a MultiRLModule checkpoint; evaluate loads it)
     checkpoints/ckpt_<t>/        the last K full Algorithm checkpoints (--resume continues one)
 
 Every checkpoint and ``model/`` is written into a temporary folder beside its
 target and renamed into place, so a checkpoint folder that exists is complete.
+Both are RLlib's own format, which unpickles when loaded (``--resume`` reads every
+``.pkl`` of the checkpoint first): load only run directories you trust.
 
 Ray: without ``RAY_ADDRESS`` a local Ray instance is started with this
 machine's CPUs (each env runner takes one). To run the same command on a
@@ -38,80 +42,47 @@ more env runners than the cluster has CPUs. Learning happens in this process
 
 from __future__ import annotations
 
-import argparse
 import contextlib
-import copy
-import csv
 import inspect
 import logging
 import math
 import os
-import re
 import shutil
 import signal
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
-from formation_envs.atomic import write_text_atomic
 from formation_envs.validation import integer
 
-from .callbacks import CURVE_COLUMNS, truncate_curve
-from .hyperparams import (
-    CONFIG_DIR,
-    CONFIG_VERSION,
-    apply_arguments,
-    check_run_sections,
-    dump,
-    read_yaml,
-)
-from .overrides import json_safe, make_config, resolve_scenario
-from .rllib_policy import (
+from .overrides import json_safe, make_config
+from .policies import (
     ALGORITHM_MODULE_PATH,
-    RLLIB_MODEL_DIR,
     SHARED_POLICY,
+    agent_ids,
     import_ray,
     is_algorithm_checkpoint,
 )
+from .runs import (
+    CURVE_FILE,
+    RLLIB_MODEL_DIR,
+    TB_DIR,
+    LearningCurve,
+    Run,
+    atomic_dir,
+    checkpoint_path,
+    next_due,
+    truncate_curve,
+)
+from .runs import list_checkpoints as _list
+from .training_config import config_path as _config_path
+from .training_config import dump
+from .training_config import load_config as _load_config
 
 FRAMEWORK = "rllib"
-#: Algorithms the RLlib path trains.
-RLLIB_ALGOS = ("ppo",)
-#: ``policies`` modes: one module for every robot, or one per robot.
-POLICY_MODES = ("shared", "per_robot")
 #: Name of the registered env creator.
 ENV_NAME = "formation_envs_parallel"
-RUN_SCHEMA_VERSION = 1
-
-#: Allowed top-level keys of an RLlib config with their defaults.
-DEFAULTS: dict[str, Any] = {
-    "version": None,
-    "framework": FRAMEWORK,
-    "algo": "ppo",
-    "scenario": "triangle",
-    "env": {},
-    "timesteps": 100_000,
-    "seed": 0,
-    "torch_threads": 1,
-    "num_env_runners": 2,
-    "num_envs_per_env_runner": 1,
-    "policies": "shared",
-    "reward_scale": 1.0,
-    "hyperparams": {},
-    "model": {},
-    "checkpoint": {"every": 100_000, "keep": 3},
-    "log": {"every": 10_000},
-    "eval": {"episodes": 20, "seed": 1000},
-}
-SECTION_KEYS: dict[str, tuple[str, ...]] = {
-    "checkpoint": ("every", "keep"),
-    "log": ("every",),
-    "eval": ("episodes", "seed"),
-}
-_INT_KEYS = {"timesteps": 0, "seed": 0, "torch_threads": 1, "num_env_runners": 0,
-             "num_envs_per_env_runner": 1}
 #: ``PPOConfig.training`` keywords the config may not set (owned by this module, or RLlib's
 #: old API stack).
 _RESERVED_HP = frozenset({"self", "kwargs", "model", "learner_class", "learner_connector",
@@ -126,78 +97,12 @@ Log = Callable[[str], None]
 
 def config_path(algo: str = "ppo") -> str:
     """The shipped RLlib config of ``algo`` (``baselines/configs/rllib/<algo>.yaml``)."""
-    return os.path.join(CONFIG_DIR, "rllib", f"{check_rllib_algo(algo)}.yaml")
-
-
-def check_rllib_algo(name: Any) -> str:
-    """The lower-case algorithm name.
-
-    Raises:
-        ValueError: an algorithm the RLlib path does not train.
-    """
-    key = str(name).lower()
-    if key not in RLLIB_ALGOS:
-        raise ValueError(f"algo: framework rllib trains {', '.join(RLLIB_ALGOS)}; got {name!r}")
-    return key
-
-
-
-
-def validate(raw: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
-    """Fill defaults and check an RLlib config mapping (``hyperparams`` and ``model``
-    keys are checked against RLlib when the algorithm is built, :func:`ppo_config`).
-
-    Raises:
-        ValueError: wrong version or framework, unknown keys, values of the wrong type
-            (the message starts with the dotted key).
-    """
-    if raw.get("version") != CONFIG_VERSION:
-        raise ValueError(f"version: {source} has version {raw.get('version')!r}; this code "
-                         f"reads version {CONFIG_VERSION}")
-    unknown = sorted(set(raw) - set(DEFAULTS))
-    if unknown:
-        raise ValueError(f"{unknown[0]}: unknown key in RLlib config {source} "
-                         f"(allowed: {', '.join(DEFAULTS)})")
-    cfg: dict[str, Any] = copy.deepcopy(DEFAULTS)
-    for key, value in raw.items():
-        if isinstance(DEFAULTS[key], dict):
-            value = {} if value is None else value
-            if not isinstance(value, Mapping):
-                raise ValueError(f"{key}: expected a mapping, got {value!r}")
-            allowed = SECTION_KEYS.get(key)
-            bad = sorted(set(value) - set(allowed)) if allowed else []
-            if bad:
-                raise ValueError(f"{key}.{bad[0]}: unknown key (allowed: {', '.join(allowed)})")
-            cfg[key] = {**cfg[key], **copy.deepcopy(dict(value))}
-        else:
-            cfg[key] = value
-    if cfg["framework"] != FRAMEWORK:
-        raise ValueError(f"framework: {source} is for {cfg['framework']!r}, expected {FRAMEWORK!r}")
-    cfg["algo"] = check_rllib_algo(cfg["algo"])
-    if not isinstance(cfg["scenario"], str):
-        raise ValueError(f"scenario: expected a name, got {cfg['scenario']!r}")
-    for key, low in _INT_KEYS.items():
-        integer(key, cfg[key], low=low)
-    if cfg["policies"] not in POLICY_MODES:
-        raise ValueError(f"policies: expected one of {', '.join(POLICY_MODES)}, "
-                         f"got {cfg['policies']!r}")
-    scale = cfg["reward_scale"]
-    if isinstance(scale, bool) or not isinstance(scale, (int, float)) \
-            or not 0.0 < scale < math.inf:
-        raise ValueError(f"reward_scale: expected a finite number > 0, got {scale!r}")
-    cfg["reward_scale"] = float(scale)
-    check_run_sections(cfg)
-    return cfg
+    return _config_path(algo, FRAMEWORK)
 
 
 def load_config(path: str) -> dict[str, Any]:
-    """Read and validate an RLlib config file."""
-    return validate(read_yaml(path), path)
-
-
-def is_rllib_config(path: str) -> bool:
-    """Whether the YAML file at ``path`` says ``framework: rllib``."""
-    return read_yaml(path).get("framework") == FRAMEWORK
+    """Read and validate an RLlib config file (:mod:`baselines.training_config`)."""
+    return _load_config(path, FRAMEWORK)
 
 
 # -- the environment and the algorithm --------------------------------------------------------
@@ -225,11 +130,6 @@ def make_env(env_config: Mapping[str, Any]) -> Any:
 
         env.step = scaled_step
     return env
-
-
-def agent_ids(m: int) -> list[str]:
-    """The ParallelEnv's agent names."""
-    return [f"robot_{i}" for i in range(m)]
 
 
 def policy_mapping(cfg: Mapping[str, Any], m: int) -> dict[str, str]:
@@ -278,9 +178,9 @@ def ppo_config(cfg: Mapping[str, Any], num_env_runners: int, seed: int, verbose:
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
     from ray.tune.registry import register_env
 
-    from .algos import _number
+    from .algos import yaml_number
 
-    hp = {k: _number(v) for k, v in cfg["hyperparams"].items()}
+    hp = {k: yaml_number(v) for k, v in cfg["hyperparams"].items()}
     _check_keys("hyperparams", hp, hyperparam_keys(), "PPOConfig.training")
     fields = {f.name for f in dataclasses.fields(DefaultModelConfig)}
     _check_keys("model", cfg["model"], fields, "RLlib's DefaultModelConfig")
@@ -290,7 +190,7 @@ def ppo_config(cfg: Mapping[str, Any], num_env_runners: int, seed: int, verbose:
     register_env(ENV_NAME, make_env)
     env_config = {"scenario": cfg["scenario"], "overrides": json_safe(cfg["env"]),
                   "reward_scale": cfg["reward_scale"]}
-    model = DefaultModelConfig(**{k: _number(v) for k, v in cfg["model"].items()})
+    model = DefaultModelConfig(**{k: yaml_number(v) for k, v in cfg["model"].items()})
     spec = MultiRLModuleSpec(rl_module_specs={pid: RLModuleSpec(model_config=model)
                                               for pid in modules})
     config = (
@@ -355,54 +255,15 @@ def ray_session(num_env_runners: int, verbose: int = 0) -> Iterator[Any]:
 
 # -- checkpoints -------------------------------------------------------------------------------
 
-_CKPT = re.compile(r"^ckpt_(\d+)$")
-
-
-@contextlib.contextmanager
-def atomic_dir(path: str) -> Iterator[str]:
-    """Yield a temporary folder beside ``path``; on success it replaces ``path``.
-
-    An interrupted write leaves ``path`` as it was (a checkpoint that exists is
-    complete); the temporary folder is removed. An existing ``path`` is moved
-    aside, the new folder renamed into place, then the old one deleted.
-    """
-    path = os.path.abspath(path)
-    parent = os.path.dirname(path)
-    os.makedirs(parent, exist_ok=True)
-    tmp = tempfile.mkdtemp(dir=parent, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o777 & ~mask)
-    try:
-        yield tmp
-        old = None
-        if os.path.exists(path):
-            old = tempfile.mkdtemp(dir=parent, prefix=f".{os.path.basename(path)}.", suffix=".old")
-            os.rename(path, os.path.join(old, "x"))
-        os.rename(tmp, path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    finally:
-        if os.path.exists(tmp):
-            shutil.rmtree(tmp, ignore_errors=True)
-
 
 def list_checkpoints(folder: str) -> list[tuple[int, str]]:
     """``(timesteps, path)`` of the complete Algorithm checkpoints in ``folder``, oldest first."""
-    if not os.path.isdir(folder):
-        return []
-    out = []
-    for name in os.listdir(folder):
-        match = _CKPT.match(name)
-        path = os.path.join(folder, name)
-        if match and is_algorithm_checkpoint(path):
-            out.append((int(match.group(1)), path))
-    return sorted(out)
+    return _list(folder, "", is_algorithm_checkpoint)
 
 
 def save_checkpoint(algo: Any, folder: str, timesteps: int, keep: int) -> str:
     """``algo.save_to_path`` into ``folder/ckpt_<timesteps>/`` atomically; keep the last ``keep``."""
-    path = os.path.join(folder, f"ckpt_{int(timesteps):012d}")
+    path = checkpoint_path(folder, timesteps)
     if not is_algorithm_checkpoint(path):
         with atomic_dir(path) as tmp:
             algo.save_to_path(tmp)
@@ -504,62 +365,20 @@ def _scalars(stats: Mapping[str, Any]) -> dict[str, float]:
     return {k: float(v) for k, v in out.items() if v is not None and math.isfinite(float(v))}
 
 
-class _Curve:
-    """``learning_curve.csv`` rows (the SB3 path's columns) every ``every`` timesteps.
-
-    ``ep_return_mean`` is RLlib's windowed per-robot return (see
-    :func:`iteration_stats`); RLlib reports no spread, so ``ep_return_std`` is ``nan``.
-    """
-
-    def __init__(self, path: str, every: int, timesteps: int, wall_offset: float) -> None:
-        self.path, self.every = path, every
-        self.next = (timesteps // every + 1) * every
-        self.wall_offset = wall_offset
-        if not os.path.isfile(path):
-            with open(path, "w", newline="", encoding="utf-8") as fh:
-                csv.writer(fh).writerow(CURVE_COLUMNS)
-
-    def add(self, stats: Mapping[str, Any], wall: float) -> None:
-        if stats["timesteps"] < self.next or stats["return_per_robot"] is None:
-            return
-        row = (stats["timesteps"], stats["episodes"], stats["return_per_robot"], "nan",
-               stats["episode_length"], round(self.wall_offset + wall, 3))
-        with open(self.path, "a", newline="", encoding="utf-8") as fh:
-            csv.writer(fh).writerow(row)
-        self.next = (stats["timesteps"] // self.every + 1) * self.every
-
-
 # -- training ----------------------------------------------------------------------------------
 
 
-def default_run_dir(cfg: Mapping[str, Any]) -> str:
-    """``runs/rllib_<algo>[_per_robot]_<scenario>_s<seed>``."""
-    tag = f"rllib_{cfg['algo']}" + ("_per_robot" if cfg["policies"] == "per_robot" else "")
-    return os.path.join("runs", f"{tag}_{resolve_scenario(cfg['scenario'])}_s{cfg['seed']}")
-
-
-def _new_info(run: Any, cfg: Mapping[str, Any], num_env_runners: int) -> dict[str, Any]:
+def _start(run: Run, cfg: Mapping[str, Any], num_env_runners: int) -> dict[str, Any]:
+    """Create a fresh run directory; returns its ``run.json`` content."""
     import ray
 
-    from .train import CONFIG_COPY, RUN_FILE, _now
-
-    if os.path.isfile(run.file(RUN_FILE)):
-        raise ValueError(f"run-dir: {run.path} already holds a run; pass --resume to "
-                         "continue it or choose another --run-dir")
     config = make_config(cfg["scenario"], cfg["env"])
-    os.makedirs(run.path, exist_ok=True)
-    write_text_atomic(run.file(CONFIG_COPY), dump(cfg))
-    return {
-        "schema_version": RUN_SCHEMA_VERSION, "framework": FRAMEWORK, "algo": cfg["algo"],
-        "model_algo": cfg["algo"], "scenario": config.name, "overrides": json_safe(cfg["env"]),
-        "seed": cfg["seed"], "policies": cfg["policies"],
-        "policy_mapping": policy_mapping(cfg, config.m), "num_env_runners": num_env_runners,
-        "num_envs_per_env_runner": cfg["num_envs_per_env_runner"],
-        "ray_version": ray.__version__, "timesteps": cfg["timesteps"], "num_timesteps": 0,
-        "num_env_steps": 0, "training_iteration": 0, "init_from_expert": False,
-        "config": CONFIG_COPY, "model": RLLIB_MODEL_DIR, "status": "running",
-        "created": _now(), "wall_time_s": 0.0,
-    }
+    run.create(dump(cfg))
+    return run.start_info(
+        cfg, config.name, json_safe(cfg["env"]), framework=FRAMEWORK, policies=cfg["policies"],
+        policy_mapping=policy_mapping(cfg, config.m), num_env_runners=num_env_runners,
+        num_envs_per_env_runner=cfg["num_envs_per_env_runner"], ray_version=ray.__version__,
+        num_env_steps=0, training_iteration=0, model=RLLIB_MODEL_DIR)
 
 
 def train(
@@ -575,7 +394,7 @@ def train(
     """Train (or resume) an RLlib run; returns its final ``run.json`` content.
 
     Args:
-        cfg: A validated RLlib config (:func:`validate`).
+        cfg: A validated RLlib config (:func:`baselines.training_config.validate`).
         run_dir: The run directory.
         resume: Continue from the latest checkpoint of ``run_dir`` (iterations,
             step counts, optimiser state and the learning curve continue).
@@ -592,7 +411,7 @@ def train(
     """
     import torch
 
-    from .train import Run, compare_with_expert
+    from .evaluate import compare_with_expert
 
     runners = cfg["num_env_runners"] if num_env_runners is None else num_env_runners
     integer("num_env_runners", runners, low=0)
@@ -621,7 +440,7 @@ def train(
             reason = " ".join(str(exc).split("\nTo suppress")[0].split())
             raise ValueError(f"hyperparams: RLlib refuses the config ({reason})") from exc
         if not resume:
-            info = _new_info(run, cfg, runners)
+            info = _start(run, cfg, runners)
         algo = config.build_algo()
         try:
             if ckpt is not None:
@@ -630,7 +449,7 @@ def train(
                 except Exception as exc:  # corrupt or foreign files
                     raise ValueError(f"checkpoint: cannot load {ckpt[1]} ({type(exc).__name__}: "
                                      f"{' '.join(str(exc).split())[:300]})") from exc
-                truncate_curve(run.file("learning_curve.csv"), ckpt[0])
+                truncate_curve(run.file(CURVE_FILE), ckpt[0])
                 log(f"resuming {run.path} from {ckpt[0]} timesteps "
                     f"(iteration {algo.training_iteration})")
             info.update(timesteps=int(cfg["timesteps"]), status="running",
@@ -657,9 +476,9 @@ def _train_loop(algo: Any, run: Any, cfg: Mapping[str, Any], info: dict[str, Any
     target, ck = int(cfg["timesteps"]), cfg["checkpoint"]
     wall_before = float(info.get("wall_time_s", 0.0))
     timesteps = int(info.get("num_timesteps", 0))
-    curve = _Curve(run.file("learning_curve.csv"), cfg["log"]["every"], timesteps, wall_before)
-    next_ckpt = (timesteps // ck["every"] + 1) * ck["every"]
-    writer = SummaryWriter(run.file("tb", f"RLLIB_{cfg['algo'].upper()}_1"))
+    curve = LearningCurve(run.file(CURVE_FILE), cfg["log"]["every"], timesteps, wall_before)
+    next_ckpt = next_due(timesteps, ck["every"])
+    writer = SummaryWriter(run.file(TB_DIR, f"RLLIB_{cfg['algo'].upper()}_1"))
     started = time.time()
     stats: dict[str, Any] = {}
 
@@ -680,10 +499,13 @@ def _train_loop(algo: Any, run: Any, cfg: Mapping[str, Any], info: dict[str, Any
             timesteps = stats["timesteps"]
             for tag, value in _scalars(stats).items():
                 writer.add_scalar(tag, value, timesteps)
-            curve.add(stats, time.time() - started)
+            if curve.due(timesteps) and stats["return_per_robot"] is not None:
+                # RLlib's windowed per-robot return; it reports no spread
+                curve.add(timesteps, stats["episodes"], stats["return_per_robot"], math.nan,
+                          stats["episode_length"], time.time() - started)
             if timesteps >= next_ckpt:
                 record("running")
-                next_ckpt = (timesteps // ck["every"] + 1) * ck["every"]
+                next_ckpt = next_due(timesteps, ck["every"])
             if progress:
                 ret = stats["return_per_robot"]
                 rate = stats["sample_env_steps_per_s"]
@@ -702,59 +524,3 @@ def _train_loop(algo: Any, run: Any, cfg: Mapping[str, Any], info: dict[str, Any
     path = record(status)
     save_model(path, run.file(RLLIB_MODEL_DIR))
     return info
-
-
-# -- the command line (called by baselines.train) ----------------------------------------------
-
-#: SB3-only options refused with --framework rllib.
-_SB3_ONLY = ("n_envs", "init_from_expert", "dagger")
-#: Options that change what a run is; refused with --resume.
-_FRESH_ONLY = ("algo", "config", "scenario", "env", "hp", "override", "seed")
-
-
-def resolve_config(args: argparse.Namespace) -> dict[str, Any]:
-    """The validated RLlib config of a fresh run from ``baselines.train``'s arguments."""
-    source = args.config or config_path(args.algo or "ppo")
-    raw = dict(read_yaml(source))
-    if args.algo:
-        raw["algo"] = args.algo
-    apply_arguments(raw, args, {"num_env_runners": args.num_env_runners})
-    cfg = validate(raw, source)
-    cfg["scenario"] = resolve_scenario(cfg["scenario"])
-    make_config(cfg["scenario"], cfg["env"])  # fail early on bad overrides
-    return cfg
-
-
-def main(args: argparse.Namespace) -> int:
-    """``baselines.train``'s entry for ``--framework rllib`` (and resumed RLlib runs)."""
-    from .train import CONFIG_COPY, Run
-
-    given = [k for k in _SB3_ONLY if getattr(args, k, None) not in (None, False, [])]
-    if given:
-        raise ValueError(f"--{given[0].replace('_', '-')}: not available with --framework rllib "
-                         "(SB3 only)")
-    import_ray()  # fail before anything is written
-    if args.resume:
-        if not args.run_dir:
-            raise ValueError("--resume: pass the --run-dir to continue")
-        given = [k for k in _FRESH_ONLY if getattr(args, k) not in (None, False, [])]
-        if given:
-            raise ValueError(f"--resume: --{given[0].replace('_', '-')} cannot be changed when "
-                             "resuming (the run's config.yaml is used)")
-        cfg = load_config(os.path.join(args.run_dir, CONFIG_COPY))
-        info = Run(args.run_dir).info()
-        cfg["timesteps"] = int(info.get("timesteps", cfg["timesteps"]))
-        if args.timesteps is not None:
-            cfg["timesteps"] = args.timesteps
-        if args.eval_episodes is not None:
-            cfg["eval"]["episodes"] = args.eval_episodes
-        runners = (args.num_env_runners if args.num_env_runners is not None
-                   else int(info.get("num_env_runners", cfg["num_env_runners"])))
-    else:
-        cfg = resolve_config(args)
-        runners = cfg["num_env_runners"]
-    run_dir = args.run_dir or default_run_dir(cfg)
-    max_seconds = None if args.max_minutes is None else 60.0 * args.max_minutes
-    train(cfg, run_dir, resume=args.resume, num_env_runners=runners,
-          progress=not args.no_progress, verbose=args.verbose, max_seconds=max_seconds)
-    return 0

@@ -10,9 +10,9 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from baselines import evaluate, train
-from baselines.checkpoints import latest_checkpoint, list_checkpoints, save_checkpoint
-from baselines.hyperparams import CONFIG_DIR, load_config
+from baselines import evaluate, sb3_train, train
+from baselines.sb3_train import latest_checkpoint, list_checkpoints, save_checkpoint
+from baselines.training_config import CONFIG_DIR, load_config
 
 #: Per-algorithm overrides that make one update happen within 64 timesteps.
 TINY = {
@@ -50,7 +50,7 @@ def test_shipped_configs_are_valid_and_versioned():
 def test_smoke_train_save_load_evaluate(tmp_path, algo, capsys):
     run = tmp_path / "run"
     assert _train(run, algo) == 0
-    for name in ("model.zip", "vecnormalize.pkl", "run.json", "config.yaml",
+    for name in ("model.zip", "vecnormalize.npz", "run.json", "config.yaml",
                  "learning_curve.csv", "comparison.json", "comparison.md",
                  "evaluation/model.json", "evaluation/expert.json"):
         assert (run / name).is_file(), name
@@ -133,23 +133,21 @@ def test_interrupted_checkpoint_write_leaves_no_corrupt_file(tmp_path):
 
 
 def test_interrupted_training_saves_a_checkpoint_and_resumes(tmp_path, monkeypatch):
-    from baselines import callbacks
-
-    original = callbacks.LearningCurveCallback._on_step
+    original = sb3_train.LearningCurveCallback._on_step
 
     def interrupt(self):
         if self.model.num_timesteps > 100:
             raise KeyboardInterrupt
         return original(self)
 
-    monkeypatch.setattr(callbacks.LearningCurveCallback, "_on_step", interrupt)
+    monkeypatch.setattr(sb3_train.LearningCurveCallback, "_on_step", interrupt)
     run = tmp_path / "run"
     assert _train(run, timesteps=400) == 130  # the CLI reports the interruption
     info = json.loads((run / "run.json").read_text())
     assert info["status"] == "interrupted"
     saved = latest_checkpoint(str(run / "checkpoints")).timesteps
     assert saved == info["num_timesteps"] > 96
-    monkeypatch.setattr(callbacks.LearningCurveCallback, "_on_step", original)
+    monkeypatch.setattr(sb3_train.LearningCurveCallback, "_on_step", original)
     assert train.main(["--run-dir", str(run), "--resume", "--no-progress",
                        "--eval-episodes", "0"]) == 0
     assert json.loads((run / "run.json").read_text())["num_timesteps"] >= 400

@@ -144,7 +144,7 @@ def test_a_command_reports_a_bad_override_in_one_line(cli, capsys):
 
 def test_checkpoint_callback_does_not_shadow_sb3s():
     pytest.importorskip("stable_baselines3")
-    from baselines import callbacks
+    from baselines import sb3_train
 
-    assert not hasattr(callbacks, "CheckpointCallback")
-    assert issubclass(callbacks.AtomicCheckpointCallback, callbacks.BaseCallback)
+    assert not hasattr(sb3_train, "CheckpointCallback")
+    assert issubclass(sb3_train.AtomicCheckpointCallback, sb3_train.BaseCallback)

@@ -14,7 +14,8 @@ pytest.importorskip("yaml")
 
 from baselines import evaluate, train
 from baselines import rllib_train as rt
-from baselines.rllib_policy import INSTALL_HINT, find_rllib_model
+from baselines import training_config as tc
+from baselines.policies import INSTALL_HINT, find_rllib_model
 
 
 def _error(capsys) -> str:
@@ -90,8 +91,9 @@ def test_resume_refuses_another_framework(tmp_path, capsys):
 def test_shipped_rllib_config_is_valid():
     cfg = rt.load_config(rt.config_path("ppo"))
     assert cfg["framework"] == "rllib" and cfg["algo"] == "ppo" and cfg["version"] == 1
-    assert cfg["policies"] in rt.POLICY_MODES
-    assert rt.is_rllib_config(rt.config_path("ppo"))
+    assert cfg["policies"] in tc.POLICY_MODES
+    assert tc.framework_of_file(rt.config_path("ppo")) == "rllib"
+    assert cfg == tc.load_config(tc.config_path("ppo", "rllib"))  # one config module
 
 
 @pytest.mark.parametrize(("override", "field"), [
@@ -102,14 +104,14 @@ def test_shipped_rllib_config_is_valid():
     ({"reward_scale": float("inf")}, "reward_scale: expected a finite number > 0"),
     ({"framework": "sb3"}, "framework:"),
     ({"algo": "sac"}, "algo: framework rllib trains ppo"),
-    ({"n_envs": 4}, "n_envs: unknown key in RLlib config"),
+    ({"n_envs": 4}, r"n_envs: unknown config key in cfg.yaml \(framework rllib"),
     ({"checkpoint": {"every": 0}}, "checkpoint.every: expected an integer >= 1"),
     ({"checkpoint": {"replay_buffer": True}}, "checkpoint.replay_buffer: unknown key"),
 ])
 def test_bad_rllib_config_names_the_field(override, field):
     raw = {"version": 1, "framework": "rllib", **override}
     with pytest.raises(ValueError, match=f"^{field}"):
-        rt.validate(raw, "cfg.yaml")
+        tc.validate(raw, "cfg.yaml", "rllib")
 
 
 def test_rllib_run_without_model_is_refused(tmp_path, capsys):

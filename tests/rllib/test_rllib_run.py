@@ -17,7 +17,7 @@ pytest.importorskip("ray.rllib")
 
 import formation_envs
 from baselines import compare, evaluate, train
-from baselines.rllib_policy import ALGORITHM_MODULE_PATH
+from baselines.policies import ALGORITHM_MODULE_PATH
 from baselines.rllib_train import list_checkpoints
 
 #: 2 iterations of 300 env steps: 1800 robot-steps on the 3-robot triangle.
