@@ -8,10 +8,11 @@ Examples::
     python -m baselines.evaluate --policy runs/ppo_triangle --episodes 20 --out ppo.json
     python -m baselines.evaluate --set gains.gamma=10 --set dt=0.02 --save-trajectories t.npz
 
-Every policy (the expert, a random policy, a saved SB3 model) goes through the
-same batched rollout loop (:mod:`baselines.rollout`) on the same seeds:
-episode ``k`` is seeded ``--seed + k``. The metrics are defined in
+Every policy (one of :mod:`baselines.policies`: the expert, random, zero, a saved SB3
+or RLlib model) goes through the same batched rollout loop (:mod:`baselines.rollout`) on
+the same seeds: episode ``k`` is seeded ``--seed + k``. The metrics are defined in
 :data:`formation_envs.metrics.METRICS_DOC` and ``docs/baselines.md``.
+:func:`compare_with_expert` is the final evaluation of a training run of either framework.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ from .policies import NAMED_POLICIES, PolicyInfo, find_model, is_named, load_act
 from .results import make_result, write_result
 from .rollout import Rollout, run_episodes
 from .runs import EVAL_DIR, Run, read_run_file
+from .stats import INTERVAL_METHOD
+from .tables import comparison_document, markdown_table
 
 #: Scenario when neither ``--scenario`` nor the model's run says one.
 DEFAULT_SCENARIO = "triangle"
@@ -112,9 +115,6 @@ def compare_with_expert(run: Run, cfg: Mapping[str, Any],
     split, same seeds), ``comparison.json`` and ``comparison.md``; returns the comparison
     document (``None`` when ``eval.episodes`` is 0).
     """
-    from .stats import INTERVAL_METHOD
-    from .tables import comparison_document, markdown_table
-
     episodes, seed = cfg["eval"]["episodes"], cfg["eval"]["seed"]
     if episodes == 0:
         return None

@@ -140,7 +140,7 @@ def policy_config(config: ScenarioConfig, info: PolicyInfo) -> ScenarioConfig:
     return dataclasses.replace(config, **changes)
 
 
-# -- SB3 models ------------------------------------------------------------------------------
+# -- models on disk: finding them; SB3 models ---------------------------------------------
 
 
 def find_model(path: str) -> tuple[str, str | None]:
