@@ -28,18 +28,27 @@ still fails, the references are held for that step while the leader moves on
 With the shipped scenarios no step is ever refined (a tested property), so the
 safeguard only guards odd user settings.
 
-Everything here is a compiled per-env kernel. ``p`` is the scenario's packed
-parameter record (:data:`formation_envs.sim.MODEL`, with the path's and the
-formation's kinds), ``pf, pi`` and ``ff, fi`` the packed parameters of the path
-and the formation (:attr:`~formation_envs.paths.Path.kernel_args`,
-:attr:`~formation_envs.formations.Formation.kernel_args`); planar arrays are
-``(m, 2)`` float64. Scratch arrays are passed in (the kernels allocate nothing,
-:mod:`formation_envs.jit`).
+Everything here is a compiled per-env kernel, and what it reads and writes has names:
+
+* ``task`` (:data:`Task`): the env's task, its parameter record ``task.p``
+  (:data:`formation_envs.sim.MODEL`: gains, ``dt``, limits, the path's and the formation's
+  kinds) and the packed parameters of its path (``path_f``, ``path_i``), formation
+  (``form_f``, ``form_i``; :attr:`~formation_envs.paths.Path.kernel_args`,
+  :attr:`~formation_envs.formations.Formation.kernel_args`), obstacles and reward weights;
+* :data:`Lead`: the leader's rates and path point at one state (:func:`rates`);
+* :data:`StepStart`: the state a step starts from and its rates (:func:`rk4`,
+  :func:`advance`);
+* :data:`StepScratch`, :data:`KinematicsScratch`: the scratch arrays of the step and of
+  :func:`reference_kinematics`, by name.
+
+Planar arrays are ``(m, 2)`` float64. Scratch arrays are passed in (the kernels allocate
+nothing, :mod:`formation_envs.jit`).
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
@@ -48,6 +57,30 @@ from .dynamics import arc_position
 from .formations import Formation, hvp, value_gradient
 from .jit import kernel
 from .paths import MIN_PATH_SPEED, Path, path_at
+
+#: One env's task as the kernels read it: its parameter record (``MODEL``), the packed
+#: parameters of its path and formation, its obstacles ``(K, 3)`` and reward weights.
+Task = namedtuple("Task", ("p", "path_f", "path_i", "form_f", "form_i", "obstacles",
+                           "weights"))
+#: :func:`rates` at one state: :math:`\dot s_0`, :math:`\dot\ell_0` (the leader's speed
+#: [m/s]), :math:`F(\tilde x_d)`, and :math:`p_0`, :math:`p_0'`, :math:`p_0''` at :math:`s_0`.
+Lead = namedtuple("Lead", ("s0_dot", "arc_dot", "f_refs", "p0x", "p0y", "dp0x", "dp0y",
+                           "ddp0x", "ddp0y"))
+#: Where a step starts: leader parameter, distance travelled [m], references ``(m, 2)``
+#: [m], and their rates there (:math:`\dot s_0`, :math:`\dot\ell_0`,
+#: :math:`\dot{\tilde x}_d` ``(m, 2)``).
+StepStart = namedtuple("StepStart", ("s0", "arc", "xt", "s0_dot", "arc_dot", "xt_dot"))
+#: Scratch of :func:`rk4` / :func:`advance`: ``(m, 2)`` arrays ``xy`` (robot positions at a
+#: stage; at the step's end on return), ``stage``, ``k``, ``acc1``, ``acc23`` (RK4 stages
+#: and sums), ``grad`` (:math:`\nabla F`), ``turn1`` (one sample's half-turn), ``turn``
+#: (the step's half-turns on return); ``(m,)`` ``rho``, ``wait``; ``(6,)`` ``buf``.
+StepScratch = namedtuple("StepScratch", ("xy", "stage", "k", "acc1", "acc23", "grad", "turn1",
+                                         "turn", "rho", "wait", "buf"))
+#: Scratch of :func:`reference_kinematics`: ``(m, 2)`` ``xt_dot``, ``hv`` (the Hessian
+#: times :math:`\dot{\tilde x}_d`), ``shifted``, ``g_plus`` (of the formation's HVP);
+#: ``(m,)`` ``rho_dot``.
+KinematicsScratch = namedtuple("KinematicsScratch", ("xt_dot", "hv", "shifted", "g_plus",
+                                                     "rho_dot"))
 
 #: A step is accepted when ``F_new <= F_old + rtol * (1 + F_old)``, ``rtol`` by precision.
 DESCENT_RTOL = 1e-12
@@ -104,9 +137,9 @@ def _turn(rot: np.ndarray, by: np.ndarray) -> None:
 
 
 @kernel(inline=True)
-def rates(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, s0: float,
-          xt: np.ndarray, xy: np.ndarray, rho: np.ndarray, wait: np.ndarray, grad: np.ndarray,
-          xt_dot: np.ndarray, hold_refs: bool, buf: np.ndarray, known_f: float) -> tuple:
+def rates(task: Task, s0: float, xt: np.ndarray, xy: np.ndarray, rho: np.ndarray,
+          wait: np.ndarray, grad: np.ndarray, xt_dot: np.ndarray, hold_refs: bool,
+          buf: np.ndarray, known_f: float) -> Lead:
     r"""The right-hand side of Section II at one state.
 
     .. math::
@@ -116,8 +149,7 @@ def rates(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, s0:
         \quad \dot{\tilde x}_{id} = -c\,e^{-\alpha\rho_i}\,\nabla_i F(\tilde x_d)
 
     Args:
-        p: Scenario parameters (``c, alpha, c0, alpha0, length``, the kinds).
-        pf, pi, ff, fi: The path's and the formation's packed parameters.
+        task: The env's task (:data:`Task`; uses ``c, alpha, c0, alpha0, length``, the kinds).
         s0: Leader path parameter.
         xt: References in the leader frame ``(m, 2)`` [m].
         xy: Robot positions ``(m, 2)`` [m].
@@ -129,9 +161,10 @@ def rates(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, s0:
             (the descent safeguard has just evaluated both), else NaN (evaluate them).
 
     Returns:
-        ``(s0_dot, arc_dot, F, p0x, p0y, dp0x, dp0y, ddp0x, ddp0y)``.
+        :data:`Lead`.
     """
-    px, py, dpx, dpy, ddpx, ddpy = path_at(p.path_kind, pf, pi, s0, buf)
+    p = task.p
+    px, py, dpx, dpy, ddpx, ddpy = path_at(p.path_kind, task.path_f, task.path_i, s0, buf)
     m = xt.shape[0]
     rho0 = 0.0
     for i in range(m):
@@ -143,14 +176,14 @@ def rates(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, s0:
     if hold_refs:
         value = 0.0
     elif math.isnan(known_f):
-        value = value_gradient(p.form_kind, ff, fi, xt, grad)
+        value = value_gradient(p.form_kind, task.form_f, task.form_i, xt, grad)
     else:
         value = known_f
     for i in range(m):
         wait[i] = p.c * math.exp(-p.alpha * rho[i])
         xt_dot[i, 0] = 0.0 if hold_refs else grad[i, 0] * -wait[i]
         xt_dot[i, 1] = 0.0 if hold_refs else grad[i, 1] * -wait[i]
-    return s0_dot, arc_dot, value, px, py, dpx, dpy, ddpx, ddpy
+    return Lead(s0_dot, arc_dot, value, px, py, dpx, dpy, ddpx, ddpy)
 
 
 @kernel(inline=True)
@@ -162,12 +195,8 @@ def _axpy(out: np.ndarray, x: np.ndarray, a: float, y: np.ndarray) -> None:
 
 
 @kernel(inline=True)
-def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose: np.ndarray,
-        u: np.ndarray, s0: float, arc: float, xt: np.ndarray, sd1: float, ad1: float,
-        k1_xt_dot: np.ndarray, substeps: int, hold_refs: bool, out_xt: np.ndarray,
-        xy: np.ndarray, stage: np.ndarray, k: np.ndarray, acc1: np.ndarray, acc23: np.ndarray,
-        grad: np.ndarray, rho: np.ndarray, wait: np.ndarray, buf: np.ndarray,
-        turn1: np.ndarray, turn: np.ndarray) -> tuple:
+def rk4(task: Task, pose: np.ndarray, u: np.ndarray, start: StepStart, substeps: int,
+        hold_refs: bool, out_xt: np.ndarray, ws: StepScratch) -> tuple:
     r"""Classical RK4 of the leader and the references over one step of ``p.dt``.
 
     With :math:`h = dt/n`, per substep :math:`j` (robot positions exact at
@@ -184,22 +213,25 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
     are powers of the first one (one sine and cosine per robot and call).
 
     Args:
+        task: The env's task (:data:`Task`).
         pose, u: Robot poses at the step's start ``(m, 4)`` (x, y, cos phi, sin phi), applied
             controls ``(m, 2)``.
-        s0, arc, xt: Leader parameter, its travelled distance [m], references ``(m, 2)``.
-        sd1, ad1, k1_xt_dot: :math:`\dot s_0`, :math:`\dot\ell_0` and
-            :math:`\dot{\tilde x}_d` at the start.
+        start: The state the step starts from and its rates (:data:`StepStart`).
         substeps: Number of substeps :math:`n`.
         hold_refs: Keep the references where they are (the leader still moves).
         out_xt: Out ``(m, 2)``: references after the step.
-        xy, stage, k, acc1, acc23, grad, rho, wait, buf, turn1: Scratch ``(m, 2)``, ``(m,)``,
-            ``(6,)``, ``(m, 2)``.
-        turn: Out ``(m, 2)``: cos and sin of each robot's half-turn over the step,
-            :math:`\omega\,dt/2` (``xy``: the positions at the step's end).
+        ws: Scratch (:data:`StepScratch`); on return ``ws.turn`` holds cos and sin of each
+            robot's half-turn over the step, :math:`\omega\,dt/2`, and ``ws.xy`` the
+            positions at the step's end.
 
     Returns:
         ``(s0, arc)`` after the step.
     """
+    p = task.p
+    xy, stage, k, acc1, acc23, turn1, turn = (ws.xy, ws.stage, ws.k, ws.acc1, ws.acc23,
+                                              ws.turn1, ws.turn)
+    xt, k1_xt_dot = start.xt, start.xt_dot
+    sd1, ad1 = start.s0_dot, start.arc_dot
     h = p.dt / substeps
     tau = p.dt / (2 * substeps)
     m = xt.shape[0]
@@ -210,7 +242,7 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
         h1 = 0.5 * u[i, 1] * tau
         turn1[i, 0], turn1[i, 1] = math.cos(h1), math.sin(h1)
         turn[i, 0], turn[i, 1] = 1.0, 0.0
-    s, a = s0, arc
+    s, a = start.s0, start.arc
     sd2 = ad2 = sd3 = ad3 = sd4 = ad4 = 0.0
     unknown = math.nan  # F and ∇F at the stages: to be evaluated
     for j in range(substeps):
@@ -232,8 +264,9 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
             else:
                 _axpy(stage, out_xt, h, k)
                 s_in, y_in, k_out = s + h * sd3, stage, k
-            sd, ad = rates(p, pf, pi, ff, fi, s_in, y_in, xy, rho, wait, grad, k_out, hold_refs,
-                           buf, unknown)[:2]
+            lead = rates(task, s_in, y_in, xy, ws.rho, ws.wait, ws.grad, k_out, hold_refs,
+                         ws.buf, unknown)
+            sd, ad = lead.s0_dot, lead.arc_dot
             if st == 0:
                 sd1, ad1 = sd, ad
             elif st == 1:
@@ -253,12 +286,8 @@ def rk4(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray, pose:
 
 
 @kernel(inline=True)
-def advance(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray,
-            pose: np.ndarray, u: np.ndarray, s0: float, arc: float, xt: np.ndarray, sd1: float,
-            ad1: float, k1_xt_dot: np.ndarray, f_old: float, out_xt: np.ndarray, xy: np.ndarray,
-            stage: np.ndarray, k: np.ndarray, acc1: np.ndarray, acc23: np.ndarray,
-            grad: np.ndarray, rho: np.ndarray, wait: np.ndarray, buf: np.ndarray,
-            turn1: np.ndarray, turn: np.ndarray) -> tuple:
+def advance(task: Task, pose: np.ndarray, u: np.ndarray, start: StepStart, f_old: float,
+            out_xt: np.ndarray, ws: StepScratch) -> tuple:
     r"""One step of the leader and the references with the descent safeguard.
 
     The step is accepted when :math:`F(\tilde x_d^{new}) \le F_{old} + r(1 + F_{old})`
@@ -273,29 +302,29 @@ def advance(p, pf: np.ndarray, pi: np.ndarray, ff: np.ndarray, fi: np.ndarray,
     Returns:
         ``(s0, arc, refinements, F_new)``: the leader after the step, the number of
         doublings used (``-1``: references held) and :math:`F(\tilde x_d^{new})` (NaN when
-        held); ``grad`` holds :math:`\nabla F(\tilde x_d^{new})` (unless held), ``xy`` the
-        robots' positions at the step's end and ``turn`` their half-turns (see :func:`rk4`).
+        held); ``ws.grad`` holds :math:`\nabla F(\tilde x_d^{new})` (unless held), ``ws.xy``
+        the robots' positions at the step's end and ``ws.turn`` their half-turns (see
+        :func:`rk4`).
     """
+    p = task.p
     tol = f_old + p.rtol * (1.0 + f_old)
     for level in range(MAX_REFINEMENTS + 2):  # one call site of rk4 (it is inlined)
         hold = level > MAX_REFINEMENTS
-        s, a = rk4(p, pf, pi, ff, fi, pose, u, s0, arc, xt, sd1, ad1, k1_xt_dot,
-                   p.substeps if hold else p.substeps << level, hold, out_xt, xy, stage, k, acc1,
-                   acc23, grad, rho, wait, buf, turn1, turn)
+        s, a = rk4(task, pose, u, start, p.substeps if hold else p.substeps << level, hold,
+                   out_xt, ws)
         if hold:
             return s, a, -1, np.nan
-        f_new = value_gradient(p.form_kind, ff, fi, out_xt, grad)
+        f_new = value_gradient(p.form_kind, task.form_f, task.form_i, out_xt, ws.grad)
         if tol >= f_new:
             return s, a, level, f_new
-    return s0, arc, -1, np.nan  # not reached
+    return start.s0, start.arc, -1, np.nan  # not reached
 
 
 @kernel(inline=True)
-def reference_kinematics(p, ff: np.ndarray, fi: np.ndarray, lead: tuple, xt: np.ndarray,
-                         xy: np.ndarray, rho: np.ndarray, wait: np.ndarray, grad: np.ndarray,
+def reference_kinematics(task: Task, lead: Lead, xt: np.ndarray, xy: np.ndarray,
+                         rho: np.ndarray, wait: np.ndarray, grad: np.ndarray,
                          robot_vel: np.ndarray, vel: np.ndarray, acc: np.ndarray,
-                         xt_dot: np.ndarray, hv: np.ndarray, rho_dot: np.ndarray,
-                         shifted: np.ndarray, g_plus: np.ndarray) -> None:
+                         ks: KinematicsScratch) -> None:
     r"""World-frame velocity and acceleration of every reference.
 
     .. math::
@@ -313,16 +342,19 @@ def reference_kinematics(p, ff: np.ndarray, fi: np.ndarray, lead: tuple, xt: np.
     :math:`\dot\rho_i = 0` at :math:`\rho_i = 0`.
 
     Args:
-        lead: :func:`rates`' result at this state (``s0_dot, ..., ddp0y``).
+        task: The env's task (:data:`Task`).
+        lead: :func:`rates`' result at this state (:data:`Lead`).
         xt, xy: References (leader frame) and robot positions ``(m, 2)``.
         rho, wait, grad: :func:`rates`' outputs at this state.
         robot_vel: ``(m, 2)`` robot velocities [m/s].
         vel, acc: Out ``(m, 2)``: reference velocity [m/s] and acceleration [m/s²].
-        xt_dot, hv, rho_dot, shifted, g_plus: Scratch ``(m, 2)``, ``(m, 2)``, ``(m,)``,
-            ``(m, 2)``, ``(m, 2)``.
+        ks: Scratch (:data:`KinematicsScratch`).
     """
-    sd = lead[0]
-    px, py, dpx, dpy, ddpx, ddpy = lead[3], lead[4], lead[5], lead[6], lead[7], lead[8]
+    p = task.p
+    xt_dot, hv, rho_dot = ks.xt_dot, ks.hv, ks.rho_dot
+    sd = lead.s0_dot
+    px, py, dpx, dpy, ddpx, ddpy = (lead.p0x, lead.p0y, lead.dp0x, lead.dp0y, lead.ddp0x,
+                                    lead.ddp0y)
     rho_dot_sum = 0.0
     m = xt.shape[0]
     for i in range(m):
@@ -338,7 +370,7 @@ def reference_kinematics(p, ff: np.ndarray, fi: np.ndarray, lead: tuple, xt: np.
     curv = dpx * ddpx + dpy * ddpy
     s0_ddot = sd * (-p.alpha0 * rho_dot_sum - curv * sd / speed2)
     lead_ax, lead_ay = ddpx * (sd * sd) + dpx * s0_ddot, ddpy * (sd * sd) + dpy * s0_ddot
-    hvp(p.form_kind, ff, fi, xt, xt_dot, hv, shifted, g_plus)
+    hvp(p.form_kind, task.form_f, task.form_i, xt, xt_dot, hv, ks.shifted, ks.g_plus)
     for i in range(m):
         f = wait[i] * rho_dot[i] * p.alpha
         acc[i, 0] = grad[i, 0] * f - hv[i, 0] * wait[i] + lead_ax

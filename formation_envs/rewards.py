@@ -14,6 +14,7 @@ simulator's step kernel); :func:`reward_terms` applies it to batches.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
@@ -33,6 +34,13 @@ REWARD_TERMS: tuple[str, ...] = (
     "robot_collision",
 )
 
+#: The scales packed after the weights (:func:`packed_weights`).
+REWARD_SCALES: tuple[str, ...] = ("tracking_scale", "safety_distance")
+#: Where each weight and scale sits in :func:`packed_weights`' array, by name: the kernels
+#: read ``w[W.obstacle_margin]``, ``w[W.tracking_scale]``; one table for both sides.
+W = namedtuple("RewardSlots", REWARD_TERMS + REWARD_SCALES)(*range(len(REWARD_TERMS)
+                                                                  + len(REWARD_SCALES)))
+
 
 def effort_scale(config: ScenarioConfig) -> np.ndarray:
     """``(2,)`` normalisation of the controls in the ``control`` / ``smoothness`` terms and
@@ -41,11 +49,10 @@ def effort_scale(config: ScenarioConfig) -> np.ndarray:
 
 
 def packed_weights(weights: RewardWeights) -> np.ndarray:
-    """The kernel's ``(11,)`` array: the weights in :data:`REWARD_TERMS` order, then
-    ``tracking_scale`` and ``safety_distance``."""
-    w = weights.weights
-    return np.array([w[t] for t in REWARD_TERMS] + [weights.tracking_scale,
-                                                    weights.safety_distance])
+    """The kernel's ``(11,)`` array, laid out as :data:`W`: the weights in
+    :data:`REWARD_TERMS` order, then the scales :data:`REWARD_SCALES`."""
+    values = {**weights.weights, **{k: getattr(weights, k) for k in REWARD_SCALES}}
+    return np.array([values[name] for name in W._fields])
 
 
 @kernel(inline=True)
@@ -82,16 +89,17 @@ def robot_terms(w: np.ndarray, rho: float, formation_error: float, progress: flo
     jerk = min((d0 * d0 + d1 * d1) * 0.125, 1.0)
     obstacle_margin = obstacle_collision = robot_margin = robot_collision = 0.0
     if not math.isnan(obstacle_gap):
-        obstacle_margin = -w[5] * margin_violation(obstacle_gap, w[10])
-        obstacle_collision = -w[7] if obstacle_gap < 0.0 else 0.0
+        obstacle_margin = -w[W.obstacle_margin] * margin_violation(obstacle_gap,
+                                                                   w[W.safety_distance])
+        obstacle_collision = -w[W.obstacle_collision] if obstacle_gap < 0.0 else 0.0
     if not math.isnan(robot_gap):
-        robot_margin = -w[6] * margin_violation(robot_gap, w[10])
-        robot_collision = -w[8] if robot_gap < 0.0 else 0.0
-    return (-w[0] * saturate(rho * (1.0 / w[9])),
-            -w[1] * saturate(formation_error),
-            w[2] * min(max(progress, 0.0), 1.0),
-            -w[3] * effort,
-            -w[4] * jerk,
+        robot_margin = -w[W.robot_margin] * margin_violation(robot_gap, w[W.safety_distance])
+        robot_collision = -w[W.robot_collision] if robot_gap < 0.0 else 0.0
+    return (-w[W.tracking] * saturate(rho * (1.0 / w[W.tracking_scale])),
+            -w[W.formation] * saturate(formation_error),
+            w[W.progress] * min(max(progress, 0.0), 1.0),
+            -w[W.control] * effort,
+            -w[W.smoothness] * jerk,
             obstacle_margin, robot_margin, obstacle_collision, robot_collision)
 
 

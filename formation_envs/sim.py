@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import namedtuple
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -37,7 +38,16 @@ import numpy as np
 
 from . import jit
 from .config import ScenarioConfig
-from .coordination import Coordination, advance, rates, reference_kinematics
+from .coordination import (
+    Coordination,
+    KinematicsScratch,
+    StepScratch,
+    StepStart,
+    Task,
+    advance,
+    rates,
+    reference_kinematics,
+)
 from .dynamics import clip, wrap, wrap_angle
 from .formations import PYTHON_CALLABLE as PYTHON_FORMATION
 from .formations import value_gradient
@@ -45,7 +55,7 @@ from .jit import kernel
 from .observations import Geometry, ObservationLayout, nearest_gaps, observe_robot, pairwise_geometry
 from .paths import PYTHON_CALLABLE as PYTHON_PATH
 from .procedural import TaskParams, check_template, draw_task
-from .rewards import REWARD_TERMS, effort_scale, packed_weights, robot_terms
+from .rewards import REWARD_TERMS, W, effort_scale, packed_weights, robot_terms
 
 #: The scenario's scalar parameters as the kernels read them (``p.<field>``).
 MODEL = np.dtype([
@@ -71,12 +81,65 @@ MODEL = np.dtype([
     ("o_ob", "i8"), ("o_rad", "i8"), ("o_pres", "i8"), ("o_act", "i8"), ("o_prog", "i8"),
 ])
 
-# Per-env derived quantities (``env_d[b, E_*]``) and per-robot ones (``robot_d[b, i, R_*]``).
-E_P0, E_DP0, E_DDP0, E_S0DOT, E_ARCDOT, E_FREFS, E_FROBOTS, ENV_FIELDS = 0, 2, 4, 6, 7, 8, 9, 10
-R_RHO, R_WAIT, R_GRAD, R_VEL, R_ACC, R_CLEAR, R_SEP, R_COS, R_SIN, ROBOT_FIELDS = (
-    0, 1, 2, 4, 6, 8, 9, 10, 11, 12)
+def _offsets(name: str, fields: tuple[tuple[str, int], ...]) -> tuple[Any, int]:
+    """``(offsets by name, total width)`` of a row laid out as ``fields`` (name, width)."""
+    names, offsets, at = [], [], 0
+    for field, width in fields:
+        names.append(field)
+        offsets.append(at)
+        at += width
+    return namedtuple(name, names)(*offsets), at
+
+
+#: Per-env derived quantities, ``env_d[b, ENV.<name>]`` (two entries for the vectors):
+#: leader position [m] and path derivatives at ``s0``, :math:`\dot s_0`, the leader's
+#: speed [m/s], F of the references and of the robots.
+ENV, ENV_FIELDS = _offsets("EnvFields", (
+    ("p0", 2), ("dp0", 2), ("ddp0", 2), ("s0_dot", 1), ("arc_dot", 1), ("f_refs", 1),
+    ("f_robots", 1)))
+#: Per-robot derived quantities, ``robot_d[b, i, ROBOT.<name>]``: tracking error [m],
+#: :math:`c e^{-\alpha\rho_i}`, :math:`\nabla_i F` of the references, the reference's world
+#: velocity [m/s] and acceleration [m/s²], nearest obstacle clearance and robot separation
+#: [m], cos and sin of the heading.
+ROBOT, ROBOT_FIELDS = _offsets("RobotFields", (
+    ("rho", 1), ("wait", 1), ("grad", 2), ("vel", 2), ("acc", 2), ("clearance", 1),
+    ("separation", 1), ("cos", 1), ("sin", 1)))
 #: Rows of the step's output: the reward terms (REWARD_TERMS order), then their sum.
 N_TERMS = len(REWARD_TERMS)
+
+#: The kernels' tables (:class:`TaskTables`): every env's parameter record and packed rows.
+Tables = namedtuple("Tables", ("record", "floats", "ints"))
+#: The simulator's state arrays as the step kernel reads and writes them (``(B, ...)``).
+SimState = namedtuple("SimState", ("pose", "xt", "s0", "arc", "controls", "applied",
+                                   "previous", "steps"))
+#: The derived quantities of the current state: ``robot (B, m, ROBOT_FIELDS)``,
+#: ``env (B, ENV_FIELDS)``.
+DerivedState = namedtuple("DerivedState", ("robot", "env"))
+#: What a step is given: ``controls (B, m, 2)`` commanded and ``actuation_noise (B, m, 2)``.
+StepInputs = namedtuple("StepInputs", ("controls", "actuation_noise"))
+#: What a step writes: ``terms (N_TERMS + 1, B, m)`` (the reward terms, then the reward),
+#: ``means (N_TERMS + 1, B)`` over the robots, ``done (2, B)`` (terminated, truncated) and
+#: ``refinements (B,)``.
+StepOutputs = namedtuple("StepOutputs", ("terms", "means", "done", "refinements"))
+
+#: The ``(m, 2)`` scratch arrays of one chunk of envs, by name (:func:`_workspace`): the
+#: step's references before and after (``x0``, ``x_new``), :math:`\dot{\tilde x}_d` at the
+#: start, the applied controls ``u``, :data:`~formation_envs.coordination.StepScratch`'s
+#: planar arrays, and those of :func:`_derive_env` (``refs``, ``robot_vel``, ``vel``, ``acc``,
+#: ``rel``) and :data:`~formation_envs.coordination.KinematicsScratch`.
+PLANAR_SLOTS: tuple[str, ...] = (
+    "x0", "x_new", "k1_xt_dot", "u", "xy", "stage", "k", "acc1", "acc23", "grad", "turn1",
+    "turn", "refs", "robot_vel", "vel", "acc", "rel", "xt_dot", "hv", "shifted", "g_plus")
+#: The ``(m,)`` scratch arrays of one chunk, by name.
+PER_ROBOT_SLOTS: tuple[str, ...] = ("rho", "wait", "rho_dot", "clearance", "separation")
+PLANAR = namedtuple("PlanarSlots", PLANAR_SLOTS)(*range(len(PLANAR_SLOTS)))
+PER_ROBOT = namedtuple("PerRobotSlots", PER_ROBOT_SLOTS)(*range(len(PER_ROBOT_SLOTS)))
+N_PLANAR, N_PER_ROBOT = len(PLANAR_SLOTS), len(PER_ROBOT_SLOTS)
+#: One chunk's scratch: the step's and the coordination's named arrays, ``pose (m, 4)``
+#: (x, y, cos phi, sin phi of the robots now).
+Workspace = namedtuple("Workspace", (
+    "step", "kin", "x0", "x_new", "k1_xt_dot", "u", "refs", "robot_vel", "vel", "acc", "rel",
+    "clearance", "separation", "pose"))
 
 
 def pack(config: ScenarioConfig, layout: ObservationLayout,
@@ -133,104 +196,130 @@ def pack(config: ScenarioConfig, layout: ObservationLayout,
 
 
 @kernel(inline=True)
-def _scenario(p, tab_f: np.ndarray, tab_i: np.ndarray) -> tuple:
-    """Views of the packed tables: path and formation parameters (``pf, pi, ff, fi``),
-    obstacles ``(K, 3)`` and reward weights."""
-    obstacles = tab_f[p.obst_f0:p.obst_f1].reshape(((p.obst_f1 - p.obst_f0) // 3, 3))
-    return (tab_f[p.path_f0:p.path_f1], tab_i[p.path_i0:p.path_i1], tab_f[p.form_f0:p.form_f1],
-            tab_i[p.form_i0:p.form_i1], obstacles, tab_f[p.reward_f0:p.reward_f0 + N_TERMS + 2])
+def _task(tables: Tables, b: int) -> Task:
+    """Env ``b``'s task (:data:`~formation_envs.coordination.Task`): its parameter record and
+    views of its rows of the tables (path and formation parameters, obstacles ``(K, 3)``,
+    reward weights laid out as :data:`~formation_envs.rewards.W`)."""
+    p = tables.record[b]
+    floats, ints = tables.floats[b], tables.ints[b]
+    obstacles = floats[p.obst_f0:p.obst_f1].reshape(((p.obst_f1 - p.obst_f0) // 3, 3))
+    return Task(p, floats[p.path_f0:p.path_f1], ints[p.path_i0:p.path_i1],
+                floats[p.form_f0:p.form_f1], ints[p.form_i0:p.form_i1], obstacles,
+                floats[p.reward_f0:p.reward_f0 + len(W)])
 
 
 def workspace_size(m: int) -> int:
     """Floats of scratch one chunk of envs needs (:func:`_workspace`)."""
-    return 20 * 2 * m + 6 * m + 4 * m + 6
+    return N_PLANAR * 2 * m + N_PER_ROBOT * m + 4 * m + 6
 
 
 @kernel(inline=True)
-def _workspace(row: np.ndarray, m: int) -> tuple:
-    """One chunk's scratch as views of ``row``: 20 planar arrays ``(m, 2)``, 6 per-robot
-    ``(m,)``, a pose ``(m, 4)`` (x, y, cos phi, sin phi) and a ``(6,)`` buffer."""
-    return (row[:40 * m].reshape((20, m, 2)), row[40 * m:46 * m].reshape((6, m)),
-            row[46 * m:50 * m].reshape((m, 4)), row[50 * m:50 * m + 6])
+def _workspace(row: np.ndarray, m: int) -> Workspace:
+    """One chunk's scratch as named views of ``row`` (:func:`workspace_size` floats): the
+    :data:`PLANAR_SLOTS` ``(m, 2)``, the :data:`PER_ROBOT_SLOTS` ``(m,)``, a pose ``(m, 4)``
+    and a ``(6,)`` buffer."""
+    end_planar = N_PLANAR * 2 * m
+    end_robot = end_planar + N_PER_ROBOT * m
+    planar = row[:end_planar].reshape((N_PLANAR, m, 2))
+    per = row[end_planar:end_robot].reshape((N_PER_ROBOT, m))
+    step = StepScratch(
+        xy=planar[PLANAR.xy], stage=planar[PLANAR.stage], k=planar[PLANAR.k],
+        acc1=planar[PLANAR.acc1], acc23=planar[PLANAR.acc23], grad=planar[PLANAR.grad],
+        turn1=planar[PLANAR.turn1], turn=planar[PLANAR.turn], rho=per[PER_ROBOT.rho],
+        wait=per[PER_ROBOT.wait], buf=row[end_robot + 4 * m:end_robot + 4 * m + 6])
+    kin = KinematicsScratch(
+        xt_dot=planar[PLANAR.xt_dot], hv=planar[PLANAR.hv], shifted=planar[PLANAR.shifted],
+        g_plus=planar[PLANAR.g_plus], rho_dot=per[PER_ROBOT.rho_dot])
+    return Workspace(
+        step=step, kin=kin, x0=planar[PLANAR.x0], x_new=planar[PLANAR.x_new],
+        k1_xt_dot=planar[PLANAR.k1_xt_dot], u=planar[PLANAR.u], refs=planar[PLANAR.refs],
+        robot_vel=planar[PLANAR.robot_vel], vel=planar[PLANAR.vel], acc=planar[PLANAR.acc],
+        rel=planar[PLANAR.rel], clearance=per[PER_ROBOT.clearance],
+        separation=per[PER_ROBOT.separation],
+        pose=row[end_robot:end_robot + 4 * m].reshape((m, 4)))
 
 
 @kernel(inline=True)
-def _derive_env(p, pf, pi, ff, fi, obstacles, b: int, pose_w, xt, s0, applied, robot_d, env_d,
-                planar, per_robot, buf, known_f: float) -> None:
+def _derive_env(task: Task, b: int, ws: Workspace, xt: np.ndarray, s0: np.ndarray,
+                applied: np.ndarray, derived: DerivedState, known_f: float) -> None:
     """Everything the next step and the observations need at env ``b``'s current state
-    (``pose_w``: its poses as x, y, cos phi, sin phi): the coordination rates, the
+    (``ws.pose``: its poses as x, y, cos phi, sin phi): the coordination rates, the
     references' velocity and acceleration under the last applied controls, F of the robots,
-    and each robot's nearest gaps; into ``robot_d[b]``, ``env_d[b]``. ``planar``,
-    ``per_robot``, ``buf``: the chunk's scratch (:func:`_workspace`; the slots are those of
-    :func:`_step_chunk`). ``known_f``: F of the references when ``planar[9]`` already holds
-    their ∇F (NaN: evaluate)."""
-    x, xy, grad, robot_vel, vel, acc, rel = (planar[0], planar[4], planar[9], planar[10],
-                                             planar[11], planar[12], planar[13])
-    xt_dot, hv, shifted, g_plus = planar[14], planar[15], planar[16], planar[17]
-    rho, wait, rho_dot, clearance, separation = (per_robot[0], per_robot[1], per_robot[2],
-                                                 per_robot[3], per_robot[4])
+    and each robot's nearest gaps; into ``derived.robot[b]``, ``derived.env[b]``. ``xt``,
+    ``s0``, ``applied``: the batch's references, leader parameters and applied controls.
+    ``known_f``: F of the references when ``ws.step.grad`` already holds their ∇F (the
+    descent safeguard's last evaluation; NaN: evaluate)."""
+    p, pose_w = task.p, ws.pose
+    refs, xy, grad = ws.refs, ws.step.xy, ws.step.grad
+    robot_d, env_d = derived.robot, derived.env
     m = pose_w.shape[0]
     for i in range(m):
-        x[i, 0], x[i, 1] = xt[b, i, 0], xt[b, i, 1]
+        refs[i, 0], refs[i, 1] = xt[b, i, 0], xt[b, i, 1]
         xy[i, 0], xy[i, 1] = pose_w[i, 0], pose_w[i, 1]
-        robot_vel[i, 0] = applied[b, i, 0] * pose_w[i, 2] + p.drift_x
-        robot_vel[i, 1] = applied[b, i, 0] * pose_w[i, 3] + p.drift_y
-    lead = rates(p, pf, pi, ff, fi, s0[b], x, xy, rho, wait, grad, xt_dot, False, buf, known_f)
-    reference_kinematics(p, ff, fi, lead, x, xy, rho, wait, grad, robot_vel, vel, acc, xt_dot, hv,
-                         rho_dot, shifted, g_plus)
+        ws.robot_vel[i, 0] = applied[b, i, 0] * pose_w[i, 2] + p.drift_x
+        ws.robot_vel[i, 1] = applied[b, i, 0] * pose_w[i, 3] + p.drift_y
+    lead = rates(task, s0[b], refs, xy, ws.step.rho, ws.step.wait, grad, ws.kin.xt_dot,
+                 False, ws.step.buf, known_f)
+    reference_kinematics(task, lead, refs, xy, ws.step.rho, ws.step.wait, grad, ws.robot_vel,
+                         ws.vel, ws.acc, ws.kin)
     for i in range(m):
-        rel[i, 0], rel[i, 1] = xy[i, 0] - lead[3], xy[i, 1] - lead[4]
-    env_d[b, E_FROBOTS] = value_gradient(p.form_kind, ff, fi, rel, hv)
-    nearest_gaps(xy, obstacles, p.robot_radius, clearance, separation)
-    env_d[b, E_S0DOT], env_d[b, E_ARCDOT], env_d[b, E_FREFS] = lead[0], lead[1], lead[2]
-    for k in range(6):
-        env_d[b, E_P0 + k] = lead[3 + k]
+        ws.rel[i, 0], ws.rel[i, 1] = xy[i, 0] - lead.p0x, xy[i, 1] - lead.p0y
+    env_d[b, ENV.f_robots] = value_gradient(p.form_kind, task.form_f, task.form_i, ws.rel,
+                                            ws.kin.hv)
+    nearest_gaps(xy, task.obstacles, p.robot_radius, ws.clearance, ws.separation)
+    env_d[b, ENV.s0_dot], env_d[b, ENV.arc_dot], env_d[b, ENV.f_refs] = (lead.s0_dot,
+                                                                         lead.arc_dot, lead.f_refs)
+    env_d[b, ENV.p0], env_d[b, ENV.p0 + 1] = lead.p0x, lead.p0y
+    env_d[b, ENV.dp0], env_d[b, ENV.dp0 + 1] = lead.dp0x, lead.dp0y
+    env_d[b, ENV.ddp0], env_d[b, ENV.ddp0 + 1] = lead.ddp0x, lead.ddp0y
     for i in range(m):
-        robot_d[b, i, R_RHO], robot_d[b, i, R_WAIT] = rho[i], wait[i]
+        robot_d[b, i, ROBOT.rho], robot_d[b, i, ROBOT.wait] = ws.step.rho[i], ws.step.wait[i]
         for c in range(2):
-            robot_d[b, i, R_GRAD + c] = grad[i, c]
-            robot_d[b, i, R_VEL + c] = vel[i, c]
-            robot_d[b, i, R_ACC + c] = acc[i, c]
-        robot_d[b, i, R_CLEAR], robot_d[b, i, R_SEP] = clearance[i], separation[i]
-        robot_d[b, i, R_COS], robot_d[b, i, R_SIN] = pose_w[i, 2], pose_w[i, 3]
+            robot_d[b, i, ROBOT.grad + c] = grad[i, c]
+            robot_d[b, i, ROBOT.vel + c] = ws.vel[i, c]
+            robot_d[b, i, ROBOT.acc + c] = ws.acc[i, c]
+        robot_d[b, i, ROBOT.clearance] = ws.clearance[i]
+        robot_d[b, i, ROBOT.separation] = ws.separation[i]
+        robot_d[b, i, ROBOT.cos], robot_d[b, i, ROBOT.sin] = pose_w[i, 2], pose_w[i, 3]
 
 
 @kernel
-def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: np.ndarray,
-                pose, xt, s0, arc, controls, applied, previous, steps, u_in, act_noise, robot_d,
-                env_d, out, means, done, refinements, max_cycles, scratch) -> int:
+def _step_chunk(lo: int, hi: int, tables: Tables, state: SimState, inputs: StepInputs,
+                derived: DerivedState, outputs: StepOutputs, max_cycles: int,
+                scratch: np.ndarray) -> int:
     """Step the envs ``lo .. hi - 1`` (see the module docstring; ``scratch``: this chunk's
     :func:`workspace_size` floats); returns how many of them have a state or a reward
-    that is not finite. ``means (N_TERMS + 1, B)``: the rows of ``out`` averaged over the
+    that is not finite. ``outputs.means``: the rows of ``outputs.terms`` averaged over the
     robots, summed in robot order (the centralised views' joint reward and terms)."""
+    pose, xt, s0, arc = state.pose, state.xt, state.s0, state.arc
+    controls, applied, previous = state.controls, state.applied, state.previous
+    robot_d, env_d = derived.robot, derived.env
+    out, means, done = outputs.terms, outputs.means, outputs.done
     m = pose.shape[1]
-    planar, per_robot, pose_w, buf = _workspace(scratch, m)
-    # planar slots 10-17 and per_robot 2-4: _derive_env's scratch
-    x0, x_new, k1_xt_dot, u, xy, stage = planar[0], planar[1], planar[2], planar[3], planar[4], planar[5]
-    k, acc1, acc23, grad, turn1, turn = planar[6], planar[7], planar[8], planar[9], planar[18], planar[19]
-    rho, wait = per_robot[0], per_robot[1]
+    ws = _workspace(scratch, m)
+    pose_w, x0, x_new, u, xy, turn = ws.pose, ws.x0, ws.x_new, ws.u, ws.step.xy, ws.step.turn
     bad = 0
     for b in range(lo, hi):
-        p = model[b]  # env b's task: its parameters and its rows of the tables
-        pf, pi, ff, fi, obstacles, weights = _scenario(p, tab_f[b], tab_i[b])
+        task = _task(tables, b)  # env b's task: its parameters and its rows of the tables
+        p = task.p
         for i in range(m):
             pose_w[i, 0], pose_w[i, 1] = pose[b, i, 0], pose[b, i, 1]
-            pose_w[i, 2], pose_w[i, 3] = robot_d[b, i, R_COS], robot_d[b, i, R_SIN]
+            pose_w[i, 2], pose_w[i, 3] = robot_d[b, i, ROBOT.cos], robot_d[b, i, ROBOT.sin]
             x0[i, 0], x0[i, 1] = xt[b, i, 0], xt[b, i, 1]
             # saturated commanded controls; the applied ones carry the actuation noise
             previous[b, i, 0], previous[b, i, 1] = controls[b, i, 0], controls[b, i, 1]
-            controls[b, i, 0] = clip(u_in[b, i, 0], p.v_max)
-            controls[b, i, 1] = clip(u_in[b, i, 1], p.omega_max)
-            applied[b, i, 0] = controls[b, i, 0] + act_noise[b, i, 0]
-            applied[b, i, 1] = controls[b, i, 1] + act_noise[b, i, 1]
+            controls[b, i, 0] = clip(inputs.controls[b, i, 0], p.v_max)
+            controls[b, i, 1] = clip(inputs.controls[b, i, 1], p.omega_max)
+            applied[b, i, 0] = controls[b, i, 0] + inputs.actuation_noise[b, i, 0]
+            applied[b, i, 1] = controls[b, i, 1] + inputs.actuation_noise[b, i, 1]
             u[i, 0], u[i, 1] = applied[b, i, 0], applied[b, i, 1]
-            k1_xt_dot[i, 0] = robot_d[b, i, R_GRAD] * -robot_d[b, i, R_WAIT]
-            k1_xt_dot[i, 1] = robot_d[b, i, R_GRAD + 1] * -robot_d[b, i, R_WAIT]
+            ws.k1_xt_dot[i, 0] = robot_d[b, i, ROBOT.grad] * -robot_d[b, i, ROBOT.wait]
+            ws.k1_xt_dot[i, 1] = robot_d[b, i, ROBOT.grad + 1] * -robot_d[b, i, ROBOT.wait]
         arc_before = arc[b]
-        s_new, a_new, level, f_new = advance(p, pf, pi, ff, fi, pose_w, u, s0[b], arc_before, x0,
-                                      env_d[b, E_S0DOT], env_d[b, E_ARCDOT], k1_xt_dot,
-                                      env_d[b, E_FREFS], x_new, xy, stage, k, acc1, acc23, grad,
-                                      rho, wait, buf, turn1, turn)
+        start = StepStart(s0[b], arc_before, x0, env_d[b, ENV.s0_dot], env_d[b, ENV.arc_dot],
+                          ws.k1_xt_dot)
+        s_new, a_new, level, f_new = advance(task, pose_w, u, start, env_d[b, ENV.f_refs],
+                                             x_new, ws.step)
         for i in range(m):  # xy, turn: the robots at the step's end, their half-turns (advance)
             pose[b, i, 0], pose[b, i, 1] = xy[i, 0], xy[i, 1]
             pose[b, i, 2] = wrap(pose[b, i, 2] + u[i, 1] * p.dt)
@@ -244,24 +333,23 @@ def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: n
             pose_w[i, 0], pose_w[i, 1] = pose[b, i, 0], pose[b, i, 1]
             pose_w[i, 2], pose_w[i, 3] = c / norm, sn / norm
         s0[b], arc[b] = s_new, a_new
-        steps[b] += 1
-        refinements[b] = level
+        state.steps[b] += 1
+        outputs.refinements[b] = level
         for i in range(m):  # F, ∇F of the safeguard's check hold for the stored references,
             for c in range(2):  # unless storing rounded them (float32)
                 if xt[b, i, c] != x_new[i, c]:
                     f_new = np.nan
-        _derive_env(p, pf, pi, ff, fi, obstacles, b, pose_w, xt, s0, applied, robot_d, env_d,
-                    planar, per_robot, buf, f_new)
+        _derive_env(task, b, ws, xt, s0, applied, derived, f_new)
         # rewards and episode flags
-        formation_error = math.sqrt(max(env_d[b, E_FROBOTS], 0.0) * (1.0 / p.formation_unit))
+        formation_error = math.sqrt(max(env_d[b, ENV.f_robots], 0.0) * (1.0 / p.formation_unit))
         progress = (arc[b] - arc_before) / (p.c0 * p.dt)
         collided = False
         finite = True
         for i in range(m):
-            obstacle_gap = robot_d[b, i, R_CLEAR] if obstacles.shape[0] > 0 else np.nan
-            robot_gap = robot_d[b, i, R_SEP] - 2.0 * p.robot_radius if m > 1 else np.nan
+            obstacle_gap = robot_d[b, i, ROBOT.clearance] if task.obstacles.shape[0] > 0 else np.nan
+            robot_gap = robot_d[b, i, ROBOT.separation] - 2.0 * p.robot_radius if m > 1 else np.nan
             collided = collided or obstacle_gap < 0.0 or robot_gap < 0.0
-            terms = robot_terms(weights, robot_d[b, i, R_RHO], formation_error, progress,
+            terms = robot_terms(task.weights, robot_d[b, i, ROBOT.rho], formation_error, progress,
                                 controls[b, i, 0] / p.effort_v, controls[b, i, 1] / p.effort_w,
                                 previous[b, i, 0] / p.effort_v, previous[b, i, 1] / p.effort_w,
                                 obstacle_gap, robot_gap)
@@ -280,33 +368,39 @@ def _step_chunk(lo: int, hi: int, model: np.ndarray, tab_f: np.ndarray, tab_i: n
             means[t, b] = total / m
         terminated = s0[b] >= p.length or (p.terminate_on_collision != 0 and collided)
         done[0, b] = terminated
-        done[1, b] = steps[b] >= max_cycles and not terminated
+        done[1, b] = state.steps[b] >= max_cycles and not terminated
         if not finite:
             bad += 1
     return bad
 
 
 @kernel
-def step_serial(model, tab_f, tab_i, pose, xt, s0, arc, controls, applied, previous, steps, u_in,
-                act_noise, robot_d, env_d, out, means, done, refinements, max_cycles, chunks,
-                scratch, scratch_i) -> int:
+def step_serial(record, floats, ints, pose, xt, s0, arc, controls, applied, previous, steps,
+                u_in, act_noise, robot_d, env_d, out, means, done, refinements, max_cycles,
+                chunks, scratch, scratch_i) -> int:
     """Step every env (one thread; ``chunks`` is ignored); returns the number of envs whose
-    state is not finite. ``scratch (chunks, workspace_size(m))``; ``scratch_i`` unused."""
-    return _step_chunk(0, pose.shape[0], model, tab_f, tab_i, pose, xt, s0, arc, controls,
-                       applied, previous, steps, u_in, act_noise, robot_d, env_d, out, means,
-                       done, refinements, max_cycles, scratch[0])
+    state is not finite. The arguments are the fields of :data:`Tables`, :data:`SimState`,
+    :data:`StepInputs`, :data:`DerivedState` and :data:`StepOutputs`, flat (numba types flat
+    arguments fastest at the Python boundary), then ``max_cycles``, ``chunks``,
+    ``scratch (chunks, workspace_size(m))`` and ``scratch_i`` (unused here)."""
+    return _step_chunk(0, pose.shape[0], Tables(record, floats, ints),
+                       SimState(pose, xt, s0, arc, controls, applied, previous, steps),
+                       StepInputs(u_in, act_noise), DerivedState(robot_d, env_d),
+                       StepOutputs(out, means, done, refinements), max_cycles, scratch[0])
 
 
 @kernel(parallel=True)
-def _step_parallel(model, tab_f, tab_i, pose, xt, s0, arc, controls, applied, previous, steps,
+def _step_parallel(record, floats, ints, pose, xt, s0, arc, controls, applied, previous, steps,
                    u_in, act_noise, robot_d, env_d, out, means, done, refinements, max_cycles,
                    chunks, scratch, scratch_i) -> None:
     n = pose.shape[0]
+    tables = Tables(record, floats, ints)
+    state = SimState(pose, xt, s0, arc, controls, applied, previous, steps)
+    inputs, derived = StepInputs(u_in, act_noise), DerivedState(robot_d, env_d)
+    outputs = StepOutputs(out, means, done, refinements)
     for c in numba.prange(chunks):  # per chunk: its count of non-finite envs in scratch_i[c, 0]
-        scratch_i[c, 0] = _step_chunk(c * n // chunks, (c + 1) * n // chunks, model, tab_f, tab_i,
-                                      pose, xt, s0, arc, controls, applied, previous, steps, u_in,
-                                      act_noise, robot_d, env_d, out, means, done,
-                                      refinements, max_cycles, scratch[c])
+        scratch_i[c, 0] = _step_chunk(c * n // chunks, (c + 1) * n // chunks, tables, state,
+                                      inputs, derived, outputs, max_cycles, scratch[c])
 
 
 def step_parallel(*args: Any) -> int:
@@ -316,17 +410,19 @@ def step_parallel(*args: Any) -> int:
 
 
 @kernel
-def _observe_chunk(lo: int, hi: int, model, tab_f, tab_i, pose, xt, s0, controls, noise,
-                   robot_d, env_d, out, scratch, scratch_i) -> None:
+def _observe_chunk(lo: int, hi: int, tables: Tables, pose: np.ndarray, xt: np.ndarray,
+                   s0: np.ndarray, controls: np.ndarray, noise: np.ndarray,
+                   derived: DerivedState, out: np.ndarray, scratch: np.ndarray,
+                   scratch_i: np.ndarray) -> None:
     """Every robot's observation of the envs ``lo .. hi - 1``, from measured positions and
     headings (true ones plus ``noise``, zero without measurement noise). ``scratch``,
     ``scratch_i``: this chunk's float and int scratch (``>= max(m, K)`` each beyond ``2 m``)."""
+    robot_d, env_d = derived.robot, derived.env
     m = pose.shape[1]
     xy, keys, order = scratch[:2 * m].reshape((m, 2)), scratch[2 * m:], scratch_i
     for b in range(lo, hi):
-        p = model[b]
-        obstacles = _scenario(p, tab_f[b], tab_i[b])[4]
-        p0x, p0y = env_d[b, E_P0], env_d[b, E_P0 + 1]
+        task = _task(tables, b)
+        p0x, p0y = env_d[b, ENV.p0], env_d[b, ENV.p0 + 1]
         for i in range(m):
             xy[i, 0] = pose[b, i, 0] + noise[b, i, 0]
             xy[i, 1] = pose[b, i, 1] + noise[b, i, 1]
@@ -334,48 +430,47 @@ def _observe_chunk(lo: int, hi: int, model, tab_f, tab_i, pose, xt, s0, controls
             ref_x = (xt[b, i, 0] - pose[b, i, 0]) + p0x - noise[b, i, 0]
             ref_y = (xt[b, i, 1] - pose[b, i, 1]) + p0y - noise[b, i, 1]
             if noise[b, i, 2] == 0.0:
-                c, sn = robot_d[b, i, R_COS], robot_d[b, i, R_SIN]
+                c, sn = robot_d[b, i, ROBOT.cos], robot_d[b, i, ROBOT.sin]
             else:
                 c, sn = math.cos(pose[b, i, 2] + noise[b, i, 2]), math.sin(pose[b, i, 2] + noise[b, i, 2])
-            observe_robot(p, obstacles, xy, i, c, sn, s0[b], p0x, p0y,
-                          ref_x, ref_y, robot_d[b, i, R_VEL], robot_d[b, i, R_VEL + 1],
-                          robot_d[b, i, R_ACC], robot_d[b, i, R_ACC + 1], controls[b, i, 0],
-                          controls[b, i, 1], out, b, keys, order)
+            observe_robot(task.p, task.obstacles, xy, i, c, sn, s0[b], p0x, p0y,
+                          ref_x, ref_y, robot_d[b, i, ROBOT.vel], robot_d[b, i, ROBOT.vel + 1],
+                          robot_d[b, i, ROBOT.acc], robot_d[b, i, ROBOT.acc + 1],
+                          controls[b, i, 0], controls[b, i, 1], out, b, keys, order)
 
 
 @kernel
-def observe_serial(model, tab_f, tab_i, pose, xt, s0, controls, noise, robot_d, env_d, out,
+def observe_serial(record, floats, ints, pose, xt, s0, controls, noise, robot_d, env_d, out,
                    chunks, scratch, scratch_i) -> None:
     """Every env's observations into ``out (B, m, D)`` (one thread; ``chunks`` is ignored)."""
-    _observe_chunk(0, pose.shape[0], model, tab_f, tab_i, pose, xt, s0, controls, noise, robot_d,
-                   env_d, out, scratch[0], scratch_i[0])
+    _observe_chunk(0, pose.shape[0], Tables(record, floats, ints), pose, xt, s0, controls,
+                   noise, DerivedState(robot_d, env_d), out, scratch[0], scratch_i[0])
 
 
 @kernel(parallel=True)
-def observe_parallel(model, tab_f, tab_i, pose, xt, s0, controls, noise, robot_d, env_d, out,
+def observe_parallel(record, floats, ints, pose, xt, s0, controls, noise, robot_d, env_d, out,
                      chunks, scratch, scratch_i) -> None:
     """:func:`observe_serial` with the envs split into ``chunks`` over numba's threads."""
     n = pose.shape[0]
+    tables, derived = Tables(record, floats, ints), DerivedState(robot_d, env_d)
     for c in numba.prange(chunks):
-        _observe_chunk(c * n // chunks, (c + 1) * n // chunks, model, tab_f, tab_i, pose, xt, s0,
-                       controls, noise, robot_d, env_d, out, scratch[c], scratch_i[c])
+        _observe_chunk(c * n // chunks, (c + 1) * n // chunks, tables, pose, xt, s0, controls,
+                       noise, derived, out, scratch[c], scratch_i[c])
 
 
 @kernel
-def derive(model, tab_f, tab_i, pose, xt, s0, applied, mask, robot_d, env_d, scratch) -> None:
+def derive(record, floats, ints, pose, xt, s0, applied, mask, robot_d, env_d, scratch) -> None:
     """Recompute the derived quantities of the envs selected by ``mask`` (reset, set_state)."""
     m = pose.shape[1]
-    planar, per_robot, pose_w, buf = _workspace(scratch[0], m)
+    tables, derived = Tables(record, floats, ints), DerivedState(robot_d, env_d)
+    ws = _workspace(scratch[0], m)
     unknown = math.nan  # F and ∇F of the references: not known yet
     for b in range(pose.shape[0]):
         if mask[b]:
-            p = model[b]
-            pf, pi, ff, fi, obstacles, _ = _scenario(p, tab_f[b], tab_i[b])
             for i in range(m):
-                pose_w[i, 0], pose_w[i, 1] = pose[b, i, 0], pose[b, i, 1]
-                pose_w[i, 2], pose_w[i, 3] = math.cos(pose[b, i, 2]), math.sin(pose[b, i, 2])
-            _derive_env(p, pf, pi, ff, fi, obstacles, b, pose_w, xt, s0, applied, robot_d, env_d,
-                        planar, per_robot, buf, unknown)
+                ws.pose[i, 0], ws.pose[i, 1] = pose[b, i, 0], pose[b, i, 1]
+                ws.pose[i, 2], ws.pose[i, 3] = math.cos(pose[b, i, 2]), math.sin(pose[b, i, 2])
+            _derive_env(_task(tables, b), b, ws, xt, s0, applied, derived, unknown)
 
 
 @kernel
@@ -888,13 +983,14 @@ class FormationSim:
         if self._derived is None:
             e, r = self._env_d, self._robot_d
             self._derived = Derived(
-                p0=e[:, E_P0:E_P0 + 2].copy(), dp0=e[:, E_DP0:E_DP0 + 2].copy(),
-                ddp0=e[:, E_DDP0:E_DDP0 + 2].copy(), s0_dot=e[:, E_S0DOT].copy(),
-                arc_dot=e[:, E_ARCDOT].copy(), F_refs=e[:, E_FREFS].copy(),
-                F_robots=e[:, E_FROBOTS].copy(), rho=r[..., R_RHO].copy(),
-                wait=r[..., R_WAIT].copy(), grad=r[..., R_GRAD:R_GRAD + 2].copy(),
-                ref_vel=r[..., R_VEL:R_VEL + 2].copy(), ref_acc=r[..., R_ACC:R_ACC + 2].copy(),
-                clearance=r[..., R_CLEAR].copy(), separation=r[..., R_SEP].copy(),
+                p0=e[:, ENV.p0:ENV.p0 + 2].copy(), dp0=e[:, ENV.dp0:ENV.dp0 + 2].copy(),
+                ddp0=e[:, ENV.ddp0:ENV.ddp0 + 2].copy(), s0_dot=e[:, ENV.s0_dot].copy(),
+                arc_dot=e[:, ENV.arc_dot].copy(), F_refs=e[:, ENV.f_refs].copy(),
+                F_robots=e[:, ENV.f_robots].copy(), rho=r[..., ROBOT.rho].copy(),
+                wait=r[..., ROBOT.wait].copy(), grad=r[..., ROBOT.grad:ROBOT.grad + 2].copy(),
+                ref_vel=r[..., ROBOT.vel:ROBOT.vel + 2].copy(),
+                ref_acc=r[..., ROBOT.acc:ROBOT.acc + 2].copy(),
+                clearance=r[..., ROBOT.clearance].copy(), separation=r[..., ROBOT.separation].copy(),
                 geometry=self._geometry(),
             )
         return self._derived
@@ -920,12 +1016,12 @@ class FormationSim:
     @property
     def leader_xy(self) -> np.ndarray:
         """``(B, 2)`` leader positions [m]."""
-        return self._env_d[:, E_P0:E_P0 + 2].astype(self.dtype)
+        return self._env_d[:, ENV.p0:ENV.p0 + 2].astype(self.dtype)
 
     @property
     def refs_world(self) -> np.ndarray:
         """``(B, m, 2)`` virtual references in the world frame [m]."""
-        return (self._env_d[:, None, E_P0:E_P0 + 2] + self.xt).astype(self.dtype)
+        return (self._env_d[:, None, ENV.p0:ENV.p0 + 2] + self.xt).astype(self.dtype)
 
     def metrics(self, full: bool = True) -> dict[str, np.ndarray]:
         """Per-env read-outs of the current state.
@@ -937,16 +1033,16 @@ class FormationSim:
         ``heading_error (B, m)`` [rad] (bearing of the reference minus heading, wrapped).
         """
         e, r = self._env_d, self._robot_d
-        out = {"rho": r[..., R_RHO].copy(), "F_refs": e[:, E_FREFS].copy(),
-               "F_robots": e[:, E_FROBOTS].copy(), "leader_s": self.s0.copy()}
+        out = {"rho": r[..., ROBOT.rho].copy(), "F_refs": e[:, ENV.f_refs].copy(),
+               "F_robots": e[:, ENV.f_robots].copy(), "leader_s": self.s0.copy()}
         if self._obstacles.shape[1]:  # inf in an env without obstacles (procedural)
-            out["clearance"] = r[..., R_CLEAR].copy()
+            out["clearance"] = r[..., ROBOT.clearance].copy()
         if self.m > 1:
-            out["separation"] = r[..., R_SEP].copy()
+            out["separation"] = r[..., ROBOT.separation].copy()
         if full:
-            grad = r[..., R_GRAD:R_GRAD + 2]
+            grad = r[..., ROBOT.grad:ROBOT.grad + 2]
             out["grad_norm"] = np.sqrt((grad * grad).reshape(self.num_envs, -1).sum(axis=1))
-            delta = (self.xt - self.pose[..., :2]) + e[:, None, E_P0:E_P0 + 2]
+            delta = (self.xt - self.pose[..., :2]) + e[:, None, ENV.p0:ENV.p0 + 2]
             bearing = np.arctan2(delta[..., 1], delta[..., 0])
             out["heading_error"] = wrap_angle(bearing - self.pose[..., 2])
         return out
