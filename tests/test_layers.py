@@ -1,11 +1,14 @@
 """The import graph holds the layers of docs/architecture.md and has no cycle.
 
-Every ``import`` and ``from ... import`` statement of every module of ``formation_envs/``
-and ``baselines/`` is read with :mod:`ast` (module level, inside functions and classes,
-and under ``if TYPE_CHECKING``), resolved to the module it loads (``from pkg import name``
-is an import of ``pkg.name`` when that is a module, else of ``pkg``), and checked against
+Every ``import`` and ``from ... import`` statement (and ``importlib.import_module("...")``
+call) of every module of ``formation_envs/`` and ``baselines/`` is read with :mod:`ast`
+(module level, inside functions and classes, and under ``if TYPE_CHECKING``), resolved
+to the module it loads (``from pkg import name`` is an import of ``pkg.name`` when that
+is a module, else of ``pkg``), and checked against
 the layer table that docs/architecture.md states: no module may import a module of a
 higher layer, and the graph of all imports among the package's modules has no cycle.
+Within ``baselines/`` the shared run layer and the registry of policies reach neither
+training framework nor a command, and the two frameworks do not import each other.
 """
 
 from __future__ import annotations
@@ -58,7 +61,13 @@ def imports_in(source: str, module: str, is_package: bool = False) -> list[tuple
     package = module.split(".") if is_package else module.split(".")[:-1]
     out = []
     for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                and node.func.attr == "import_module" and node.args
+                and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)):
+            target = _known(node.args[0].value)  # importlib.import_module("pkg.mod")
+            if target:
+                out.append((target, node.lineno))
+        elif isinstance(node, ast.Import):
             for alias in node.names:
                 target = _known(alias.name)
                 if target:
@@ -167,3 +176,35 @@ def test_the_checks_catch_what_they_look_for():
     graph = {"a": [("b", 1)], "b": [("c", 1)], "c": [("a", 1)], "d": [("a", 1)]}
     assert find_cycle(graph) == ["a", "b", "c", "a"]
     assert find_cycle({"a": [("b", 1)], "b": []}) is None
+    dynamic = "import importlib\n\ndef g():\n    return importlib.import_module('baselines.train')\n"
+    assert imports_in(dynamic, "baselines.runs") == [("baselines.train", 4)]
+
+
+#: The run layer and the registry of policies serve both frameworks: they reach neither
+#: framework's module nor a command.
+SHARED = ("runs", "training_config", "vecnormalize", "policies")
+FRAMEWORKS = ("sb3_train", "rllib_train")
+COMMANDS = ("train", "evaluate", "compare")
+
+
+def reachable(start: str) -> set[str]:
+    """Every module ``start`` imports, directly or not."""
+    seen: set[str] = set()
+    todo = [start]
+    while todo:
+        for target, _ in GRAPH.get(todo.pop(), ()):
+            if target not in seen:
+                seen.add(target)
+                todo.append(target)
+    return seen
+
+
+def test_baselines_run_layer_reaches_no_framework_and_no_command():
+    trainers = {f"baselines.{m}" for m in (*FRAMEWORKS, *COMMANDS)}
+    for module in SHARED:
+        bad = reachable(f"baselines.{module}") & trainers
+        assert not bad, f"baselines.{module} reaches {sorted(bad)}"
+    for a in FRAMEWORKS:
+        for b in FRAMEWORKS:
+            assert a == b or f"baselines.{b}" not in reachable(f"baselines.{a}"), f"{a} -> {b}"
+    assert {"baselines.runs", "baselines.training_config", "baselines.policies"} <= set(MODULES)

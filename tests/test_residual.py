@@ -136,7 +136,7 @@ def test_a_residual_run_is_evaluated_with_its_action_interface(tmp_path):
                               overrides={"max_cycles": 20, "action_mode": "residual"})
     assert plain["per_episode"] == explicit["per_episode"]
     # a direct policy leaves the config alone; a residual one switches it
-    from baselines.models import PolicyInfo, policy_config
+    from baselines.policies import PolicyInfo, policy_config
     cfg = scenarios.get("triangle")
     assert policy_config(cfg, PolicyInfo(spec="x", kind="model")) is cfg
     assert policy_config(cfg, info).action_mode == "residual"
