@@ -27,11 +27,13 @@ the same task in every view):
   beside it.
 
 The task is an ordinary validated :class:`~formation_envs.config.ScenarioConfig`
-(``ProceduralSim.tasks[b]``), run by an ordinary batch-1
-:class:`~formation_envs.sim.FormationSim`: every physical computation is that
-simulator's. The observation shapes never change: ``m - 1`` neighbour slots,
-``max_obstacles`` obstacle slots (empty ones flagged absent) and one
-``observation.max_obstacle_radius`` (the largest radius either split draws).
+(``sim.tasks[b]``), and it runs in the one simulator: at a reset
+:class:`~formation_envs.sim.FormationSim` writes each env's drawn task into that env's
+rows of its kernel tables, so a batch holds ``B`` different tasks stepped by one
+compiled call. This module only draws tasks (the draws and the rejection rules). The
+observation shapes never change: ``m - 1`` neighbour slots, ``max_obstacles`` obstacle
+slots (empty ones flagged absent) and one ``observation.max_obstacle_radius`` (the
+largest radius either split draws).
 
 **Held-out test split.** ``scenarios.get("procedural", split="test")`` draws from
 ranges disjoint from the train split's (checked when a :class:`ProceduralSpec` is
@@ -76,14 +78,11 @@ before ``max_cycles``) with no collision; the smallest obstacle clearance is 0.1
 reset rejects 0.24 (train) / 0.78 (test) draws on average (at most 8).
 ``tests/test_procedural.py`` checks 12 draws per split (500 with ``-m slow``).
 
-**Speed.** :class:`ProceduralSim` loops over its envs in Python (one batch-1
-:class:`FormationSim`, i.e. one compiled-kernel call, each), because its envs hold
-different formations, paths and obstacle counts, which one batched simulator's tables
-cannot mix; a reset also builds the task's simulator (about 7 ms). Expert + step
-measured about 5-9 thousand env-steps/s at ``B = 1`` and 10-15 thousand at ``B = 64``
-(a fixed scenario: about 15 and 140 thousand, on the same shared 2-core machine under
-load): the per-env Python overhead, not the physics, sets the pace. A core that batches
-heterogeneous envs would remove it.
+**Speed.** Stepping is the fixed scenarios' speed (one kernel call over the batch;
+``benchmarks/bench_envs.py`` measures procedural against ``column_obstacles`` at
+``B = 1024``). Drawing is Python: about 5-6 ms per task (paths sampled for their
+curvature, the rejection rules, the validated config), which a reset of many envs pays
+per env.
 """
 
 from __future__ import annotations

@@ -115,8 +115,8 @@ def triangle_obstacle() -> ScenarioConfig:
         description=(
             "The paper's Fig. 2: the triangle of Example IV.1 meets a circular obstacle on "
             "its straight path. The leader (and the front robot's reference) pass straight "
-            "through it; the robots go around it on different sides and the triangle "
-            "re-forms behind it."
+            "through it; the front robot detours over the top of it while the two rear "
+            "robots pass beside it, one on each side, and the triangle re-forms behind it."
         ),
         formation=fm.example_iv1(),
         path=path,

@@ -534,6 +534,8 @@ class StepResult:
         truncated: ``(B,)`` time limit ``max_cycles`` reached (and not terminated).
         refinements: ``(B,)`` substep doublings used by the descent safeguard
             (``-1``: references held).
+        table: ``(N_TERMS + 1, B, m)`` the step kernel's output that :attr:`terms` and
+            :attr:`reward` are rows of (the terms in ``REWARD_TERMS`` order, then the reward).
         means: ``(N_TERMS + 1, B)`` the terms and then the reward averaged over the robots,
             summed in robot order (:func:`~formation_envs.rewards.robot_mean`'s order) by the
             step kernel.
@@ -545,6 +547,7 @@ class StepResult:
     truncated: np.ndarray
     refinements: np.ndarray
     means: np.ndarray
+    table: np.ndarray
 
     def robot_means(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """``(reward (B,), terms by name (B,))``: the rows of :attr:`means` (the centralised
@@ -944,7 +947,7 @@ class FormationSim:
         if bad:
             self._refuse_nonfinite(out[N_TERMS])
         terms = dict(zip(REWARD_TERMS, out, strict=False))
-        return StepResult(out[N_TERMS], terms, done[0], done[1], refinements, means)
+        return StepResult(out[N_TERMS], terms, done[0], done[1], refinements, means, out)
 
     def _refuse_nonfinite(self, reward: np.ndarray) -> None:
         """Refuse to go on from a non-finite state (instead of spreading NaN/inf)."""
@@ -1012,6 +1015,18 @@ class FormationSim:
                                           constant_values=np.inf)))
         return Geometry(*(np.concatenate([getattr(g, f.name) for g in parts])
                           for f in dataclasses.fields(Geometry)))
+
+    @property
+    def robot_fields(self) -> np.ndarray:
+        """``(B, m, ROBOT_FIELDS)`` the derived per-robot quantities as the kernels store
+        them (laid out as :data:`ROBOT`; the array itself: read, never write)."""
+        return self._robot_d
+
+    @property
+    def env_fields(self) -> np.ndarray:
+        """``(B, ENV_FIELDS)`` the derived per-env quantities (laid out as :data:`ENV`; the
+        array itself: read, never write)."""
+        return self._env_d
 
     @property
     def leader_xy(self) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Print the README's result tables from the committed comparisons.
+"""Print the result tables of results/README.md from the committed comparisons.
 
 ``python results/summary.py`` reads ``results/<scenario>/compare_{train,test}/comparison.json``
 (written by ``results/regenerate.sh compare``) and prints, per scenario, one Markdown table
@@ -19,7 +19,7 @@ import os
 from typing import Any
 
 SCENARIOS = ("triangle", "triangle_obstacle", "procedural")
-#: (metric, header, format) of the README tables.
+#: (metric, header, format) of the tables in results/README.md.
 COLUMNS = (
     ("tail_tracking_error", "tail ρ [m]", "{:.3f}"),
     ("mean_tracking_error", "mean ρ [m]", "{:.3f}"),

@@ -1,5 +1,6 @@
 """The views' fast paths give what the plain code gives: the ParallelEnv's infos (one
-``tolist()`` per array) equal ``agent_info`` dict by dict, key order and types included;
+compiled call and one ``tolist()``) equal ``agent_info`` dict by dict, key order and types
+included;
 ``robot_mean`` is the mean over robots summed in robot order, and ``StepResult.robot_means``
 (computed by the step kernel) equals it array by array."""
 
@@ -16,16 +17,21 @@ from formation_envs.rewards import robot_mean
 from formation_envs.sim import make_sim
 
 
-@pytest.mark.parametrize("name", ["triangle", "triangle_obstacle", "grid_nine"])
-def test_parallel_env_infos_are_agent_info(name):
-    env = fe.parallel_env(name)
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+@pytest.mark.parametrize("name", ["triangle", "triangle_obstacle", "grid_nine", "procedural"])
+def test_parallel_env_infos_are_agent_info(name, precision):
+    """The compiled per-robot rows equal the plain per-key code (``agent_info`` over
+    ``info_arrays``), after a reset and after steps, in every env of a batch."""
+    env = fe.parallel_env(name, precision=precision)
     env.reset(seed=1)
     sim = env.sim
+    want = [agent_info(info_arrays(sim, None), 0, i) for i in range(sim.m)]
+    assert agent_infos(sim, None, 0) == want
     for k in range(3):
         result = sim.step(ExpertPolicy(sim).controls(sim.observe()) * (k - 1))
         arrays = info_arrays(sim, result)
         want = [agent_info(arrays, 0, i) for i in range(sim.m)]
-        got = agent_infos(arrays, 0)
+        got = agent_infos(sim, result, 0)
         assert got == want
         for g, w in zip(got, want, strict=True):
             assert list(g) == list(w)
@@ -33,6 +39,11 @@ def test_parallel_env_infos_are_agent_info(name):
     _, _, _, _, infos = env.step({a: np.zeros(2, dtype=np.float32) for a in env.agents})
     assert list(infos) == env.possible_agents
     assert list(infos[env.possible_agents[0]]) == list(want[0])
+    batch = make_sim(scenarios.get(name, precision=precision), num_envs=4, seed=2)
+    result = batch.step(ExpertPolicy(batch).controls(batch.observe()))
+    arrays = info_arrays(batch, result)
+    for b in range(4):
+        assert agent_infos(batch, result, b) == [agent_info(arrays, b, i) for i in range(batch.m)]
 
 
 def test_robot_mean_sums_in_robot_order():

@@ -27,7 +27,7 @@ hyperparams:
   # gSDE exploration with tanh-squashed actions: without it (a Gaussian whose mean is only
   # clipped to the box) 4 of 6 runs from scratch converged to bang-bang control, 11-19x the
   # expert's control effort (results/*/ppo_plain_s*); with it the mean action is bounded
-  # (on triangle 1 of 3 runs within every bound, effort 1.8-6.6x; see the README).
+  # (on triangle 1 of 3 runs within every bound, effort 1.8-6.6x; see results/README.md).
   use_sde: true
   sde_sample_freq: 4
   policy_kwargs:

@@ -13,8 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from ..jit import kernel
 from ..rewards import REWARD_TERMS, robot_mean
-from ..sim import FormationSim, StepResult
+from ..sim import ENV, N_TERMS, ROBOT, FormationSim, StepResult
 
 #: Per-robot info keys (each a float), besides the reward terms.
 AGENT_INFO_KEYS = ("rho", "clearance", "separation")
@@ -85,23 +86,63 @@ def agent_info(arrays: Mapping[str, Any], b: int, i: int) -> dict[str, float | i
     return info
 
 
+@kernel
+def _agent_rows(b: int, robot_d: np.ndarray, env_d: np.ndarray, s0: np.ndarray,
+                path_length: np.ndarray, invalid: np.ndarray, refinements: np.ndarray,
+                terms: np.ndarray, with_clearance: bool, with_separation: bool,
+                out: np.ndarray) -> None:
+    """Every robot's info values of env ``b`` into ``out (m, K)``, in :func:`agent_info`'s
+    key order (the counters as floats; ``terms (N_TERMS + 1, B, m)`` or empty: zeros)."""
+    for i in range(out.shape[0]):
+        k = 0
+        out[i, k] = robot_d[b, i, ROBOT.rho]
+        k += 1
+        if with_clearance:
+            out[i, k] = min(robot_d[b, i, ROBOT.clearance], NO_OBSTACLE_CLEARANCE)
+            k += 1
+        if with_separation:
+            out[i, k] = robot_d[b, i, ROBOT.separation]
+            k += 1
+        out[i, k], out[i, k + 1] = env_d[b, ENV.f_refs], env_d[b, ENV.f_robots]
+        out[i, k + 2], out[i, k + 3] = s0[b], min(s0[b] / path_length[b], 1.0)
+        out[i, k + 4], out[i, k + 5] = invalid[b], refinements[b]
+        k += 6
+        for t in range(N_TERMS):
+            out[i, k + t] = terms[t, b, i] if terms.shape[0] > 0 else 0.0
+
+
+def agent_infos(sim: FormationSim, result: StepResult | None, b: int = 0
+                     ) -> list[dict[str, float | int]]:
+    """:func:`agent_info` of every robot of env ``b``, read straight from the simulator by
+    one compiled call and one ``tolist()`` (what the ParallelEnv's step uses; equal to
+    ``agent_info(info_arrays(sim, result), b, i)`` key by key, types included)."""
+    with_clearance, with_separation = sim.obstacles.shape[-2] > 0, sim.m > 1
+    agent_keys = tuple(k for k, on in zip(AGENT_INFO_KEYS, (True, with_clearance,
+                                                            with_separation), strict=True) if on)
+    keys = _agent_info_keys(agent_keys, REWARD_TERMS)
+    rows = np.empty((sim.m, len(keys)))
+    if result is None:  # after a reset: no refinements, reward terms 0
+        refinements, table = np.zeros(sim.num_envs, dtype=np.int64), _NO_TERMS[sim.dtype.char]
+    else:
+        refinements, table = result.refinements, result.table
+    _agent_rows(b, sim.robot_fields, sim.env_fields, sim.s0, sim.path_length,
+                sim.invalid_actions, refinements, table, with_clearance, with_separation, rows)
+    counters = int(sim.invalid_actions[b]), int(refinements[b])
+    out = []
+    for row in rows.tolist():
+        info = dict(zip(keys, row, strict=True))
+        info["invalid_actions"], info["refinements"] = counters
+        out.append(info)
+    return out
+
+
+#: No step yet (after a reset): an empty table of reward terms (they read as 0).
+_NO_TERMS = {np.dtype(d).char: np.zeros((0, 1, 1), dtype=d) for d in ("float64", "float32")}
+
+
 @functools.lru_cache(maxsize=64)
 def _agent_info_keys(agent_keys: tuple[str, ...], terms: tuple[str, ...]) -> tuple[str, ...]:
     return (*agent_keys, *ENV_INFO_KEYS, *COUNTER_KEYS, *map(reward_info_key, terms))
-
-
-def agent_infos(arrays: Mapping[str, Any], b: int) -> list[dict[str, float | int]]:
-    """:func:`agent_info` of every robot of env ``b`` (the same dicts, built from one
-    ``tolist()`` per array: what the ParallelEnv's step uses)."""
-    agent_keys = tuple(k for k in AGENT_INFO_KEYS if k in arrays)
-    rewards = arrays["rewards"]
-    keys = _agent_info_keys(agent_keys, tuple(rewards))
-    shared = (*(float(arrays[k][b]) for k in ENV_INFO_KEYS),
-              *(int(arrays[k][b]) for k in COUNTER_KEYS))
-    n = len(agent_keys)
-    rows = zip(*[arrays[k][b].tolist() for k in agent_keys],
-               *[v[b].tolist() for v in rewards.values()], strict=True)
-    return [dict(zip(keys, row[:n] + shared + row[n:], strict=True)) for row in rows]
 
 
 def joint_info(arrays: Mapping[str, Any], b: int) -> dict[str, Any]:

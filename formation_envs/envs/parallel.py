@@ -9,7 +9,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
 from ..config import ScenarioConfig
-from .infos import agent_infos, info_arrays
+from .infos import agent_infos
 from .spaces import action_box, decode_actions, global_state, observation_box, state_box
 from .view import RENDER_FPS, RENDER_MODES, SimView, agent_names
 
@@ -235,8 +235,7 @@ class FormationParallelEnv(SimView, ParallelEnv):
         return dict(zip(self.possible_agents, obs, strict=True))
 
     def _infos(self, result) -> dict[str, dict]:
-        return dict(zip(self.possible_agents, agent_infos(info_arrays(self.sim, result), 0),
-                        strict=True))
+        return dict(zip(self.possible_agents, agent_infos(self.sim, result, 0), strict=True))
 
     def __str__(self) -> str:
         return f"FormationParallelEnv<{self.config.name}>"
