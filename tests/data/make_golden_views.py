@@ -45,7 +45,6 @@ import dataclasses
 import datetime
 import json
 import os
-import subprocess
 import sys
 from dataclasses import dataclass, field
 from typing import Any
@@ -55,6 +54,9 @@ import numpy as np
 
 import formation_envs
 from formation_envs import ExpertPolicy, env_id, parallel_env
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from make_golden import source_commit  # noqa: E402  (the same clean-tree check)
 
 #: Format tag stored in every file's metadata.
 FORMAT = "formation-envs/golden-view/1"
@@ -140,19 +142,6 @@ CASES: tuple[Case, ...] = (
     Case("sb3_procedural_random", "sb3", "procedural", {"max_cycles": 20, **F64}, "random", 45,
          seeds=(41,), num_envs=2),
 )
-
-
-def source_commit() -> str:
-    """Hash of the revision ``formation_envs`` is imported from; refuse a dirty package."""
-    src = os.path.dirname(os.path.abspath(formation_envs.__file__))
-    commit = subprocess.run(["git", "-C", src, "rev-parse", "HEAD"], check=True,
-                            capture_output=True, text=True).stdout.strip()
-    dirty = subprocess.run(["git", "-C", src, "status", "--porcelain", "--", "."], check=True,
-                           capture_output=True, text=True).stdout.strip()
-    if dirty:
-        sys.exit(f"make_golden_views: {src} has uncommitted changes; record from a clean "
-                 f"worktree (see the module docstring):\n{dirty}")
-    return commit
 
 
 def make_view(case: Case) -> Any:
