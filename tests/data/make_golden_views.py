@@ -56,7 +56,7 @@ import formation_envs
 from formation_envs import ExpertPolicy, env_id, parallel_env
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from make_golden import source_commit  # noqa: E402  (the same clean-tree check)
+from make_golden import source_commit  # the same clean-tree check
 
 #: Format tag stored in every file's metadata.
 FORMAT = "formation-envs/golden-view/1"
