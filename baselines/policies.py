@@ -69,6 +69,14 @@ def agent_ids(m: int) -> list[str]:
     return [f"robot_{i}" for i in range(m)]
 
 
+def _portable(path: str | None) -> str | None:
+    """``path`` relative to the working directory when it lies below it, else as it is."""
+    if path is None or not os.path.isabs(path):
+        return path
+    rel = os.path.relpath(path)
+    return path if rel == ".." or rel.startswith(".." + os.sep) else rel
+
+
 @dataclass
 class PolicyInfo:
     """How a policy spec was resolved (stored in result files).
@@ -108,9 +116,12 @@ class PolicyInfo:
         return f"{algo}:{stem}" if algo else stem
 
     def to_json(self) -> dict[str, Any]:
+        """The policy as result files store it (paths below the working directory are
+        written relative to it, so committed results do not name this machine's folders)."""
         out = {"spec": self.spec, "kind": self.kind, "label": self.label, "algo": self.algo,
-               "model_path": self.model_path, "vecnormalize_path": self.vecnormalize_path,
-               "run_dir": self.run_dir}
+               "model_path": _portable(self.model_path),
+               "vecnormalize_path": _portable(self.vecnormalize_path),
+               "run_dir": _portable(self.run_dir)}
         if self.framework:
             out["framework"] = self.framework
         if self.action_mode != "direct":

@@ -5,7 +5,7 @@ from the pure-numpy simulator of commit ``2672753`` (the last revision before th
 rewrite in numba), checked out in a separate worktree so that uncommitted edits
 in the main working tree could not leak into them::
 
-    git -C /work/main worktree add /tmp/golden-src 2672753
+    git worktree add /tmp/golden-src 2672753
     PYTHONPATH=/tmp/golden-src python tests/data/make_golden.py
 
 Each file holds one scenario (every name in ``formation_envs.scenarios.names()``)

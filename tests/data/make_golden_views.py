@@ -5,7 +5,7 @@ Origin: the files ``tests/data/views/<case>.npz`` were recorded from commit ``3f
 simulator), checked out in a separate worktree so that uncommitted edits in the main
 working tree could not leak into them::
 
-    git -C /work/main worktree add /tmp/golden-views-src 3f2e0df
+    git worktree add /tmp/golden-views-src 3f2e0df
     PYTHONPATH=/tmp/golden-views-src python tests/data/make_golden_views.py
 
 They pin, through the public views only (``gymnasium.make``, ``gymnasium.make_vec``,
