@@ -52,6 +52,7 @@ from .jit import (
     VALUE_GRADIENT_PROTOTYPE,
     VALUE_GRADIENT_SIGNATURE,
     as_array,
+    c_pow,
     call_hvp,
     call_value_gradient,
     kernel,
@@ -186,6 +187,142 @@ def _hvp_batch(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray, v: np.n
                out: np.ndarray, scratch: np.ndarray) -> None:
     for b in range(x.shape[0]):
         hvp(kind, ff, fi, x[b], v[b], out[b], scratch[0], scratch[1])
+
+
+@kernel(inline=True)
+def hessian_into(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray, h: np.ndarray,
+                 v: np.ndarray, col: np.ndarray, shifted: np.ndarray, g_plus: np.ndarray) -> None:
+    r"""The dense Hessian :math:`\nabla^2 F(\tilde x)` ``(2m, 2m)`` into ``h``, column ``c``
+    being :func:`hvp` along the ``c``-th unit vector, then symmetrised as
+    :math:`\tfrac12(H + H^T)`. ``v``, ``col``, ``shifted``, ``g_plus``: scratch ``(m, 2)``."""
+    m = x.shape[0]
+    n = 2 * m
+    for c in range(n):
+        for i in range(m):
+            v[i, 0] = v[i, 1] = 0.0
+        v[c // 2, c % 2] = 1.0
+        hvp(kind, ff, fi, x, v, col, shifted, g_plus)
+        for r in range(n):
+            h[r, c] = col[r // 2, r % 2]
+    for r in range(n):
+        for c in range(r + 1, n):
+            h[r, c] = h[c, r] = 0.5 * (h[r, c] + h[c, r])
+
+
+@kernel(nrt=True)
+def stiffness_of(kind: int, ff: np.ndarray, fi: np.ndarray, x: np.ndarray) -> float:
+    """The largest eigenvalue of :func:`hessian_into` at ``x (m, 2)`` (LAPACK's ``dsyevd``
+    through numba, the routine and library ``numpy.linalg.eigvalsh`` calls)."""
+    m = x.shape[0]
+    h = np.empty((2 * m, 2 * m))
+    scratch = np.empty((4, m, 2))
+    hessian_into(kind, ff, fi, x, h, scratch[0], scratch[1], scratch[2], scratch[3])
+    return np.linalg.eigvalsh(h).max()
+
+
+@kernel(inline=True)
+def point_distances(points: np.ndarray, d: np.ndarray, dl: np.ndarray) -> None:
+    """Distances [m] between the points ``(m, 2)`` into ``d (m, m)`` and from the leader
+    (the origin) into ``dl (m,)``, rounded as ``numpy.linalg.norm(..., axis=-1)`` rounds."""
+    m = points.shape[0]
+    for i in range(m):
+        for j in range(m):
+            dx, dy = points[i, 0] - points[j, 0], points[i, 1] - points[j, 1]
+            d[i, j] = math.sqrt(dx * dx + dy * dy)
+        dl[i] = math.sqrt(points[i, 0] * points[i, 0] + points[i, 1] * points[i, 1])
+
+
+@kernel(inline=True)
+def pack_rigid(d: np.ndarray, w: np.ndarray, dl: np.ndarray, wl: np.ndarray, ff: np.ndarray,
+               fi: np.ndarray) -> int:
+    """A rigid formation's edges (:attr:`RigidFormation.kernel_args`) into ``ff``
+    (``d_e^2``, then ``w_e``) and ``fi`` (``E``, then ``i, j`` per edge): the pairs ``i < j``
+    with ``w_ij > 0`` in row order, then robot ``i`` and the leader (``j = -1``) where
+    ``wl_i > 0``, with weight ``wl_i / 2``. Returns ``E``; ``ff``, ``fi`` must hold
+    ``2 E`` and ``1 + 2 E`` entries."""
+    m = d.shape[0]
+    n_e = 0
+    for i in range(m):
+        for j in range(i + 1, m):
+            if w[i, j] > 0:
+                n_e += 1
+        if wl[i] > 0:
+            n_e += 1
+    fi[0] = n_e
+    e = 0
+    for i in range(m):
+        for j in range(i + 1, m):
+            if w[i, j] > 0:
+                ff[e], ff[n_e + e] = d[i, j] * d[i, j], w[i, j]
+                fi[1 + 2 * e], fi[2 + 2 * e] = i, j
+                e += 1
+    for i in range(m):
+        if wl[i] > 0:
+            ff[e], ff[n_e + e] = dl[i] * dl[i], 0.5 * wl[i]
+            fi[1 + 2 * e], fi[2 + 2 * e] = i, -1
+            e += 1
+    return n_e
+
+
+@kernel(nrt=True)
+def rigid_weight(points: np.ndarray, target_stiffness: float, leader_ratio: float) -> float:
+    """The pair weight ``k`` that gives the rigid formation of ``points (m, 2)`` (pair weights
+    ``k``, leader weights ``leader_ratio k``) the Hessian's largest eigenvalue
+    ``target_stiffness`` at ``points``: ``target / stiffness`` of the weights ``1`` and
+    ``leader_ratio`` (the stiffness scales with the weights)."""
+    m = points.shape[0]
+    d, w = np.empty((m, m)), np.ones((m, m))
+    dl, wl = np.empty(m), np.full(m, leader_ratio)
+    for i in range(m):
+        w[i, i] = 0.0
+    point_distances(points, d, dl)
+    n_max = m * (m - 1) // 2 + m
+    ff, fi = np.empty(2 * n_max), np.empty(1 + 2 * n_max, dtype=np.int64)
+    n_e = pack_rigid(d, w, dl, wl, ff, fi)
+    return target_stiffness / stiffness_of(RIGID, ff[:2 * n_e], fi[:1 + 2 * n_e], points)
+
+
+@kernel
+def pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """``sum(a[lo:lo + n])`` in numpy's order (``numpy.sum``'s pairwise summation: blocks of
+    at most 128 summed by 8 interleaved accumulators, longer runs split in halves)."""
+    if n < 8:
+        total = 0.0
+        for i in range(lo, lo + n):
+            total += a[i]
+        return total
+    if n <= 128:
+        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+        i = 8
+        while i < n - n % 8:
+            r0 += a[lo + i]
+            r1 += a[lo + i + 1]
+            r2 += a[lo + i + 2]
+            r3 += a[lo + i + 3]
+            r4 += a[lo + i + 4]
+            r5 += a[lo + i + 5]
+            r6 += a[lo + i + 6]
+            r7 += a[lo + i + 7]
+            i += 8
+        total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            total += a[lo + i]
+            i += 1
+        return total
+    half = n // 2
+    half -= half % 8
+    return pairwise_sum(a, lo, half) + pairwise_sum(a, lo + half, n - half)
+
+
+@kernel(inline=True)
+def rigid_error_unit(ff: np.ndarray, n_e: int, s: float, terms: np.ndarray) -> float:
+    r""":math:`((1+s)^2-1)^2\sum_e w_e d_e^4` (:meth:`RigidFormation.scaled_value`) of the
+    packed edges ``ff``; ``terms``: scratch of ``n_e`` floats."""
+    for e in range(n_e):
+        terms[e] = ff[n_e + e] * (ff[e] * ff[e])
+    grow = c_pow(c_pow(1.0 + s, 2.0) - 1.0, 2.0)
+    return grow * pairwise_sum(terms, 0, n_e)
 
 
 def _as_batch(x: np.ndarray, m: int, name: str = "x") -> np.ndarray:
@@ -374,16 +511,14 @@ class RigidFormation(Formation):
         # Every term is an "edge" e: a robot pair i-j, or robot i and the leader at the origin
         # (j = -1), with target squared length d_e^2 and weight w_e:
         # F = sum_e w_e (|x_i - x_j|^2 - d_e^2)^2. Pairs: w_e = tau_ij; leader terms: tau_i / 2.
-        iu, ju = np.nonzero(np.triu(w > 0, 1))
-        il = np.flatnonzero(wl > 0)
-        edges = np.concatenate([np.stack([iu, ju], axis=1),
-                                np.stack([il, np.full(il.size, -1)], axis=1)]).astype(np.int64)
+        n_max = m * (m - 1) // 2 + m
+        ff, fi = np.empty(2 * n_max), np.empty(1 + 2 * n_max, dtype=np.int64)
+        n_e = pack_rigid(np.ascontiguousarray(d), np.ascontiguousarray(w), dl, wl, ff, fi)
         for name, value in (
             ("distances", val.as_tuple(d)), ("weights", val.as_tuple(w)),
             ("leader_distances", val.as_tuple(dl)), ("leader_weights", val.as_tuple(wl)),
-            ("m", m), ("_edges", edges.reshape(-1, 2)),
-            ("_d2e", np.concatenate([d[iu, ju] ** 2, dl[il] ** 2])),
-            ("_we", np.concatenate([w[iu, ju], 0.5 * wl[il]])),
+            ("m", m), ("_edges", fi[1:1 + 2 * n_e].reshape(-1, 2)),
+            ("_d2e", ff[:n_e].copy()), ("_we", ff[n_e:2 * n_e].copy()),
         ):
             object.__setattr__(self, name, value)
 
@@ -408,13 +543,14 @@ class RigidFormation(Formation):
         m = pts.shape[0]
         pair_weight = val.nonnegative("formation.pair_weight", pair_weight)
         leader_weight = val.nonnegative("formation.leader_weight", leader_weight)
-        dist = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+        dist, leader_dist = np.empty((m, m)), np.empty(m)
+        point_distances(np.ascontiguousarray(pts), dist, leader_dist)
         w = np.full((m, m), pair_weight)
         np.fill_diagonal(w, 0.0)
         return cls(
             distances=val.as_tuple(dist),
             weights=val.as_tuple(w),
-            leader_distances=val.as_tuple(np.linalg.norm(pts, axis=1)),
+            leader_distances=val.as_tuple(leader_dist),
             leader_weights=val.as_tuple(np.full(m, leader_weight)),
         )
 
@@ -425,7 +561,8 @@ class RigidFormation(Formation):
     def scaled_value(self, s: float) -> float:
         r"""Every edge error becomes :math:`e_e = ((1+s)^2 - 1)\,d_e^2`, so
         :math:`F = ((1+s)^2-1)^2\sum_e w_e d_e^4`."""
-        return float(((1.0 + s) ** 2 - 1.0) ** 2 * np.sum(self._we * self._d2e**2))
+        n_e = self._d2e.size
+        return float(rigid_error_unit(self.kernel_args[1], n_e, float(s), np.empty(n_e)))
 
 
 def example_iv1() -> RigidFormation:
@@ -711,22 +848,24 @@ class CallableFormation(Formation):
 
 def hessian(formation: Formation, x: np.ndarray) -> np.ndarray:
     """Dense Hessian ``(2m, 2m)`` of ``formation`` at one configuration ``x`` ``(m, 2)``,
-    assembled column by column from :meth:`Formation.hvp`."""
-    x = np.asarray(x, dtype=np.float64)[None]
-    n = x.size
-    basis = np.eye(n).reshape(n, *x.shape[1:])
-    cols = formation.hvp(np.repeat(x, n, axis=0), basis)
-    h = cols.reshape(n, n).T
-    return 0.5 * (h + h.T)
+    assembled column by column from the compiled :func:`hvp` (:func:`hessian_into`)."""
+    x = _as_batch(np.asarray(x)[None], formation.m)[0]
+    h = np.empty((x.size, x.size))
+    hessian_into(*formation.kernel_args, x, h, *np.empty((4, formation.m, 2)))
+    raise_callback_error()
+    return h
 
 
 def stiffness(formation: Formation, x: np.ndarray) -> float:
-    """Largest Hessian eigenvalue of ``formation`` at ``x`` ``(m, 2)``.
+    """Largest Hessian eigenvalue of ``formation`` at ``x`` ``(m, 2)`` (:func:`stiffness_of`).
 
     The reference dynamics are a gradient flow, so ``c * dt * stiffness`` must stay
     below RK4's real-axis stability limit (about 2.78) for one substep to descend.
     """
-    return float(np.linalg.eigvalsh(hessian(formation, x)).max())
+    x = _as_batch(np.asarray(x)[None], formation.m)[0]
+    value = float(stiffness_of(*formation.kernel_args, x))
+    raise_callback_error()
+    return value
 
 
 def finite_difference_gradient(
@@ -748,48 +887,137 @@ def finite_difference_gradient(
 # ----------------------------------------------------------------------------------------------
 
 
-def _centred(points: np.ndarray) -> np.ndarray:
-    return points - points.mean(axis=0)
+# Kinds of :func:`shape_into` (``SHAPE_CODES``).
+POLYGON, LINE, COLUMN, WEDGE, GRID, SQUARE, DIAMOND = range(7)
+#: Default angle of a wedge's arms off its rear axis [rad].
+WEDGE_ANGLE = math.radians(40)
+
+
+@kernel(inline=True)
+def centre(points: np.ndarray, n: int) -> None:
+    """Move the first ``n`` points ``(., 2)`` so that their centroid is the origin (the
+    mean summed in row order, as ``points.mean(axis=0)``)."""
+    sx, sy = 0.0, 0.0
+    for i in range(n):
+        sx += points[i, 0]
+        sy += points[i, 1]
+    mx, my = sx / n, sy / n
+    for i in range(n):
+        points[i, 0] -= mx
+        points[i, 1] -= my
+
+
+@kernel(inline=True)
+def polygon_into(m: int, side: float, out: np.ndarray) -> None:
+    """:func:`regular_polygon` into ``out (m, 2)``."""
+    if m == 1:
+        out[0, 0] = out[0, 1] = 0.0
+        return
+    if m == 2:
+        out[0, 0], out[0, 1], out[1, 0], out[1, 1] = 0.0, 0.5 * side, 0.0, -0.5 * side
+        return
+    radius = side / (2.0 * math.sin(math.pi / m))
+    for k in range(m):
+        angle = 2.0 * math.pi * k / m
+        out[k, 0] = radius * math.cos(angle)
+        out[k, 1] = radius * math.sin(angle)
+
+
+@kernel(inline=True)
+def line_into(m: int, spacing: float, out: np.ndarray) -> None:
+    """:func:`line` into ``out (m, 2)``."""
+    for k in range(m):
+        out[k, 0] = 0.0
+        out[k, 1] = -spacing * k
+    centre(out, m)
+
+
+@kernel(inline=True)
+def column_into(m: int, spacing: float, out: np.ndarray) -> None:
+    """:func:`column` into ``out (m, 2)``."""
+    for k in range(m):
+        out[k, 0] = -spacing * k
+        out[k, 1] = 0.0
+    centre(out, m)
+
+
+@kernel(inline=True)
+def wedge_into(m: int, spacing: float, angle: float, out: np.ndarray) -> None:
+    """:func:`wedge` into ``out (m, 2)``."""
+    out[0, 0] = out[0, 1] = 0.0
+    for k in range(1, m):
+        reach = ((k + 1) // 2) * spacing
+        out[k, 0] = reach * -math.cos(angle)
+        out[k, 1] = reach * ((1.0 if k % 2 else -1.0) * math.sin(angle))
+    centre(out, m)
+
+
+@kernel(inline=True)
+def grid_into(rows: int, cols: int, spacing: float, out: np.ndarray) -> None:
+    """:func:`grid` into ``out (rows * cols, 2)`` (row by row)."""
+    for r in range(rows):
+        for c in range(cols):
+            out[r * cols + c, 0] = spacing * float(-r)
+            out[r * cols + c, 1] = spacing * float(c)
+    centre(out, rows * cols)
+
+
+@kernel(inline=True)
+def shape_into(kind: int, m: int, scale: float, out: np.ndarray, work: np.ndarray) -> None:
+    """:func:`shape_points` of shape ``kind`` (module constants ``POLYGON`` ...) into
+    ``out (m, 2)``; ``work``: scratch ``(>= 2 m + 1, 2)`` (the ``grid`` kind's full grid)."""
+    if kind in (POLYGON, DIAMOND):
+        polygon_into(m, scale, out)
+    elif kind == LINE:
+        line_into(m, scale, out)
+    elif kind == COLUMN:
+        column_into(m, scale, out)
+    elif kind == WEDGE:
+        wedge_into(m, scale, WEDGE_ANGLE, out)
+    else:  # GRID (the grid of about sqrt(m) columns that holds m points) or SQUARE (2 x 2)
+        cols = 2 if kind == SQUARE else math.ceil(math.sqrt(m))
+        rows = 2 if kind == SQUARE else math.ceil(m / cols)
+        grid_into(rows, cols, scale, work)
+        for i in range(m):
+            out[i, 0], out[i, 1] = work[i, 0], work[i, 1]
+    centre(out, m)
 
 
 def regular_polygon(m: int, side: float = 1.0) -> np.ndarray:
     """``(m, 2)`` vertices of a regular m-gon of the given side [m], first vertex ahead (+x)."""
     m = val.integer("formation.m", m, low=1)
     side = val.positive("formation.scale", side)
-    if m == 1:
-        return np.zeros((1, 2))
-    if m == 2:
-        return np.array([[0.0, 0.5 * side], [0.0, -0.5 * side]])
-    radius = side / (2.0 * math.sin(math.pi / m))
-    ang = 2.0 * math.pi * np.arange(m) / m
-    return radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    out = np.empty((m, 2))
+    polygon_into(m, side, out)
+    return out
 
 
 def line(m: int, spacing: float = 1.0) -> np.ndarray:
     """Line abreast: ``m`` robots side by side (along y), ``spacing`` [m] apart."""
     m = val.integer("formation.m", m, low=1)
     spacing = val.positive("formation.scale", spacing)
-    return _centred(np.stack([np.zeros(m), -spacing * np.arange(m)], axis=1))
+    out = np.empty((m, 2))
+    line_into(m, spacing, out)
+    return out
 
 
 def column(m: int, spacing: float = 1.0) -> np.ndarray:
     """Column (file): ``m`` robots one behind the other (along x), ``spacing`` [m] apart."""
     m = val.integer("formation.m", m, low=1)
     spacing = val.positive("formation.scale", spacing)
-    return _centred(np.stack([-spacing * np.arange(m), np.zeros(m)], axis=1))
+    out = np.empty((m, 2))
+    column_into(m, spacing, out)
+    return out
 
 
-def wedge(m: int, spacing: float = 1.0, angle: float = math.radians(40)) -> np.ndarray:
+def wedge(m: int, spacing: float = 1.0, angle: float = WEDGE_ANGLE) -> np.ndarray:
     """V / wedge: a tip robot ahead and arms trailing at ``angle`` [rad] off the rear axis."""
     m = val.integer("formation.m", m, low=1)
     spacing = val.positive("formation.scale", spacing)
     angle = val.real("formation.angle", angle, low=0.0, high=math.pi / 2, low_inclusive=False)
-    pts = [np.zeros(2)]
-    for k in range(1, m):
-        rank = (k + 1) // 2
-        side = 1.0 if k % 2 else -1.0
-        pts.append(rank * spacing * np.array([-math.cos(angle), side * math.sin(angle)]))
-    return _centred(np.array(pts))
+    out = np.empty((m, 2))
+    wedge_into(m, spacing, angle, out)
+    return out
 
 
 def grid(rows: int, cols: int, spacing: float = 1.0) -> np.ndarray:
@@ -797,8 +1025,9 @@ def grid(rows: int, cols: int, spacing: float = 1.0) -> np.ndarray:
     rows = val.integer("formation.rows", rows, low=1)
     cols = val.integer("formation.cols", cols, low=1)
     spacing = val.positive("formation.scale", spacing)
-    r, c = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
-    return _centred(spacing * np.stack([-r.ravel(), c.ravel()], axis=1).astype(float))
+    out = np.empty((rows * cols, 2))
+    grid_into(rows, cols, spacing, out)
+    return out
 
 
 def square(side: float = 1.0) -> np.ndarray:
@@ -831,10 +1060,23 @@ def _bad_count(shape: str, m: int, want: int) -> np.ndarray:
     raise ValueError(f"formation.m: shape {shape!r} needs m = {want}, got {m}")
 
 
+#: :func:`shape_into`'s kind of each shape of :data:`SHAPES`.
+SHAPE_CODES: dict[str, int] = {"polygon": POLYGON, "line": LINE, "column": COLUMN,
+                               "wedge": WEDGE, "grid": GRID, "square": SQUARE,
+                               "diamond": DIAMOND}
+
+
 def shape_points(shape: str, m: int, scale: float = 1.0) -> np.ndarray:
-    """Points ``(m, 2)`` of a named shape (keys of :data:`SHAPES`), centroid at the origin."""
+    """Points ``(m, 2)`` of a named shape (keys of :data:`SHAPES`), centroid at the origin
+    (:func:`shape_into`: ``SHAPES[shape](m, scale)``, centred)."""
     val.choice("formation.shape", shape, list(SHAPES))
-    return _centred(np.asarray(SHAPES[shape](m, scale), dtype=np.float64))
+    m = val.integer("formation.m", m, low=1)
+    scale = val.positive("formation.scale", scale)
+    if shape in ("square", "diamond") and m != 4:
+        _bad_count(shape, m, 4)
+    out = np.empty((m, 2))
+    shape_into(SHAPE_CODES[shape], m, scale, out, np.empty((2 * m + 1, 2)))
+    return out
 
 
 def rigid_with_stiffness(
@@ -842,11 +1084,13 @@ def rigid_with_stiffness(
 ) -> RigidFormation:
     """The rigid formation of ``points`` with weights scaled so that the Hessian's
     largest eigenvalue at the formation is ``target_stiffness`` (pair weights equal,
-    leader weights ``leader_ratio`` times the pair weight, as in Example IV.1)."""
+    leader weights ``leader_ratio`` times the pair weight, as in Example IV.1): the pair
+    weight of :func:`rigid_weight`, the compiled computation the procedural draw uses."""
     target_stiffness = val.positive("formation.target_stiffness", target_stiffness)
-    unit = RigidFormation.from_points(points, pair_weight=1.0, leader_weight=leader_ratio)
-    k = target_stiffness / stiffness(unit, points)
-    return RigidFormation.from_points(points, pair_weight=k, leader_weight=leader_ratio * k)
+    pts = np.ascontiguousarray(val.array("formation.points", points, (None, 2)))
+    leader_ratio = val.nonnegative("formation.leader_ratio", leader_ratio)
+    k = float(rigid_weight(pts, target_stiffness, leader_ratio))
+    return RigidFormation.from_points(pts, pair_weight=k, leader_weight=leader_ratio * k)
 
 
 def preset(

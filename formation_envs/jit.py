@@ -62,6 +62,7 @@ import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 #: Options of every kernel: cached, IEEE arithmetic (no fastmath), numpy's error model.
@@ -74,10 +75,20 @@ PARALLEL_MIN_ENVS = 256
 NOTICE_AFTER_S = 2.0
 
 
-def kernel(fn: Callable | None = None, *, parallel: bool = False, inline: bool = False) -> Any:
+def kernel(fn: Callable | None = None, *, parallel: bool = False, inline: bool = False,
+           nrt: bool = False) -> Any:
     """``numba.njit`` with :data:`JIT_OPTIONS` (``parallel=True`` enables ``prange``;
-    ``inline=True`` inlines a small scalar helper into its callers at numba's level)."""
-    options = dict(JIT_OPTIONS, parallel=parallel)
+    ``inline=True`` inlines a small scalar helper into its callers at numba's level).
+
+    ``nrt=True`` compiles with numba's runtime, for the few kernels that cannot avoid
+    allocating: the procedural draw (:mod:`~formation_envs.procedural`) and the helpers it
+    shares with the Python classes, because numba's ``Generator.integers`` returns its
+    draw through a new array and ``np.linalg.solve`` / ``np.linalg.eigvalsh`` (the waypoint
+    spline, a formation's stiffness: the same LAPACK routines numpy calls, so the same
+    bits) allocate their results and workspaces. The step and observation kernels never
+    use it.
+    """
+    options = dict(JIT_OPTIONS, parallel=parallel, _nrt=nrt)
     if inline:
         options["inline"] = "always"
     if fn is None:
@@ -171,6 +182,40 @@ def precompile() -> None:
                              progress=np.zeros(1), controls=np.zeros((1, 3, 2)),
                              previous_controls=np.zeros((1, 3, 2)), obstacle_gap=zeros,
                              robot_gap=None)
+
+
+# ----------------------------------------------------------------------------------------------
+# Arithmetic as numpy and CPython round it
+# ----------------------------------------------------------------------------------------------
+
+
+@intrinsic
+def fma(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+    """``a * b + c`` rounded once (IEEE fused multiply-add): how numpy's ``@`` (OpenBLAS's
+    kernels) accumulates the products of a small matrix product, which the procedural
+    draw reproduces bit for bit."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+@intrinsic
+def c_pow(typingctx: Any, x: Any, y: Any) -> Any:
+    """C's ``pow(x, y)``, which Python's ``float ** float`` calls. Declared ``nobuiltin``:
+    LLVM would otherwise rewrite ``pow(x, 2.0)`` as ``x * x``, which rounds differently
+    from the C library in about one case in a thousand."""
+    sig = types.float64(types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(_DOUBLE, [_DOUBLE, _DOUBLE])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "pow")
+        fn.attributes.add("nobuiltin")
+        return builder.call(fn, args)
+
+    return sig, codegen
 
 
 # ----------------------------------------------------------------------------------------------
