@@ -128,6 +128,92 @@ def _evaluate(kind: int, pf: np.ndarray, pi: np.ndarray, s: np.ndarray, out: np.
 
 
 
+@kernel(inline=True)
+def placed_params(x0: float, y0: float, heading: float, pf: np.ndarray) -> None:
+    """``pf[:4] = (x0, y0, cos heading, sin heading)``: the placement of ``STRAIGHT``,
+    ``SINE`` and ``LEMNISCATE`` paths (start [m], heading [rad])."""
+    pf[0], pf[1], pf[2], pf[3] = x0, y0, math.cos(heading), math.sin(heading)
+
+
+@kernel(inline=True)
+def sine_params(x0: float, y0: float, heading: float, amplitude: float, wavelength: float,
+                pf: np.ndarray) -> None:
+    """A ``SINE`` path's parameters into ``pf (6,)``: placement, ``A`` [m], ``k = 2 pi / lambda``
+    [1/m]."""
+    placed_params(x0, y0, heading, pf)
+    pf[4], pf[5] = amplitude, 2.0 * math.pi / wavelength
+
+
+@kernel(inline=True)
+def circle_params(cx: float, cy: float, radius: float, laps: float, start_angle: float,
+                  clockwise: bool, pf: np.ndarray) -> float:
+    """A ``CIRCLE`` path's parameters into ``pf (5,)`` (centre [m], ``R`` [m], ``w = ±1/R``
+    [rad/m], start angle [rad]); returns its length ``2 pi R laps`` [m]."""
+    pf[0], pf[1], pf[2] = cx, cy, radius
+    pf[3], pf[4] = (-1.0 if clockwise else 1.0) / radius, start_angle
+    return 2.0 * math.pi * radius * laps
+
+
+@kernel(inline=True)
+def lemniscate_params(x0: float, y0: float, heading: float, size: float, laps: float,
+                      pf: np.ndarray) -> float:
+    """A ``LEMNISCATE`` path's parameters into ``pf (5,)`` (placement, size ``a`` [m]);
+    returns its length ``2 pi laps`` (the parameter is an angle)."""
+    placed_params(x0, y0, heading, pf)
+    pf[4] = size
+    return 2.0 * math.pi * laps
+
+
+@kernel(inline=True, nrt=True)
+def spline_params(points: np.ndarray, pf: np.ndarray) -> int:
+    """The natural cubic spline through ``points (n, 2)`` (:class:`WaypointPath`) into ``pf``
+    (``WAYPOINTS`` parameters: the ``n`` knots, cumulative chord lengths [m], then per segment
+    ``c0x c0y c1x c1y c2x c2y c3x c3y``, ``p = c0 + c1 u + c2 u^2 + c3 u^3``). The second
+    derivatives at the inner knots solve the spline's tridiagonal system through LAPACK's
+    ``dgesv`` (numba's ``np.linalg.solve``: the routine numpy calls, so the same bits).
+
+    Returns:
+        ``-1``, or the first ``k`` whose points ``k`` and ``k + 1`` coincide (a chord of at
+        most 1e-9 m; nothing else is written).
+    """
+    n = points.shape[0]
+    o = n  # the coefficients' offset
+    pf[0] = 0.0
+    for i in range(n - 1):
+        dx, dy = points[i + 1, 0] - points[i, 0], points[i + 1, 1] - points[i, 1]
+        chord = math.sqrt(dx * dx + dy * dy)
+        if chord <= 1e-9:
+            return i
+        pf[i + 1] = pf[i] + chord
+        pf[o + 8 * i] = chord  # the chord, until the coefficients replace it
+    mom = np.zeros((n, 2))  # second derivatives, 0 at both ends
+    if n > 2:
+        a, rhs = np.zeros((n - 2, n - 2)), np.zeros((n - 2, 2))
+        for i in range(1, n - 1):
+            r = i - 1
+            h0, h1 = pf[o + 8 * (i - 1)], pf[o + 8 * i]
+            a[r, r] = (h0 + h1) / 3.0
+            if r > 0:
+                a[r, r - 1] = h0 / 6.0
+            if r < n - 3:
+                a[r, r + 1] = h1 / 6.0
+            for c in range(2):
+                rhs[r, c] = ((points[i + 1, c] - points[i, c]) / h1
+                             - (points[i, c] - points[i - 1, c]) / h0)
+        inner = np.linalg.solve(a, rhs)
+        for r in range(n - 2):
+            mom[r + 1, 0], mom[r + 1, 1] = inner[r, 0], inner[r, 1]
+    for i in range(n - 1):
+        h = pf[o + 8 * i]
+        for c in range(2):
+            pf[o + 8 * i + c] = points[i, c]
+            pf[o + 8 * i + 2 + c] = ((points[i + 1, c] - points[i, c]) / h
+                                     - h * (2.0 * mom[i, c] + mom[i + 1, c]) / 6.0)
+            pf[o + 8 * i + 4 + c] = mom[i, c] / 2.0
+            pf[o + 8 * i + 6 + c] = (mom[i + 1, c] - mom[i, c]) / (6.0 * h)
+    return -1
+
+
 class Path(ABC):
     """Base class of leader paths; subclasses are frozen dataclasses.
 
@@ -186,10 +272,6 @@ class _PlacedPath(Path):
     start: tuple[float, float]
     heading: float
 
-    def _placement(self) -> list[float]:
-        """``(x0, y0, cos heading, sin heading)``: the first parameters of a placed kind."""
-        return [*self.start, math.cos(self.heading), math.sin(self.heading)]
-
     def _validate_placement(self) -> None:
         object.__setattr__(self, "start", val.as_tuple(val.array("path.start", self.start, (2,))))
         object.__setattr__(self, "heading", val.real("path.heading", self.heading))
@@ -215,7 +297,9 @@ class StraightPath(_PlacedPath):
 
     @functools.cached_property
     def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
-        return STRAIGHT, np.array(self._placement()), np.zeros(1, dtype=np.int64)
+        pf = np.empty(4)
+        placed_params(*self.start, self.heading, pf)
+        return STRAIGHT, pf, np.zeros(1, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -244,8 +328,9 @@ class SinePath(_PlacedPath):
 
     @functools.cached_property
     def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
-        k = 2.0 * math.pi / self.wavelength
-        return SINE, np.array([*self._placement(), self.amplitude, k]), np.zeros(1, dtype=np.int64)
+        pf = np.empty(6)
+        sine_params(*self.start, self.heading, self.amplitude, self.wavelength, pf)
+        return SINE, pf, np.zeros(1, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -269,6 +354,7 @@ class CirclePath(Path):
     start_angle: float = -math.pi / 2
     clockwise: bool = False
     length: float = field(init=False)
+    _params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "radius", val.positive("path.radius", self.radius))
@@ -276,13 +362,15 @@ class CirclePath(Path):
         object.__setattr__(self, "laps", val.positive("path.laps", self.laps))
         object.__setattr__(self, "start_angle", val.real("path.start_angle", self.start_angle))
         object.__setattr__(self, "clockwise", val.boolean("path.clockwise", self.clockwise))
-        object.__setattr__(self, "length", 2.0 * math.pi * self.radius * self.laps)
+        pf = np.empty(5)
+        length = circle_params(*self.center, self.radius, self.laps, self.start_angle,
+                               self.clockwise, pf)
+        object.__setattr__(self, "length", float(length))
+        object.__setattr__(self, "_params", pf)
 
-    @functools.cached_property
+    @property
     def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
-        w = (-1.0 if self.clockwise else 1.0) / self.radius
-        return (CIRCLE, np.array([*self.center, self.radius, w, self.start_angle]),
-                np.zeros(1, dtype=np.int64))
+        return CIRCLE, self._params, np.zeros(1, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -304,16 +392,20 @@ class LemniscatePath(_PlacedPath):
     start: tuple[float, float] = (0.0, 0.0)
     heading: float = 0.0
     length: float = field(init=False)
+    _params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "size", val.positive("path.size", self.size))
         object.__setattr__(self, "laps", val.positive("path.laps", self.laps))
         self._validate_placement()
-        object.__setattr__(self, "length", 2.0 * math.pi * self.laps)
+        pf = np.empty(5)
+        length = lemniscate_params(*self.start, self.heading, self.size, self.laps, pf)
+        object.__setattr__(self, "length", float(length))
+        object.__setattr__(self, "_params", pf)
 
-    @functools.cached_property
+    @property
     def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
-        return LEMNISCATE, np.array([*self._placement(), self.size]), np.zeros(1, dtype=np.int64)
+        return LEMNISCATE, self._params, np.zeros(1, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -329,54 +421,26 @@ class WaypointPath(Path):
 
     waypoints: tuple[tuple[float, float], ...] = ((0.0, 0.0), (2.0, 1.0), (4.0, 0.0))
     length: float = field(init=False)
-    _knots: np.ndarray = field(init=False, repr=False, compare=False)
-    _coef: np.ndarray = field(init=False, repr=False, compare=False)
+    _params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         pts = val.array("path.waypoints", self.waypoints, (None, 2))
         if pts.shape[0] < 2:
             raise ValueError(f"path.waypoints: need at least 2 points, got {pts.shape[0]}")
-        chord = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-        if chord.min() <= 1e-9:
-            k = int(np.argmin(chord))
+        n = pts.shape[0]
+        params = np.empty(n + 8 * (n - 1))
+        k = spline_params(np.ascontiguousarray(pts), params)
+        if k >= 0:
             raise ValueError(f"path.waypoints: points {k} and {k + 1} coincide")
         object.__setattr__(self, "waypoints", val.as_tuple(pts))
-        knots = np.concatenate([[0.0], np.cumsum(chord)])
-        n = pts.shape[0]
-        # Natural spline: second derivatives M with M_0 = M_{n-1} = 0.
-        mom = np.zeros((n, 2))
-        if n > 2:
-            h = chord
-            a = np.zeros((n - 2, n - 2))
-            rhs = np.zeros((n - 2, 2))
-            for i in range(1, n - 1):
-                r = i - 1
-                a[r, r] = (h[i - 1] + h[i]) / 3.0
-                if r > 0:
-                    a[r, r - 1] = h[i - 1] / 6.0
-                if r < n - 3:
-                    a[r, r + 1] = h[i] / 6.0
-                rhs[r] = (pts[i + 1] - pts[i]) / h[i] - (pts[i] - pts[i - 1]) / h[i - 1]
-            mom[1:-1] = np.linalg.solve(a, rhs)
-        h = chord[:, None]
-        coef = np.stack(
-            [
-                pts[:-1],
-                (pts[1:] - pts[:-1]) / h - h * (2.0 * mom[:-1] + mom[1:]) / 6.0,
-                mom[:-1] / 2.0,
-                (mom[1:] - mom[:-1]) / (6.0 * h),
-            ],
-            axis=1,
-        )  # (n-1, 4, 2): p = c0 + c1 u + c2 u^2 + c3 u^3
-        object.__setattr__(self, "_knots", knots)
-        object.__setattr__(self, "_coef", coef)
-        object.__setattr__(self, "length", float(knots[-1]))
+        object.__setattr__(self, "_params", params)
+        object.__setattr__(self, "length", float(params[n - 1]))
         self._check_regular()
 
-    @functools.cached_property
+    @property
     def kernel_args(self) -> tuple[int, np.ndarray, np.ndarray]:
-        params = np.concatenate([self._knots, self._coef.reshape(-1)])
-        return WAYPOINTS, params, np.array([self._knots.size], dtype=np.int64)
+        n = len(self.waypoints)
+        return WAYPOINTS, self._params, np.array([n], dtype=np.int64)
 
 
 PathFunction = Callable[[np.ndarray], np.ndarray]
