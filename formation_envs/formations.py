@@ -282,40 +282,72 @@ def rigid_weight(points: np.ndarray, target_stiffness: float, leader_ratio: floa
     return target_stiffness / stiffness_of(RIGID, ff[:2 * n_e], fi[:1 + 2 * n_e], points)
 
 
-@kernel
-def pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
-    """``sum(a[lo:lo + n])`` in numpy's order (``numpy.sum``'s pairwise summation: blocks of
-    at most 128 summed by 8 interleaved accumulators, longer runs split in halves)."""
+@kernel(inline=True)
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """``sum(a[lo:lo + n])`` of at most 128 entries in numpy's order (8 interleaved
+    accumulators from 8 entries on)."""
     if n < 8:
         total = 0.0
         for i in range(lo, lo + n):
             total += a[i]
         return total
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - n % 8:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        total += a[lo + i]
+        i += 1
+    return total
+
+
+@kernel(nrt=True)
+def pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """``sum(a[lo:lo + n])`` in numpy's order (``numpy.sum``'s pairwise summation: runs of
+    more than 128 entries split in halves at a multiple of 8, recursively, the halves' sums
+    added). The recursion runs on an explicit stack (numba cannot cache recursive
+    functions), allocated only for more than 128 entries."""
     if n <= 128:
-        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-        i = 8
-        while i < n - n % 8:
-            r0 += a[lo + i]
-            r1 += a[lo + i + 1]
-            r2 += a[lo + i + 2]
-            r3 += a[lo + i + 3]
-            r4 += a[lo + i + 4]
-            r5 += a[lo + i + 5]
-            r6 += a[lo + i + 6]
-            r7 += a[lo + i + 7]
-            i += 8
-        total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            total += a[lo + i]
-            i += 1
-        return total
-    half = n // 2
-    half -= half % 8
-    return pairwise_sum(a, lo, half) + pairwise_sum(a, lo + half, n - half)
+        return _block_sum(a, lo, n)
+    # frames (start, count, state, left sum): state 0 = split me, 1 = left done
+    frames, sums = np.empty((128, 3), dtype=np.int64), np.empty(128)
+    frames[0, 0], frames[0, 1], frames[0, 2] = lo, n, 0
+    top, result = 0, 0.0
+    while top >= 0:
+        start, count, state = frames[top, 0], frames[top, 1], frames[top, 2]
+        half = count // 2
+        half -= half % 8
+        if state == 0 and count <= 128:
+            result = _block_sum(a, start, count)
+            top -= 1
+        elif state == 0:  # descend into the left half
+            frames[top, 2] = 1
+            top += 1
+            frames[top, 0], frames[top, 1], frames[top, 2] = start, half, 0
+            continue
+        elif state == 1:  # left half summed: descend into the right half
+            sums[top] = result
+            frames[top, 2] = 2
+            top += 1
+            frames[top, 0], frames[top, 1], frames[top, 2] = start + half, count - half, 0
+            continue
+        else:  # both halves summed
+            result = sums[top] + result
+            top -= 1
+    return result
 
 
-@kernel(inline=True)
+@kernel(inline=True, nrt=True)
 def rigid_error_unit(ff: np.ndarray, n_e: int, s: float, terms: np.ndarray) -> float:
     r""":math:`((1+s)^2-1)^2\sum_e w_e d_e^4` (:meth:`RigidFormation.scaled_value`) of the
     packed edges ``ff``; ``terms``: scratch of ``n_e`` floats."""

@@ -100,6 +100,18 @@ from . import formations as fm
 from . import paths
 from . import validation as val
 from .config import SPLITS, ObservationConfig, ScenarioConfig, _replace, with_overrides
+from .formations import centre, pack_rigid, point_distances, rigid_error_unit, rigid_weight, shape_into
+from .jit import c_pow, fma, kernel, raise_callback_error
+from .paths import (
+    MIN_PATH_SPEED,
+    circle_params,
+    lemniscate_params,
+    path_at,
+    placed_params,
+    sine_params,
+    spline_params,
+)
+from .rewards import packed_weights
 
 #: Path kinds the generator draws from.
 PATH_KINDS: tuple[str, ...] = ("straight", "sine", "arc", "lemniscate", "waypoints")
@@ -280,19 +292,584 @@ class TaskParams:
 
 
 # ----------------------------------------------------------------------------------------------
-# Drawing one task
+# Drawing one task: compiled
 # ----------------------------------------------------------------------------------------------
+
+# The draw reproduces, operation for operation, what numpy and CPython computed when the draw
+# was Python: numpy's ``linspace``, sequential ``cumsum``, ``interp``, ``mean`` and ``norm``
+# orders; CPython's ``math.hypot`` (:func:`_py_hypot`) and ``float ** 2`` (``c_pow``); the
+# fused multiply-adds of numpy's ``@`` on 2 x 2 rotations (``fma``); LAPACK for the spline and
+# the stiffness. One exception: the curvature's ``speed ** 3`` was numpy's vectorised ``pow``
+# (Intel SVML on AVX-512 machines), which no C library reproduces; the C library's ``pow`` is
+# used, so a measured curvature can differ in its last bit (and, through the waypoint
+# iteration, a waypoint spline by as little).
+
+#: Columns of a draw's float record (``drawn_f[b]``): drawn length [m], measured largest
+#: curvature [1/m], length along the curve [m], spacing [m], relative jitter, the last
+#: rejection's number, the path's end ``L`` (path parameter), the formation's error unit
+#: (:meth:`~formation_envs.formations.Formation.scaled_value`), the leader's start ``(x, y)``
+#: [m], 6 path parameters (kind-specific: :func:`_task_path`), 5 waypoints ``(x, y)`` [m],
+#: then the formation's ``m`` points ``(x, y)`` [m].
+(F_LENGTH, F_CURVATURE, F_ARC_LENGTH, F_SPACING, F_JITTER, F_REASON, F_END, F_UNIT, F_LEADER,
+ F_PATH, F_WAYPOINTS, F_POINTS) = (0, 1, 2, 3, 4, 5, 6, 7, 8, 10, 16, 26)
+#: Columns of a draw's int record (``drawn_i[b]``): path kind (index into
+#: :data:`PATH_KINDS`), shape (index into :data:`SHAPE_KINDS`), rejections, obstacles,
+#: waypoints, then where the task sits in its table rows (:func:`~formation_envs.sim.pack`'s
+#: layout): ``path_at``'s kind, the ends of the path's, the formation's and the obstacles'
+#: floats and of the formation's ints.
+(I_KIND, I_SHAPE, I_REJECTIONS, I_OBSTACLES, I_WAYPOINTS, I_PATH_CODE, I_PATH_F1, I_FORM_F1,
+ I_OBST_F1, I_FORM_I1, DRAWN_INTS) = range(11)
+#: Entries of the draw's float parameters (:func:`draw_parameters`).
+(S_LENGTH, S_CURVATURE, S_SPACING, S_RADIUS, S_JITTER, S_ROBOT_RADIUS, S_NOISE, S_ACTIVATION,
+ S_STIFFNESS, S_LEADER_RATIO, S_FORMATION_SCALE, SPEC_FLOATS) = (0, 2, 4, 6, 8, 9, 10, 11, 12,
+                                                               13, 14, 15)
+#: Negative results of :func:`draw_into`: the last draw's rejection rule.
+CURVATURE_RULE, START_GAP_RULE, OBSTACLE_RULE, SPEED_RULE = -1, -2, -3, -4
+#: Most waypoints of a drawn spline, and the most float parameters of a drawn path.
+MAX_WAYPOINTS = 5
+PATH_FLOATS = MAX_WAYPOINTS + 8 * (MAX_WAYPOINTS - 1)
+#: The stiffness of every drawn formation and its leader-to-pair weight ratio
+#: (:func:`~formation_envs.formations.rigid_with_stiffness`'s defaults).
+TARGET_STIFFNESS, LEADER_RATIO = 20.0, 2.0
+_STRAIGHT, _SINE, _ARC, _LEMNISCATE, _WAYPOINTS = range(5)  # indices into PATH_KINDS
+_PATH_CODES = (paths.STRAIGHT, paths.SINE, paths.CIRCLE, paths.LEMNISCATE, paths.WAYPOINTS)
+_T27 = 134217729.0  # 2**27 + 1: Veltkamp-Dekker splitting
+
+
+def table_widths(m: int, max_obstacles: int, n_weights: int) -> tuple[int, int]:
+    """Widths of the float and int table rows that hold any draw of ``m`` robots and up to
+    ``max_obstacles`` obstacles (:func:`~formation_envs.sim.pack`'s layout)."""
+    edges = m * (m - 1) // 2 + m
+    return PATH_FLOATS + 2 * edges + 3 * max_obstacles + n_weights, 2 + 2 * edges
+
+
+@kernel(inline=True)
+def _py_hypot(x: float, y: float) -> float:
+    """CPython 3.11's ``math.hypot(x, y)`` (``vector_norm``: power-of-two scaling,
+    Veltkamp-Dekker squares, compensated sums, a differential correction of the root);
+    the C library's ``hypot`` (numpy's) rounds differently in about 0.6 % of cases."""
+    x, y = abs(x), abs(y)
+    top = max(x, y)
+    if math.isinf(top):
+        return top
+    if math.isnan(x) or math.isnan(y):
+        return math.nan
+    if top == 0.0:
+        return top
+    exponent = math.frexp(top)[1]
+    csum, frac1, frac2, frac3 = 1.0, 0.0, 0.0, 0.0
+    if exponent < -1023:  # pragma: no cover - subnormal lengths
+        for v in (x / top, y / top):
+            v = v * v
+            old = csum
+            csum += v
+            frac1 += (old - csum) + v
+        return top * math.sqrt(csum - 1.0 + frac1)
+    scale = math.ldexp(1.0, -exponent)
+    for v in (x * scale, y * scale):
+        t = v * _T27
+        hi = t - (t - v)
+        lo = v - hi
+        sq = hi * hi
+        old = csum
+        csum += sq
+        frac1 += (old - csum) + sq
+        sq = 2.0 * hi * lo
+        old = csum
+        csum += sq
+        frac2 += (old - csum) + sq
+        frac3 += lo * lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
+    t = h * _T27
+    hi = t - (t - h)
+    lo = h - hi
+    sq = -hi * hi
+    old = csum
+    csum += sq
+    frac1 += (old - csum) + sq
+    sq = -2.0 * hi * lo
+    old = csum
+    csum += sq
+    frac2 += (old - csum) + sq
+    sq = -lo * lo
+    old = csum
+    csum += sq
+    frac3 += (old - csum) + sq
+    v = csum - 1.0 + (frac1 + frac2 + frac3)
+    return (h + v / (2.0 * h)) / scale
+
+
+@kernel(inline=True)
+def _interp(x: float, xp: np.ndarray, fp: np.ndarray) -> float:
+    """``numpy.interp(x, xp, fp)`` of a scalar ``x`` (``xp`` increasing)."""
+    n = xp.shape[0]
+    if x > xp[n - 1] or x == xp[n - 1]:
+        return fp[n - 1]
+    if x < xp[0]:
+        return fp[0]
+    j, hi = 0, n - 1  # the last j with xp[j] <= x
+    while hi - j > 1:
+        mid = (j + hi) // 2
+        if xp[mid] <= x:
+            j = mid
+        else:
+            hi = mid
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    out = slope * (x - xp[j]) + fp[j]
+    if math.isnan(out):  # pragma: no cover - as numpy: try the other end
+        out = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(out) and fp[j] == fp[j + 1]:
+            out = fp[j]
+    return out
+
+
+@kernel(inline=True)
+def _geometry(kind: int, pf: np.ndarray, pi: np.ndarray, length: float, s: np.ndarray,
+              cum: np.ndarray, kappa: np.ndarray, buf: np.ndarray, curvature: bool) -> tuple:
+    r""":func:`path_geometry` into ``s``, ``cum`` and (with ``curvature``) ``kappa`` (each
+    ``(n,)``); returns ``(largest curvature [1/m] (0 without curvature), smallest speed)``."""
+    n = s.shape[0]
+    step = length / (n - 1)
+    top, slowest, previous = 0.0, math.inf, 0.0
+    for i in range(n):
+        s[i] = i * step if i < n - 1 else length
+        dx, dy, ddx, ddy = path_at(kind, pf, pi, s[i], buf)[2:]
+        speed = math.hypot(dx, dy)
+        cum[i] = 0.0 if i == 0 else cum[i - 1] + (0.5 * (speed + previous)) * (s[i] - s[i - 1])
+        previous = speed
+        slowest = min(slowest, speed)
+        if curvature:
+            kappa[i] = abs(dx * ddy - dy * ddx) / math.pow(speed, 3.0)
+            top = max(top, kappa[i])
+    return top, slowest
+
+
+@kernel
+def _path_geometry(kind: int, pf: np.ndarray, pi: np.ndarray, length: float, s: np.ndarray,
+                   cum: np.ndarray, kappa: np.ndarray, buf: np.ndarray) -> None:
+    _geometry(kind, pf, pi, length, s, cum, kappa, buf, True)
+
+
+@kernel(inline=True)
+def _rotate(px: float, py: float, c: float, sn: float) -> tuple:
+    """``(px, py) @ [[c, -sn], [sn, c]].T`` as numpy's ``@`` (OpenBLAS) rounds it: products
+    accumulated by fused multiply-adds onto ``+0.0`` (which also fixes the sign of a zero)."""
+    return fma(py, -sn, px * c + 0.0), fma(py, c, px * sn + 0.0)
+
+
+@kernel(inline=True)
+def _waypoints(n: int, lateral: np.ndarray, amp: float, scale: float, c: float, sn: float,
+               out: np.ndarray) -> None:
+    """The zig-zag ``(n, 2)``: points ``(i / (n - 1), amp lateral_i) scale`` turned by the
+    heading ``(c, sn)``."""
+    step = 1.0 / (n - 1)
+    for i in range(n):
+        x = i * step if i < n - 1 else 1.0
+        out[i, 0], out[i, 1] = _rotate(x * scale, (amp * lateral[i]) * scale, c, sn)
+
+
+@kernel(inline=True)
+def _draw_path(rng, kind: int, length: float, kappa: float, pf: np.ndarray, pi: np.ndarray,
+               path: np.ndarray, points: np.ndarray, s: np.ndarray, cum: np.ndarray,
+               kappa_s: np.ndarray, buf: np.ndarray) -> tuple:
+    """A path of ``kind`` (index into :data:`PATH_KINDS`) from the origin, ``length`` [m]
+    long, largest curvature ``kappa`` [1/m]: its kernel parameters into ``pf``, ``pi``, what
+    builds it (:func:`_task_path`) into ``path (6,)`` and ``points``. Returns
+    ``(path kind of path_at, its parameter floats, its end L, waypoints)``; ``n_pf = 0``:
+    a spline whose speed vanished (refused)."""
+    heading = rng.uniform(-math.pi, math.pi)
+    pi[0] = 0
+    if kind == _STRAIGHT:
+        placed_params(0.0, 0.0, heading, pf)
+        path[0], path[1] = length, heading
+        return paths.STRAIGHT, 4, length, 0
+    if kind == _SINE:
+        wavelength = rng.uniform(3.0, 6.0)
+        k = 2.0 * math.pi / wavelength
+        amplitude = (-1.0 if rng.integers(0, 2) == 0 else 1.0) * kappa / c_pow(k, 2.0)
+        sine_params(0.0, 0.0, heading, amplitude, wavelength, pf)
+        _geometry(paths.SINE, pf, pi, length, s, cum, kappa_s, buf, False)
+        cut = _interp(length, cum, s)
+        path[0], path[1], path[2], path[3] = amplitude, wavelength, cut, heading
+        return paths.SINE, 6, cut, 0
+    if kind == _ARC:
+        radius = 1.0 / max(kappa, MIN_ROUND_CURVATURE)
+        clockwise = rng.integers(0, 2) != 0
+        start_angle = heading + (math.pi / 2 if clockwise else -math.pi / 2)
+        cx, cy = -radius * math.cos(start_angle), -radius * math.sin(start_angle)
+        laps = length / (2 * math.pi * radius)
+        end = circle_params(cx, cy, radius, laps, start_angle, clockwise, pf)
+        path[0], path[1], path[2], path[3] = radius, cx, cy, laps
+        path[4], path[5] = start_angle, 1.0 if clockwise else 0.0
+        return paths.CIRCLE, 5, end, 0
+    if kind == _LEMNISCATE:
+        size = 1.0 / max(kappa, MIN_ROUND_CURVATURE)
+        # one loop of the eight is longer than 4 * size (it spans 2 * size twice)
+        turned = heading - math.pi / 4
+        probe = lemniscate_params(0.0, 0.0, turned, size, length / (4.0 * size) + 0.5, pf)
+        _geometry(paths.LEMNISCATE, pf, pi, probe, s, cum, kappa_s, buf, False)
+        laps = _interp(length, cum, s) / (2 * math.pi)
+        end = lemniscate_params(0.0, 0.0, turned, size, laps, pf)
+        path[0], path[1], path[2] = size, laps, turned
+        return paths.LEMNISCATE, 5, end, 0
+    # waypoints: zig-zag offsets (alternating sides), so that growing them bends the spline
+    n = rng.integers(3, 6)
+    side = -1.0 if rng.integers(0, 2) == 0 else 1.0
+    lateral = np.zeros(n)
+    for i in range(1, n):
+        lateral[i] = (side if i % 2 else -side) * rng.uniform(0.4, 1.0)
+    c, sn = math.cos(heading), math.sin(heading)
+    pi[0] = n
+    n_pf = n + 8 * (n - 1)
+    # kappa_max * length does not change when the path is scaled: find the offsets that
+    # give kappa * length on a unit chord (fixed-point steps, kappa_max ~ offsets), then
+    # scale the path to the length
+    target, amp = kappa * length, kappa * length / (4.0 * (n - 1) ** 2)
+    for _ in range(8):
+        _waypoints(n, lateral, amp, 1.0, c, sn, points)
+        spline_params(points[:n], pf)
+        top, slowest = _geometry(paths.WAYPOINTS, pf, pi, pf[n - 1], s, cum, kappa_s, buf, True)
+        if slowest <= MIN_PATH_SPEED:
+            return paths.WAYPOINTS, 0, 0.0, n
+        got = top * cum[s.shape[0] - 1]
+        if target == 0.0 or got <= 0.0 or abs(got / target - 1.0) < 1e-3:
+            break
+        amp *= target / got
+    _waypoints(n, lateral, amp, length / cum[s.shape[0] - 1], c, sn, points)
+    spline_params(points[:n], pf)
+    return paths.WAYPOINTS, n_pf, pf[n - 1], n
+
+
+@kernel(nrt=True)
+def draw_into(rng, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndarray, m: int,
+              max_obstacles: int, max_tries: int, weights: np.ndarray, tab_f: np.ndarray,
+              tab_i: np.ndarray, drawn_f: np.ndarray, drawn_i: np.ndarray, poses: np.ndarray,
+              obstacles: np.ndarray) -> int:
+    """Draw env ``b``'s task from its generator ``rng`` by the rules of the module docstring
+    (the generator called in the same order, with the same arguments, as the Python draw
+    was) and write it: its kernel parameters into the table rows ``tab_f[b]``, ``tab_i[b]``
+    (:class:`~formation_envs.sim.TaskTables`; ``weights``: the reward weights every task
+    shares), what rebuilds it and where it sits in the rows into ``drawn_f[b]``,
+    ``drawn_i[b]`` (``F_*``, ``I_*``), its start poses into ``poses[b] (m, 3)`` and its
+    obstacles into ``obstacles[b] (K, 3)`` (zero-padded).
+
+    Args:
+        sf: The draw's float parameters (:func:`draw_parameters`, ``S_*``).
+        kinds, shapes: Indices into :data:`PATH_KINDS` / codes of
+            :func:`~formation_envs.formations.shape_into` to draw from.
+
+    Returns:
+        The draws rejected before the task (``>= 0``), or the rule that rejected the last of
+        ``max_tries`` draws (``*_RULE < 0``; its number in ``drawn_f[b, F_REASON]``).
+    """
+    n_s = PATH_SAMPLES
+    s, cum, kappa_s, buf = np.empty(n_s), np.empty(n_s), np.empty(n_s), np.empty(6)
+    pf, pi = np.empty(PATH_FLOATS), np.zeros(1, dtype=np.int64)
+    path, points = np.zeros(6), np.zeros((MAX_WAYPOINTS, 2))
+    pts, work, xy, slots = np.empty((m, 2)), np.empty((2 * m + 1, 2)), np.empty((m, 2)), \
+        np.empty((m, 2))
+    phi, radii, placed = np.empty(m), np.empty(max_obstacles), np.zeros((max_obstacles, 3))
+    lo, hi = sf[S_CURVATURE], sf[S_CURVATURE + 1]
+    r_robot, noise, activation = sf[S_ROBOT_RADIUS], sf[S_NOISE], sf[S_ACTIVATION]
+    rule, number = 0, 0.0
+    for attempt in range(max_tries):
+        # -- path
+        kind = kinds[rng.integers(0, kinds.shape[0])]
+        length = rng.uniform(sf[S_LENGTH], sf[S_LENGTH + 1])
+        kappa = 0.0 if kind == _STRAIGHT else rng.uniform(lo, hi)
+        if kind in (_ARC, _LEMNISCATE):
+            kappa = max(kappa, min(MIN_ROUND_CURVATURE, hi))
+        for k in range(6):
+            path[k] = 0.0
+        code, n_pf, end, n_way = _draw_path(rng, kind, length, kappa, pf, pi, path, points, s,
+                                            cum, kappa_s, buf)
+        measured, slowest = 0.0, 0.0
+        if n_pf:
+            measured, slowest = _geometry(code, pf, pi, end, s, cum, kappa_s, buf, True)
+        # -- formation
+        shape = rng.integers(0, shapes.shape[0])
+        spacing = rng.uniform(sf[S_SPACING], sf[S_SPACING + 1])
+        jitter = rng.uniform(0.0, sf[S_JITTER])
+        shape_into(shapes[shape], m, spacing, pts, work)
+        for i in range(m):
+            for c in range(2):
+                pts[i, c] = pts[i, c] + rng.uniform(-1.0, 1.0) * jitter * spacing
+        centre(pts, m)
+        # -- start poses
+        x0, y0, dx0, dy0 = path_at(code, pf, pi, 0.0, buf)[:4]
+        heading0 = math.atan2(dy0, dx0)
+        turn = heading0 + rng.uniform(-0.3, 0.3)
+        c, sn = math.cos(turn), math.sin(turn)
+        grow = rng.uniform(1.1, 1.3)
+        for i in range(m):
+            px, py = _rotate(grow * pts[i, 0], grow * pts[i, 1], c, sn)
+            xy[i, 0] = px + x0 + rng.uniform(-0.1, 0.1)
+            xy[i, 1] = py + y0 + rng.uniform(-0.1, 0.1)
+            slots[i, 0], slots[i, 1] = _rotate(pts[i, 0], pts[i, 1], c, sn)
+        for i in range(m):
+            phi[i] = heading0 + rng.uniform(-0.4, 0.4)
+        # -- obstacles
+        n_obs = rng.integers(0, max_obstacles + 1)
+        for j in range(n_obs):
+            radii[j] = rng.uniform(sf[S_RADIUS], sf[S_RADIUS + 1])
+        if n_pf == 0 or slowest <= MIN_PATH_SPEED:
+            rule, number = SPEED_RULE, slowest
+            continue
+        if not (lo <= measured <= hi):
+            rule, number = CURVATURE_RULE, measured
+            continue
+        gap = math.inf
+        for i in range(m):
+            for k in range(i + 1, m):
+                ex, ey = xy[i, 0] - xy[k, 0], xy[i, 1] - xy[k, 1]
+                gap = min(gap, math.sqrt(ex * ex + ey * ey))
+        if gap < 2.0 * r_robot + 2.0 * noise + 0.1:
+            rule, number = START_GAP_RULE, gap
+            continue
+        if not _place_obstacles(rng, code, pf, pi, end, s, cum, xy, slots, radii[:n_obs],
+                                r_robot, noise, activation, placed, buf):
+            rule, number = OBSTACLE_RULE, 0.0
+            continue
+        unit, form_f1, obst_f1, form_i1 = _write_task(n_pf, pf, pi, pts, sf, n_obs, placed,
+                                                      weights, tab_f[b], tab_i[b])
+        row, irow = drawn_f[b], drawn_i[b]
+        row[F_END], row[F_UNIT], row[F_LEADER], row[F_LEADER + 1] = end, unit, x0, y0
+        row[F_LENGTH], row[F_CURVATURE], row[F_ARC_LENGTH] = length, measured, cum[n_s - 1]
+        row[F_SPACING], row[F_JITTER], row[F_REASON] = spacing, jitter, 0.0
+        for k in range(6):
+            row[F_PATH + k] = path[k]
+        for k in range(MAX_WAYPOINTS):
+            row[F_WAYPOINTS + 2 * k] = points[k, 0] if k < n_way else 0.0
+            row[F_WAYPOINTS + 2 * k + 1] = points[k, 1] if k < n_way else 0.0
+        for i in range(m):
+            row[F_POINTS + 2 * i], row[F_POINTS + 2 * i + 1] = pts[i, 0], pts[i, 1]
+            poses[b, i, 0], poses[b, i, 1], poses[b, i, 2] = xy[i, 0], xy[i, 1], phi[i]
+        for j in range(obstacles.shape[1]):
+            for k in range(3):
+                obstacles[b, j, k] = placed[j, k] if j < n_obs else 0.0
+        irow[I_KIND], irow[I_SHAPE], irow[I_REJECTIONS] = kind, shape, attempt
+        irow[I_OBSTACLES], irow[I_WAYPOINTS], irow[I_PATH_CODE] = n_obs, n_way, code
+        irow[I_PATH_F1], irow[I_FORM_F1], irow[I_OBST_F1], irow[I_FORM_I1] = n_pf, form_f1, \
+            obst_f1, form_i1
+        return attempt
+    drawn_f[b, F_REASON] = number
+    return rule
+
+
+@kernel(inline=True)
+def _place_obstacles(rng, code: int, pf: np.ndarray, pi: np.ndarray, end: float,
+                     s: np.ndarray, cum: np.ndarray, start: np.ndarray, slots: np.ndarray,
+                     radii: np.ndarray, r_robot: float, noise: float, activation: float,
+                     out: np.ndarray, buf: np.ndarray) -> bool:
+    """Obstacles placed by the rules of the module docstring into ``out (n, 3)``; ``False``
+    where one found no place in :data:`OBSTACLE_TRIES` tries.
+
+    Args:
+        start: ``(m, 2)`` the robots' start positions [m].
+        slots: ``(m, 2)`` the formation's points around the leader, as it starts [m].
+    """
+    n_s, m = s.shape[0], slots.shape[0]
+    total = cum[n_s - 1]
+    ex, ey = path_at(code, pf, pi, end, buf)[:2]
+    reach = r_robot + noise + activation
+    tracks, n_tracks = np.empty((5 * ((n_s + 7) // 8) * m, 2)), 0
+    radius_f = 0.0
+    for i in range(m):
+        radius_f = max(radius_f, math.sqrt(slots[i, 0] * slots[i, 0] + slots[i, 1] * slots[i, 1]))
+    for j in range(radii.shape[0]):
+        r = radii[j]
+        width = radius_f + r + activation
+        found = False
+        for _ in range(OBSTACLE_TRIES):
+            at = _interp(rng.uniform(0.0, max(total - 1.0, 0.0)), cum, s)
+            qx, qy, dqx, dqy = path_at(code, pf, pi, at, buf)[:4]
+            h = _py_hypot(dqx, dqy)
+            offset = rng.uniform(-width, width)
+            cx, cy = qx + offset * (-dqy / h), qy + offset * (dqx / h)
+            near = math.inf
+            for i in range(m):
+                dx, dy = start[i, 0] - cx, start[i, 1] - cy
+                near = min(near, math.sqrt(dx * dx + dy * dy))
+            if near - r < reach:
+                continue
+            dx, dy = ex - cx, ey - cy
+            if math.sqrt(dx * dx + dy * dy) - r < radius_f + r_robot + 0.3:
+                continue
+            if n_tracks == 0:  # the robots' reference tracks, once needed
+                n_tracks = _tracks(code, pf, pi, s, slots, tracks, buf)
+            near = math.inf
+            for k in range(n_tracks):
+                dx, dy = tracks[k, 0] - cx, tracks[k, 1] - cy
+                near = min(near, math.sqrt(dx * dx + dy * dy))
+            if near - r < r_robot + TRACK_MARGIN:
+                continue
+            gap = math.inf
+            for k in range(j):
+                dx, dy = out[k, 0] - cx, out[k, 1] - cy
+                gap = min(gap, (math.sqrt(dx * dx + dy * dy) - out[k, 2]) - r)
+            if gap < OBSTACLE_GAP:
+                continue
+            out[j, 0], out[j, 1], out[j, 2] = cx, cy, r
+            found = True
+            break
+        if not found:
+            return False
+    return True
+
+
+@kernel(inline=True)
+def _tracks(code: int, pf: np.ndarray, pi: np.ndarray, s: np.ndarray, slots: np.ndarray,
+            out: np.ndarray, buf: np.ndarray) -> int:
+    """The robots' reference tracks into ``out``: the path at every 8th sample shifted by
+    each slot ``(m, 2)`` [m], the formation turned by 5 angles from ``-TRACK_TURN`` to
+    ``TRACK_TURN`` (its final orientation depends on the start noise). Returns the count."""
+    n = 0
+    step = (TRACK_TURN - -TRACK_TURN) / 4  # numpy.linspace(-TRACK_TURN, TRACK_TURN, 5)
+    for t in range(5):
+        a = t * step + -TRACK_TURN if t < 4 else TRACK_TURN
+        ca, sa = math.cos(a), math.sin(a)
+        for k in range(0, s.shape[0], 8):
+            px, py = path_at(code, pf, pi, s[k], buf)[:2]
+            for i in range(slots.shape[0]):
+                # slots @ [[cos a, sin a], [-sin a, cos a]] as numpy's @ rounds it
+                tx = fma(slots[i, 1], -sa, slots[i, 0] * ca + 0.0)
+                ty = fma(slots[i, 1], ca, slots[i, 0] * sa + 0.0)
+                out[n, 0], out[n, 1] = px + tx, py + ty
+                n += 1
+    return n
+
+
+@kernel(inline=True)
+def _write_task(n_pf: int, pf: np.ndarray, pi: np.ndarray, pts: np.ndarray, sf: np.ndarray,
+                n_obs: int, placed: np.ndarray, weights: np.ndarray, row: np.ndarray,
+                irow: np.ndarray) -> tuple:
+    """A task's rows of the kernels' tables (:func:`~formation_envs.sim.pack`'s layout:
+    path, formation, obstacles, reward weights; zero-padded): the drawn path ``pf``, ``pi``,
+    the rigid formation of ``pts`` with
+    :func:`~formation_envs.formations.rigid_with_stiffness`'s weights, the placed obstacles.
+    Returns ``(the formation's error unit, the ends of the formation's and the obstacles'
+    floats, the end of the formation's ints)``."""
+    m = pts.shape[0]
+    for k in range(n_pf):
+        row[k] = pf[k]
+    irow[0] = pi[0]
+    # the formation: rigid_with_stiffness(pts) = from_points(pts, k, LEADER_RATIO k)
+    weight = rigid_weight(pts, sf[S_STIFFNESS], sf[S_LEADER_RATIO])
+    d, w, dl, wl = np.empty((m, m)), np.full((m, m), weight), np.empty(m), \
+        np.full(m, sf[S_LEADER_RATIO] * weight)
+    for i in range(m):
+        w[i, i] = 0.0
+    point_distances(pts, d, dl)
+    n_e = pack_rigid(d, w, dl, wl, row[n_pf:], irow[1:])
+    unit = max(rigid_error_unit(row[n_pf:], n_e, sf[S_FORMATION_SCALE], np.empty(n_e)), 1e-12)
+    o = n_pf + 2 * n_e
+    for j in range(n_obs):
+        row[o + 3 * j], row[o + 3 * j + 1], row[o + 3 * j + 2] = placed[j, 0], placed[j, 1], \
+            placed[j, 2]
+    o += 3 * n_obs
+    for k in range(weights.shape[0]):
+        row[o + k] = weights[k]
+    for k in range(o + weights.shape[0], row.shape[0]):
+        row[k] = 0.0
+    for k in range(2 + 2 * n_e, irow.shape[0]):
+        irow[k] = 0
+    return unit, n_pf + 2 * n_e, o, 2 + 2 * n_e
+
+
+def draw_parameters(template: ScenarioConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What :func:`draw_into` draws from for ``template``: ``(float parameters (S_*),
+    path kinds (indices into PATH_KINDS), shape codes)``."""
+    spec: ProceduralSpec = template.procedural
+    ranges = spec.ranges(template.split)
+    kinds = [PATH_KINDS.index(k) for k in spec.path_kinds
+             if k != "straight" or ranges.curvature[0] == 0.0]
+    sf = np.zeros(SPEC_FLOATS)
+    sf[S_LENGTH:S_LENGTH + 2] = spec.path_length
+    sf[S_CURVATURE:S_CURVATURE + 2] = ranges.curvature
+    sf[S_SPACING:S_SPACING + 2] = ranges.spacing
+    sf[S_RADIUS:S_RADIUS + 2] = ranges.obstacle_radius
+    sf[S_JITTER], sf[S_ROBOT_RADIUS] = spec.jitter, template.robot_radius
+    sf[S_NOISE] = math.sqrt(2.0) * template.init_position_noise
+    sf[S_ACTIVATION] = template.obstacle_activation
+    sf[S_STIFFNESS], sf[S_LEADER_RATIO] = TARGET_STIFFNESS, LEADER_RATIO
+    sf[S_FORMATION_SCALE] = template.rewards.formation_scale
+    return (sf, np.array(kinds, dtype=np.int64),
+            np.array([fm.SHAPE_CODES[s] for s in spec.shapes], dtype=np.int64))
+
+
+def rejection_error(template: ScenarioConfig, rule: int, number: float) -> ValueError:
+    """The error of a reset whose ``spec.max_tries`` draws were all rejected, the last by
+    ``rule`` (a ``*_RULE`` of :func:`draw_into`, ``number`` its measure)."""
+    spec: ProceduralSpec = template.procedural
+    ranges = spec.ranges(template.split)
+    noise = math.sqrt(2.0) * template.init_position_noise
+    reason = {
+        CURVATURE_RULE: f"path curvature {number:.3g} outside {ranges.curvature}",
+        START_GAP_RULE: f"robots start {number:.3g} m apart (< "
+                        f"{2.0 * template.robot_radius + 2.0 * noise + 0.1:.3g} m)",
+        OBSTACLE_RULE: "no room for the obstacles",
+        SPEED_RULE: f"path: a waypoint spline's speed {number:.3g} <= {MIN_PATH_SPEED:g}",
+    }[rule]
+    return ValueError(
+        f"procedural: no task passed the rejection rules in {spec.max_tries} draws (last: "
+        f"{reason}); widen the ranges of procedural.{template.split}, lower "
+        "procedural.max_obstacles or raise procedural.max_tries")
+
+
+def _task_path(drawn_f: np.ndarray, drawn_i: np.ndarray) -> paths.Path:
+    """The drawn path, built by its class from the draw's record."""
+    kind, p = PATH_KINDS[int(drawn_i[I_KIND])], [float(v) for v in drawn_f[F_PATH:F_PATH + 6]]
+    if kind == "straight":
+        return paths.StraightPath(length=p[0], heading=p[1])
+    if kind == "sine":
+        return paths.SinePath(amplitude=p[0], wavelength=p[1], length=p[2], heading=p[3])
+    if kind == "arc":
+        return paths.CirclePath(radius=p[0], center=(p[1], p[2]), laps=p[3], start_angle=p[4],
+                                clockwise=bool(p[5]))
+    if kind == "lemniscate":
+        return paths.LemniscatePath(size=p[0], laps=p[1], heading=p[2])
+    n = int(drawn_i[I_WAYPOINTS])
+    points = drawn_f[F_WAYPOINTS:F_WAYPOINTS + 2 * n].reshape(n, 2)
+    return paths.WaypointPath(waypoints=val.as_tuple(points))
+
+
+def task_config(template: ScenarioConfig, drawn_f: np.ndarray, drawn_i: np.ndarray,
+                poses: np.ndarray, obstacles: np.ndarray) -> ScenarioConfig:
+    """The drawn task as an ordinary validated config (``procedural = None``), built through
+    the public classes from one env's draw record (:func:`draw_into`'s ``drawn_f[b]``,
+    ``drawn_i[b]``, ``poses[b]``, ``obstacles[b]``)."""
+    m = template.m
+    n_obs = int(drawn_i[I_OBSTACLES])
+    points = drawn_f[F_POINTS:F_POINTS + 2 * m].reshape(m, 2)
+    return dataclasses.replace(
+        template, formation=fm.rigid_with_stiffness(points, TARGET_STIFFNESS, LEADER_RATIO),
+        path=_task_path(drawn_f, drawn_i), initial_poses=val.as_tuple(poses),
+        obstacles=val.as_tuple(obstacles[:n_obs]) if n_obs else (), procedural=None)
+
+
+def task_params(template: ScenarioConfig, drawn_f: np.ndarray, drawn_i: np.ndarray,
+                obstacles: np.ndarray) -> TaskParams:
+    """The drawn parameters of one env's draw record (see :func:`task_config`)."""
+    n_obs = int(drawn_i[I_OBSTACLES])
+    return TaskParams(template.split, PATH_KINDS[int(drawn_i[I_KIND])],
+                      float(drawn_f[F_ARC_LENGTH]), float(drawn_f[F_CURVATURE]),
+                      template.procedural.shapes[int(drawn_i[I_SHAPE])],
+                      float(drawn_f[F_SPACING]), float(drawn_f[F_JITTER]),
+                      tuple(float(r) for r in obstacles[:n_obs, 2]),
+                      int(drawn_i[I_REJECTIONS]))
 
 
 def path_geometry(path: paths.Path, n: int = PATH_SAMPLES) -> tuple[np.ndarray, np.ndarray,
                                                                       np.ndarray]:
     r"""``(s, cumulative length [m], curvature [1/m])`` on ``n`` samples of ``[0, L]``;
-    curvature :math:`\kappa = |p' \times p''| / \lVert p'\rVert^3`."""
-    s = np.linspace(0.0, path.length, n)
-    _, d1, d2 = path.evaluate(s, order=2)
-    speed = np.hypot(d1[:, 0], d1[:, 1])
-    cum = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(s))])
-    kappa = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed**3
+    curvature :math:`\kappa = |p' \times p''| / \lVert p'\rVert^3` (the draw's compiled
+    :func:`_geometry`)."""
+    kind, pf, pi = path.kernel_args
+    s, cum, kappa = np.empty(n), np.empty(n), np.empty(n)
+    _path_geometry(kind, pf, pi, float(path.length), s, cum, kappa, np.empty(6))
+    raise_callback_error()
     return s, cum, kappa
 
 
@@ -301,72 +878,10 @@ def max_curvature(path: paths.Path) -> float:
     return float(path_geometry(path)[2].max())
 
 
-def _cut(path: paths.Path, length: float) -> float:
-    """The parameter at which ``path`` has covered ``length`` [m] along the curve."""
-    s, cum, _ = path_geometry(path)
-    if cum[-1] < length:
-        raise ValueError("path: probe too short")  # internal: probes are long enough
-    return float(np.interp(length, cum, s))
-
-
-def _draw_path(kind: str, length: float, kappa: float, rng: np.random.Generator) -> paths.Path:
-    """A path of ``kind`` from the origin, ``length`` [m] long, largest curvature ``kappa``."""
-    heading = float(rng.uniform(-math.pi, math.pi))
-    if kind == "straight":
-        return paths.StraightPath(length=length, heading=heading)
-    if kind == "sine":
-        wavelength = float(rng.uniform(3.0, 6.0))
-        k = 2.0 * math.pi / wavelength
-        amplitude = float(rng.choice([-1.0, 1.0])) * kappa / k**2
-        probe = paths.SinePath(amplitude=amplitude, wavelength=wavelength, length=length,
-                               heading=heading)
-        return dataclasses.replace(probe, length=_cut(probe, length))
-    if kind == "arc":
-        radius = 1.0 / max(kappa, MIN_ROUND_CURVATURE)
-        clockwise = bool(rng.integers(2))
-        start_angle = heading + (math.pi / 2 if clockwise else -math.pi / 2)
-        centre = (-radius * math.cos(start_angle), -radius * math.sin(start_angle))
-        return paths.CirclePath(radius=radius, center=centre, laps=length / (2 * math.pi * radius),
-                                start_angle=start_angle, clockwise=clockwise)
-    if kind == "lemniscate":
-        size = 1.0 / max(kappa, MIN_ROUND_CURVATURE)
-        # one loop of the eight is longer than 4 * size (it spans 2 * size twice)
-        probe = paths.LemniscatePath(size=size, laps=length / (4.0 * size) + 0.5,
-                                     heading=heading - math.pi / 4)
-        return dataclasses.replace(probe, laps=_cut(probe, length) / (2 * math.pi))
-    if kind == "waypoints":
-        n = int(rng.integers(3, 6))
-        # zig-zag offsets (alternating sides), so that growing them bends the spline more
-        sides = float(rng.choice([-1.0, 1.0])) * (-1.0) ** np.arange(n - 1)
-        lateral = np.concatenate([[0.0], sides * rng.uniform(0.4, 1.0, n - 1)])
-        rot = np.array([[math.cos(heading), -math.sin(heading)],
-                        [math.sin(heading), math.cos(heading)]])
-
-        def build(amp: float, scale: float = 1.0) -> paths.WaypointPath:
-            pts = np.column_stack([np.linspace(0.0, 1.0, n), amp * lateral]) * scale
-            return paths.WaypointPath(waypoints=val.as_tuple(pts @ rot.T))
-
-        # kappa_max * length does not change when the path is scaled: find the offsets that
-        # give kappa * length on a unit chord (fixed-point steps, kappa_max ~ offsets), then
-        # scale the path to the length
-        target, amp = kappa * length, kappa * length / (4.0 * (n - 1) ** 2)
-        for _ in range(8):
-            _, cum, kap = path_geometry(build(amp))
-            got = kap.max() * cum[-1]
-            if target == 0.0 or got <= 0.0 or abs(got / target - 1.0) < 1e-3:
-                break
-            amp *= target / got
-        return build(amp, length / cum[-1])
-    raise ValueError(f"procedural.path_kinds: unknown kind {kind!r}")  # pragma: no cover
-
-
-def _unit(angle: float) -> np.ndarray:
-    return np.array([math.cos(angle), math.sin(angle)])
-
-
 def draw_task(template: ScenarioConfig, rng: np.random.Generator) -> tuple[ScenarioConfig,
                                                                           TaskParams]:
-    """Draw one task of ``template``'s procedural spec and split from ``rng``.
+    """Draw one task of ``template``'s procedural spec and split from ``rng``
+    (:func:`draw_into`; what a reset of a procedural simulator draws).
 
     Returns:
         The task (an ordinary config: ``procedural = None``) and its drawn parameters.
@@ -375,109 +890,19 @@ def draw_task(template: ScenarioConfig, rng: np.random.Generator) -> tuple[Scena
         ValueError: no draw passed the rejection rules in ``spec.max_tries`` tries.
     """
     spec: ProceduralSpec = template.procedural
-    ranges = spec.ranges(template.split)
-    m, r_robot = spec.m, template.robot_radius
-    noise = math.sqrt(2.0) * template.init_position_noise
-    kinds = [k for k in spec.path_kinds if k != "straight" or ranges.curvature[0] == 0.0]
-    reason = ""
-    for attempt in range(spec.max_tries):
-        # -- path
-        kind = kinds[int(rng.integers(len(kinds)))]
-        length = float(rng.uniform(*spec.path_length))
-        kappa = 0.0 if kind == "straight" else float(rng.uniform(*ranges.curvature))
-        if kind in ("arc", "lemniscate"):
-            kappa = max(kappa, min(MIN_ROUND_CURVATURE, ranges.curvature[1]))
-        path = _draw_path(kind, length, kappa, rng)
-        s, cum, kap = path_geometry(path)
-        measured = float(kap.max())
-        lo, hi = ranges.curvature
-        # -- formation
-        shape = spec.shapes[int(rng.integers(len(spec.shapes)))]
-        spacing = float(rng.uniform(*ranges.spacing))
-        jitter = float(rng.uniform(0.0, spec.jitter))
-        pts = fm.shape_points(shape, m, spacing)
-        pts = pts + rng.uniform(-1.0, 1.0, pts.shape) * jitter * spacing
-        pts -= pts.mean(axis=0)
-        # -- start poses
-        p0, dp0 = (a[0] for a in path.evaluate(np.zeros(1), order=1)[:2])
-        heading0 = math.atan2(dp0[1], dp0[0])
-        turn = heading0 + float(rng.uniform(-0.3, 0.3))
-        rot = np.array([[math.cos(turn), -math.sin(turn)], [math.sin(turn), math.cos(turn)]])
-        xy = float(rng.uniform(1.1, 1.3)) * pts @ rot.T + p0 + rng.uniform(-0.1, 0.1, (m, 2))
-        phi = heading0 + rng.uniform(-0.4, 0.4, m)
-        # -- obstacles
-        n_obs = int(rng.integers(spec.max_obstacles + 1))
-        radii = rng.uniform(*ranges.obstacle_radius, n_obs)
-        if not (lo <= measured <= hi):
-            reason = f"path curvature {measured:.3g} outside {ranges.curvature}"
-            continue
-        gaps = np.linalg.norm(xy[:, None] - xy[None], axis=-1)[np.triu_indices(m, 1)]
-        need = 2.0 * r_robot + 2.0 * noise + 0.1
-        if gaps.min() < need:
-            reason = f"robots start {gaps.min():.3g} m apart (< {need:.3g} m)"
-            continue
-        obstacles = _place_obstacles(path, s, cum, xy, pts @ rot.T, radii, template, noise, rng)
-        if obstacles is None:
-            reason = "no room for the obstacles"
-            continue
-        try:
-            task = dataclasses.replace(
-                template, formation=fm.rigid_with_stiffness(pts), path=path,
-                initial_poses=val.as_tuple(np.column_stack([xy, phi])),
-                obstacles=val.as_tuple(obstacles) if n_obs else (), procedural=None)
-        except ValueError as exc:  # e.g. a start the config's own checks refuse
-            reason = str(exc)
-            continue
-        params = TaskParams(template.split, kind, float(cum[-1]), measured, shape, spacing,
-                            jitter, tuple(float(r) for r in radii), attempt)
-        return task, params
-    raise ValueError(
-        f"procedural: no task passed the rejection rules in {spec.max_tries} draws (last: "
-        f"{reason}); widen the ranges of procedural.{template.split}, lower "
-        "procedural.max_obstacles or raise procedural.max_tries")
-
-
-def _place_obstacles(
-    path: paths.Path, s: np.ndarray, cum: np.ndarray, start: np.ndarray, slots: np.ndarray,
-    radii: np.ndarray, template: ScenarioConfig, noise: float, rng: np.random.Generator,
-) -> np.ndarray | None:
-    """``(n, 3)`` obstacles placed by the rules of the module docstring, or ``None``.
-
-    Args:
-        slots: ``(m, 2)`` the formation's points around the leader, as it starts [m].
-    """
-    out = np.zeros((radii.size, 3))
-    total = cum[-1]
-    end = path.evaluate(np.array([path.length]), order=0)[0][0]
-    reach = template.robot_radius + noise + template.obstacle_activation
-    radius_f = float(np.linalg.norm(slots, axis=1).max())
-    # the robots' reference tracks: the path shifted by each slot, the formation turned by
-    # up to TRACK_TURN either way (its final orientation depends on the start noise)
-    p = path.evaluate(s[::8], order=0)[0]
-    tracks = np.concatenate([
-        (p[:, None, :] + slots @ np.array([[math.cos(a), math.sin(a)],
-                                           [-math.sin(a), math.cos(a)]])[None]).reshape(-1, 2)
-        for a in np.linspace(-TRACK_TURN, TRACK_TURN, 5)])
-    for j, r in enumerate(radii):
-        width = radius_f + r + template.obstacle_activation
-        for _ in range(OBSTACLE_TRIES):
-            at = float(np.interp(rng.uniform(0.0, max(total - 1.0, 0.0)), cum, s))
-            q, dq = (a[0] for a in path.evaluate(np.array([at]), order=1)[:2])
-            normal = np.array([-dq[1], dq[0]]) / math.hypot(dq[0], dq[1])
-            c = q + float(rng.uniform(-width, width)) * normal
-            if np.linalg.norm(start - c, axis=1).min() - r < reach:
-                continue
-            if np.linalg.norm(end - c) - r < radius_f + template.robot_radius + 0.3:
-                continue
-            if np.linalg.norm(tracks - c, axis=1).min() - r < template.robot_radius + TRACK_MARGIN:
-                continue
-            if j and (np.linalg.norm(out[:j, :2] - c, axis=1) - out[:j, 2] - r).min() < OBSTACLE_GAP:
-                continue
-            out[j] = (c[0], c[1], r)
-            break
-        else:
-            return None
-    return out
+    m, k = spec.m, spec.max_obstacles
+    weights = packed_weights(template.rewards)
+    width_f, width_i = table_widths(m, k, weights.size)
+    tab_f, tab_i = np.zeros((1, width_f)), np.zeros((1, width_i), dtype=np.int64)
+    drawn_f, drawn_i = np.zeros((1, F_POINTS + 2 * m)), np.zeros((1, DRAWN_INTS), dtype=np.int64)
+    poses, obstacles = np.zeros((1, m, 3)), np.zeros((1, k, 3))
+    sf, kinds, shapes = draw_parameters(template)
+    result = draw_into(rng, 0, sf, kinds, shapes, m, k, spec.max_tries, weights, tab_f, tab_i,
+                       drawn_f, drawn_i, poses, obstacles)
+    if result < 0:
+        raise rejection_error(template, result, float(drawn_f[0, F_REASON]))
+    return (task_config(template, drawn_f[0], drawn_i[0], poses[0], obstacles[0]),
+            task_params(template, drawn_f[0], drawn_i[0], obstacles[0]))
 
 
 # ----------------------------------------------------------------------------------------------
