@@ -347,7 +347,7 @@ def pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
     return result
 
 
-@kernel(inline=True, nrt=True)
+@kernel(inline=True)
 def rigid_error_unit(ff: np.ndarray, n_e: int, s: float, terms: np.ndarray) -> float:
     r""":math:`((1+s)^2-1)^2\sum_e w_e d_e^4` (:meth:`RigidFormation.scaled_value`) of the
     packed edges ``ff``; ``terms``: scratch of ``n_e`` floats."""

@@ -147,7 +147,7 @@ def precompile() -> None:
     """Compile every kernel the simulator, its views and the Python-facing functions use
     (float64 and float32, serial and parallel), filling the cache: what CI runs before its
     parallel test workers (``python -c "import formation_envs.jit as j; j.precompile()"``)."""
-    from . import dynamics, expert, rewards, scenarios
+    from . import dynamics, expert, formations, paths, procedural, rewards, scenarios
     from .actors import ExpertPolicy, to_controls
     from .sim import FormationSim
 
@@ -172,6 +172,20 @@ def precompile() -> None:
             dynamics.wrap_angle(np.zeros(2, dtype=dtype))
             dynamics.saturate(np.zeros((2, 2), dtype=dtype), 1.0, 1.0)
             rewards.robot_mean(np.zeros((2, 3), dtype=dtype))
+        # the procedural draw (serial and parallel) and what rebuilds its configs
+        template = scenarios.get("procedural")
+        for b in (1, PARALLEL_MIN_ENVS):
+            sim = FormationSim(template, num_envs=b, seed=0)
+            sim.step(ExpertPolicy(template).controls(sim.observe()))
+            sim.reset(mask=np.arange(b) % 2 == 0)
+            _ = sim.tasks[0], sim.task_params[0], sim.derived
+        procedural.draw_task(template, np.random.default_rng(0))
+        for path in (paths.StraightPath(), paths.SinePath(), paths.CirclePath(),
+                     paths.LemniscatePath(), paths.WaypointPath()):
+            procedural.max_curvature(path)
+        for shape in formations.SHAPES:
+            formations.shape_points(shape, 4, 1.0)
+        formations.wedge(3, 1.0, 0.5)
         to_controls(np.zeros((2, cfg.m, 2)), cfg)
         dynamics.unicycle_step(np.zeros(3), np.zeros(2), 0.1)
         expert.smoothstep(np.zeros(3))
@@ -183,6 +197,10 @@ def precompile() -> None:
                              previous_controls=np.zeros((1, 3, 2)), obstacle_gap=zeros,
                              robot_gap=None)
 
+
+_DOUBLE = ir.DoubleType()
+_DOUBLE_PTR = _DOUBLE.as_pointer()
+_I64 = ir.IntType(64)
 
 # ----------------------------------------------------------------------------------------------
 # Arithmetic as numpy and CPython round it
@@ -268,9 +286,6 @@ VALUE_GRADIENT_PROTOTYPE = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_int64,
 HVP_PROTOTYPE = ctypes.CFUNCTYPE(None, ctypes.c_int64, ctypes.POINTER(ctypes.c_double),
                                  ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double))
 
-_DOUBLE = ir.DoubleType()
-_DOUBLE_PTR = _DOUBLE.as_pointer()
-_I64 = ir.IntType(64)
 
 
 def _data(context: Any, builder: Any, arrtype: Any, arr: Any) -> Any:
@@ -318,3 +333,82 @@ def call_hvp(typingctx: Any, address: Any, m: Any, x: Any, v: Any, out: Any) -> 
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+# ----------------------------------------------------------------------------------------------
+# numpy bit generators, called through their C interface
+# ----------------------------------------------------------------------------------------------
+
+
+def bitgen_address(rng: np.random.Generator) -> int:
+    """The address of ``rng``'s C bit generator (numpy's ``bitgen_t``: the state and the
+    ``next_uint64``, ``next_uint32``, ``next_double`` functions), for :func:`next_double`,
+    :func:`next_uint32` and the draws :func:`uniform` and :func:`integers`, which give the
+    streams of ``rng.uniform`` and ``rng.integers`` and advance ``rng``. Valid while ``rng``
+    lives; calls through it bypass the generator's lock (a kernel's threads must not share
+    a generator)."""
+    return rng.bit_generator.ctypes.bit_generator.value
+
+
+def _bitgen_call(builder: Any, address: Any, field: int, result: Any) -> Any:
+    """Call field ``field`` (a ``result (*)(void *state)``) of the ``bitgen_t`` at ``address``."""
+    void_ptr = ir.IntType(8).as_pointer()
+    fnty = ir.FunctionType(result, [void_ptr])
+    struct = ir.LiteralStructType([void_ptr, fnty.as_pointer(), fnty.as_pointer(),
+                                   fnty.as_pointer(), fnty.as_pointer()])
+    bitgen = builder.inttoptr(address, struct.as_pointer())
+    zero = ir.Constant(ir.IntType(32), 0)
+    state = builder.load(builder.gep(bitgen, [zero, zero]))
+    fn = builder.load(builder.gep(bitgen, [zero, ir.Constant(ir.IntType(32), field)]))
+    return builder.call(builder.bitcast(fn, fnty.as_pointer()), [state])
+
+
+@intrinsic
+def next_double(typingctx: Any, address: Any) -> Any:
+    """The next double in ``[0, 1)`` of the bit generator at ``address`` (:func:`bitgen_address`):
+    what ``Generator.random()`` returns."""
+    sig = types.float64(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return _bitgen_call(builder, args[0], 3, _DOUBLE)
+
+    return sig, codegen
+
+
+@intrinsic
+def next_uint32(typingctx: Any, address: Any) -> Any:
+    """The next 32 random bits of the bit generator at ``address`` (:func:`bitgen_address`)."""
+    sig = types.uint64(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.zext(_bitgen_call(builder, args[0], 2, ir.IntType(32)), _I64)
+
+    return sig, codegen
+
+
+@kernel(inline=True)
+def uniform(address: int, low: float, high: float) -> float:
+    """``Generator.uniform(low, high)`` of the bit generator at ``address``: numpy's
+    ``low + (high - low) * next_double``."""
+    return low + (high - low) * next_double(address)
+
+
+@kernel(inline=True)
+def integers(address: int, low: int, high: int) -> int:
+    """``Generator.integers(low, high)`` (int64, ``high`` excluded, ``high - low < 2**32``) of
+    the bit generator at ``address``: numpy's ``random_bounded_uint64_fill`` for a 32-bit
+    range, Lemire's multiply-and-reject on ``next_uint32``."""
+    rng = np.uint64(high - 1 - low)
+    if rng == 0:
+        return low
+    if rng == np.uint64(0xFFFFFFFF):  # pragma: no cover - the draw's ranges are small
+        return low + np.int64(next_uint32(address))
+    excl = rng + np.uint64(1)
+    m = next_uint32(address) * excl
+    left = m & np.uint64(0xFFFFFFFF)
+    if left < excl:
+        threshold = (np.uint64(0xFFFFFFFF) - rng) % excl
+        while left < threshold:
+            m = next_uint32(address) * excl
+            left = m & np.uint64(0xFFFFFFFF)
+    return low + np.int64(m >> np.uint64(32))

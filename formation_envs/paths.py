@@ -164,7 +164,7 @@ def lemniscate_params(x0: float, y0: float, heading: float, size: float, laps: f
     return 2.0 * math.pi * laps
 
 
-@kernel(inline=True, nrt=True)
+@kernel(nrt=True)
 def spline_params(points: np.ndarray, pf: np.ndarray) -> int:
     """The natural cubic spline through ``points (n, 2)`` (:class:`WaypointPath`) into ``pf``
     (``WAYPOINTS`` parameters: the ``n`` knots, cumulative chord lengths [m], then per segment

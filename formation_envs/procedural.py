@@ -26,12 +26,14 @@ the same task in every view):
   avoidance's activation distance): on the leader's path, inside the formation or
   beside it.
 
-The task is an ordinary validated :class:`~formation_envs.config.ScenarioConfig`
-(``ProceduralSim.tasks[b]``), run by an ordinary batch-1
-:class:`~formation_envs.sim.FormationSim`: every physical computation is that
-simulator's. The observation shapes never change: ``m - 1`` neighbour slots,
-``max_obstacles`` obstacle slots (empty ones flagged absent) and one
-``observation.max_obstacle_radius`` (the largest radius either split draws).
+Env ``b``'s task is a row of the simulator's tables (:class:`~formation_envs.sim.TaskTables`),
+so one compiled step runs ``B`` different tasks; ``sim.tasks[b]`` is the same task as an
+ordinary validated :class:`~formation_envs.config.ScenarioConfig` (built when first read,
+through the public path and formation classes: :func:`task_config`), and a batch-1
+:class:`~formation_envs.sim.FormationSim` of it runs exactly as env ``b`` does. The
+observation shapes never change: ``m - 1`` neighbour slots, ``max_obstacles`` obstacle slots
+(empty ones flagged absent) and one ``observation.max_obstacle_radius`` (the largest radius
+either split draws).
 
 **Held-out test split.** ``scenarios.get("procedural", split="test")`` draws from
 ranges disjoint from the train split's (checked when a :class:`ProceduralSpec` is
@@ -76,14 +78,19 @@ before ``max_cycles``) with no collision; the smallest obstacle clearance is 0.1
 reset rejects 0.24 (train) / 0.78 (test) draws on average (at most 8).
 ``tests/test_procedural.py`` checks 12 draws per split (500 with ``-m slow``).
 
-**Speed.** :class:`ProceduralSim` loops over its envs in Python (one batch-1
-:class:`FormationSim`, i.e. one compiled-kernel call, each), because its envs hold
-different formations, paths and obstacle counts, which one batched simulator's tables
-cannot mix; a reset also builds the task's simulator (about 7 ms). Expert + step
-measured about 5-9 thousand env-steps/s at ``B = 1`` and 10-15 thousand at ``B = 64``
-(a fixed scenario: about 15 and 140 thousand, on the same shared 2-core machine under
-load): the per-env Python overhead, not the physics, sets the pace. A core that batches
-heterogeneous envs would remove it.
+**Speed.** The draw is compiled (:func:`draw_into`: path, formation, start poses and
+obstacles, the rejections included, written straight into the env's table rows); a reset of
+``B`` envs is one call of it (:func:`draw_parallel`, over numba's threads, from
+:data:`~formation_envs.jit.PARALLEL_MIN_ENVS` envs on) plus a few vectorised numpy
+operations, and the draws call the envs' generators through their C bit generators
+(:func:`~formation_envs.jit.bitgen_address`), so the streams are numpy's. Measured with
+``benchmarks/bench_envs.py`` (``--measure reset 1 1024 procedural``, 2 threads, on the shared
+2-core machine): a reset of 1024 envs takes about 50 ms (it took 2.6 s when the draw was
+Python: about 5.8 ms per env, most of it building the configs and paths), against about 75 ms
+for 100 steps of that batch. The arithmetic is the Python draw's, operation for operation
+(see the comment above :data:`F_LENGTH`): on 5500 seeds of both splits (m = 2, 4, 6) no
+decision differs from it and 96 % of the draws are bit-identical, the rest (waypoint splines,
+some curvatures) within 5e-15 relative.
 """
 
 from __future__ import annotations
@@ -94,6 +101,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba
 import numpy as np
 
 from . import formations as fm
@@ -101,7 +109,7 @@ from . import paths
 from . import validation as val
 from .config import SPLITS, ObservationConfig, ScenarioConfig, _replace, with_overrides
 from .formations import centre, pack_rigid, point_distances, rigid_error_unit, rigid_weight, shape_into
-from .jit import c_pow, fma, kernel, raise_callback_error
+from .jit import bitgen_address, c_pow, fma, integers, kernel, raise_callback_error, uniform
 from .paths import (
     MIN_PATH_SPEED,
     circle_params,
@@ -426,10 +434,28 @@ def _interp(x: float, xp: np.ndarray, fp: np.ndarray) -> float:
 
 
 @kernel(inline=True)
+def _cube(x: float) -> float:
+    """``x ** 3`` correctly rounded (the product as a double-double through fused
+    multiply-adds)."""
+    square = x * x
+    square_lo = fma(x, x, -square)
+    cube = x * square
+    return cube + (fma(x, square, -cube) + x * square_lo)
+
+
+@kernel
 def _geometry(kind: int, pf: np.ndarray, pi: np.ndarray, length: float, s: np.ndarray,
-              cum: np.ndarray, kappa: np.ndarray, buf: np.ndarray, curvature: bool) -> tuple:
+              cum: np.ndarray, kappa: np.ndarray, buf: np.ndarray, curvature: bool,
+              limit: float) -> tuple:
     r""":func:`path_geometry` into ``s``, ``cum`` and (with ``curvature``) ``kappa`` (each
-    ``(n,)``); returns ``(largest curvature [1/m] (0 without curvature), smallest speed)``."""
+    ``(n,)``); returns ``(largest curvature [1/m] (0 without curvature), smallest speed,
+    samples done)``. The pass stops after the first sample whose cumulative length (without
+    ``curvature``) or curvature (with it) exceeds ``limit``: what follows cannot change an
+    interpolation at ``limit`` or a rejection for too much curvature.
+
+    A kernel of its own (not inlined, no reference counting), as are
+    :func:`_place_obstacles`: the draw (:func:`draw_into`) runs with numba's runtime, whose
+    reference counting of the arrays in these loops would cost most of their time."""
     n = s.shape[0]
     step = length / (n - 1)
     top, slowest, previous = 0.0, math.inf, 0.0
@@ -441,15 +467,13 @@ def _geometry(kind: int, pf: np.ndarray, pi: np.ndarray, length: float, s: np.nd
         previous = speed
         slowest = min(slowest, speed)
         if curvature:
-            kappa[i] = abs(dx * ddy - dy * ddx) / math.pow(speed, 3.0)
+            kappa[i] = abs(dx * ddy - dy * ddx) / _cube(speed)
             top = max(top, kappa[i])
-    return top, slowest
-
-
-@kernel
-def _path_geometry(kind: int, pf: np.ndarray, pi: np.ndarray, length: float, s: np.ndarray,
-                   cum: np.ndarray, kappa: np.ndarray, buf: np.ndarray) -> None:
-    _geometry(kind, pf, pi, length, s, cum, kappa, buf, True)
+            if kappa[i] > limit:
+                return top, slowest, i + 1
+        elif cum[i] > limit:
+            return top, slowest, i + 1
+    return top, slowest, n
 
 
 @kernel(inline=True)
@@ -471,32 +495,32 @@ def _waypoints(n: int, lateral: np.ndarray, amp: float, scale: float, c: float, 
 
 
 @kernel(inline=True)
-def _draw_path(rng, kind: int, length: float, kappa: float, pf: np.ndarray, pi: np.ndarray,
-               path: np.ndarray, points: np.ndarray, s: np.ndarray, cum: np.ndarray,
-               kappa_s: np.ndarray, buf: np.ndarray) -> tuple:
+def _draw_path(g: int, kind: int, length: float, kappa: float, pf: np.ndarray, pi: np.ndarray,
+               path: np.ndarray, points: np.ndarray, lateral: np.ndarray, s: np.ndarray,
+               cum: np.ndarray, kappa_s: np.ndarray, buf: np.ndarray) -> tuple:
     """A path of ``kind`` (index into :data:`PATH_KINDS`) from the origin, ``length`` [m]
-    long, largest curvature ``kappa`` [1/m]: its kernel parameters into ``pf``, ``pi``, what
-    builds it (:func:`_task_path`) into ``path (6,)`` and ``points``. Returns
-    ``(path kind of path_at, its parameter floats, its end L, waypoints)``; ``n_pf = 0``:
-    a spline whose speed vanished (refused)."""
-    heading = rng.uniform(-math.pi, math.pi)
+    long, largest curvature ``kappa`` [1/m], drawn from the bit generator ``g``: its kernel
+    parameters into ``pf``, ``pi``, what builds it (:func:`_task_path`) into ``path (6,)``
+    and ``points``. Returns ``(path_at's kind, its parameter floats, its end L, waypoints)``;
+    no parameter floats: a spline whose speed vanished (refused)."""
+    heading = uniform(g, -math.pi, math.pi)
     pi[0] = 0
     if kind == _STRAIGHT:
         placed_params(0.0, 0.0, heading, pf)
         path[0], path[1] = length, heading
         return paths.STRAIGHT, 4, length, 0
     if kind == _SINE:
-        wavelength = rng.uniform(3.0, 6.0)
+        wavelength = uniform(g, 3.0, 6.0)
         k = 2.0 * math.pi / wavelength
-        amplitude = (-1.0 if rng.integers(0, 2) == 0 else 1.0) * kappa / c_pow(k, 2.0)
+        amplitude = (-1.0 if integers(g, 0, 2) == 0 else 1.0) * kappa / c_pow(k, 2.0)
         sine_params(0.0, 0.0, heading, amplitude, wavelength, pf)
-        _geometry(paths.SINE, pf, pi, length, s, cum, kappa_s, buf, False)
-        cut = _interp(length, cum, s)
+        n = _geometry(paths.SINE, pf, pi, length, s, cum, kappa_s, buf, False, length)[2]
+        cut = _interp(length, cum[:n], s[:n])
         path[0], path[1], path[2], path[3] = amplitude, wavelength, cut, heading
         return paths.SINE, 6, cut, 0
     if kind == _ARC:
         radius = 1.0 / max(kappa, MIN_ROUND_CURVATURE)
-        clockwise = rng.integers(0, 2) != 0
+        clockwise = integers(g, 0, 2) != 0
         start_angle = heading + (math.pi / 2 if clockwise else -math.pi / 2)
         cx, cy = -radius * math.cos(start_angle), -radius * math.sin(start_angle)
         laps = length / (2 * math.pi * radius)
@@ -509,20 +533,20 @@ def _draw_path(rng, kind: int, length: float, kappa: float, pf: np.ndarray, pi: 
         # one loop of the eight is longer than 4 * size (it spans 2 * size twice)
         turned = heading - math.pi / 4
         probe = lemniscate_params(0.0, 0.0, turned, size, length / (4.0 * size) + 0.5, pf)
-        _geometry(paths.LEMNISCATE, pf, pi, probe, s, cum, kappa_s, buf, False)
-        laps = _interp(length, cum, s) / (2 * math.pi)
+        n = _geometry(paths.LEMNISCATE, pf, pi, probe, s, cum, kappa_s, buf, False, length)[2]
+        laps = _interp(length, cum[:n], s[:n]) / (2 * math.pi)
         end = lemniscate_params(0.0, 0.0, turned, size, laps, pf)
         path[0], path[1], path[2] = size, laps, turned
         return paths.LEMNISCATE, 5, end, 0
     # waypoints: zig-zag offsets (alternating sides), so that growing them bends the spline
-    n = rng.integers(3, 6)
-    side = -1.0 if rng.integers(0, 2) == 0 else 1.0
-    lateral = np.zeros(n)
+    n = integers(g, 3, 6)
+    side = -1.0 if integers(g, 0, 2) == 0 else 1.0
+    lateral[0] = 0.0
     for i in range(1, n):
-        lateral[i] = (side if i % 2 else -side) * rng.uniform(0.4, 1.0)
+        lateral[i] = (side if i % 2 else -side) * uniform(g, 0.4, 1.0)
     c, sn = math.cos(heading), math.sin(heading)
     pi[0] = n
-    n_pf = n + 8 * (n - 1)
+    n_s = s.shape[0]
     # kappa_max * length does not change when the path is scaled: find the offsets that
     # give kappa * length on a unit chord (fixed-point steps, kappa_max ~ offsets), then
     # scale the path to the length
@@ -530,26 +554,66 @@ def _draw_path(rng, kind: int, length: float, kappa: float, pf: np.ndarray, pi: 
     for _ in range(8):
         _waypoints(n, lateral, amp, 1.0, c, sn, points)
         spline_params(points[:n], pf)
-        top, slowest = _geometry(paths.WAYPOINTS, pf, pi, pf[n - 1], s, cum, kappa_s, buf, True)
+        top, slowest = _geometry(paths.WAYPOINTS, pf, pi, pf[n - 1], s, cum, kappa_s, buf,
+                                 True, math.inf)[:2]
         if slowest <= MIN_PATH_SPEED:
             return paths.WAYPOINTS, 0, 0.0, n
-        got = top * cum[s.shape[0] - 1]
+        got = top * cum[n_s - 1]
         if target == 0.0 or got <= 0.0 or abs(got / target - 1.0) < 1e-3:
             break
         amp *= target / got
-    _waypoints(n, lateral, amp, length / cum[s.shape[0] - 1], c, sn, points)
+    _waypoints(n, lateral, amp, length / cum[n_s - 1], c, sn, points)
     spline_params(points[:n], pf)
-    return paths.WAYPOINTS, n_pf, pf[n - 1], n
+    return paths.WAYPOINTS, n + 8 * (n - 1), pf[n - 1], n
 
 
-@kernel(nrt=True)
-def draw_into(rng, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndarray, m: int,
+def draw_workspace_size(m: int, max_obstacles: int) -> int:
+    """Floats of scratch one draw of ``m`` robots and up to ``max_obstacles`` obstacles needs
+    (:func:`_draw_workspace`)."""
+    n_tracks = 5 * ((PATH_SAMPLES + 7) // 8) * m + 5 * m
+    edges = m * (m - 1) // 2 + m
+    return (3 * PATH_SAMPLES + 6 + PATH_FLOATS + 6 + 3 * MAX_WAYPOINTS + (2 * m + 1) * 2
+            + 7 * m + 4 * max_obstacles + 2 * n_tracks + 2 * m * m + 2 * m + edges)
+
+
+@kernel(inline=True)
+def _draw_workspace(row: np.ndarray, m: int, k: int) -> tuple:
+    """One draw's scratch as views of ``row`` (:func:`draw_workspace_size` floats)."""
+    n_s, n_tracks = PATH_SAMPLES, 5 * ((PATH_SAMPLES + 7) // 8) * m + 5 * m
+    o = 3 * n_s
+    samples = row[:o].reshape((3, n_s))
+    buf, pf, path = row[o:o + 6], row[o + 6:o + 6 + PATH_FLOATS], \
+        row[o + 6 + PATH_FLOATS:o + 12 + PATH_FLOATS]
+    o += 12 + PATH_FLOATS
+    points = row[o:o + 2 * MAX_WAYPOINTS].reshape((MAX_WAYPOINTS, 2))
+    lateral = row[o + 2 * MAX_WAYPOINTS:o + 3 * MAX_WAYPOINTS]
+    o += 3 * MAX_WAYPOINTS
+    work = row[o:o + 2 * (2 * m + 1)].reshape((2 * m + 1, 2))
+    o += 2 * (2 * m + 1)
+    planar = row[o:o + 6 * m].reshape((3, m, 2))  # formation points, start positions, slots
+    phi = row[o + 6 * m:o + 7 * m]
+    o += 7 * m
+    radii, placed = row[o:o + k], row[o + k:o + 4 * k].reshape((k, 3))
+    o += 4 * k
+    tracks = row[o:o + 2 * n_tracks].reshape((n_tracks, 2))
+    o += 2 * n_tracks
+    square = row[o:o + 2 * m * m].reshape((2, m, m))  # distances, weights
+    leader = row[o + 2 * m * m:o + 2 * m * m + 2 * m].reshape((2, m))
+    terms = row[o + 2 * m * m + 2 * m:o + 2 * m * m + 2 * m + m * (m - 1) // 2 + m]
+    return (samples[0], samples[1], samples[2], buf, pf, path, points, lateral, work,
+            planar[0], planar[1], planar[2], phi, radii, placed, tracks, square[0], square[1],
+            leader[0], leader[1], terms)
+
+
+@kernel
+def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndarray, m: int,
               max_obstacles: int, max_tries: int, weights: np.ndarray, tab_f: np.ndarray,
               tab_i: np.ndarray, drawn_f: np.ndarray, drawn_i: np.ndarray, poses: np.ndarray,
-              obstacles: np.ndarray) -> int:
-    """Draw env ``b``'s task from its generator ``rng`` by the rules of the module docstring
-    (the generator called in the same order, with the same arguments, as the Python draw
-    was) and write it: its kernel parameters into the table rows ``tab_f[b]``, ``tab_i[b]``
+              obstacles: np.ndarray, scratch: np.ndarray, pi: np.ndarray) -> int:
+    """Draw env ``b``'s task from the bit generator at ``g`` (:func:`~formation_envs.jit.
+    bitgen_address` of its generator) by the rules of the module docstring, the generator
+    called in the same order and with the same arguments as the Python draw called it, and
+    write it: its kernel parameters into the table rows ``tab_f[b]``, ``tab_i[b]``
     (:class:`~formation_envs.sim.TaskTables`; ``weights``: the reward weights every task
     shares), what rebuilds it and where it sits in the rows into ``drawn_f[b]``,
     ``drawn_i[b]`` (``F_*``, ``I_*``), its start poses into ``poses[b] (m, 3)`` and its
@@ -559,81 +623,89 @@ def draw_into(rng, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndarray
         sf: The draw's float parameters (:func:`draw_parameters`, ``S_*``).
         kinds, shapes: Indices into :data:`PATH_KINDS` / codes of
             :func:`~formation_envs.formations.shape_into` to draw from.
+        scratch: :func:`draw_workspace_size` floats; ``pi``: one int of scratch.
 
     Returns:
         The draws rejected before the task (``>= 0``), or the rule that rejected the last of
         ``max_tries`` draws (``*_RULE < 0``; its number in ``drawn_f[b, F_REASON]``).
     """
-    n_s = PATH_SAMPLES
-    s, cum, kappa_s, buf = np.empty(n_s), np.empty(n_s), np.empty(n_s), np.empty(6)
-    pf, pi = np.empty(PATH_FLOATS), np.zeros(1, dtype=np.int64)
-    path, points = np.zeros(6), np.zeros((MAX_WAYPOINTS, 2))
-    pts, work, xy, slots = np.empty((m, 2)), np.empty((2 * m + 1, 2)), np.empty((m, 2)), \
-        np.empty((m, 2))
-    phi, radii, placed = np.empty(m), np.empty(max_obstacles), np.zeros((max_obstacles, 3))
+    (s, cum, kappa_s, buf, pf, path, points, lateral, work, pts, xy, slots, phi, radii, placed,
+     tracks, d, w, dl, wl, terms) = _draw_workspace(scratch, m, max_obstacles)
+    n_s = s.shape[0]
     lo, hi = sf[S_CURVATURE], sf[S_CURVATURE + 1]
     r_robot, noise, activation = sf[S_ROBOT_RADIUS], sf[S_NOISE], sf[S_ACTIVATION]
     rule, number = 0, 0.0
     for attempt in range(max_tries):
+        last = attempt == max_tries - 1
         # -- path
-        kind = kinds[rng.integers(0, kinds.shape[0])]
-        length = rng.uniform(sf[S_LENGTH], sf[S_LENGTH + 1])
-        kappa = 0.0 if kind == _STRAIGHT else rng.uniform(lo, hi)
+        kind = kinds[integers(g, 0, kinds.shape[0])]
+        length = uniform(g, sf[S_LENGTH], sf[S_LENGTH + 1])
+        kappa = 0.0 if kind == _STRAIGHT else uniform(g, lo, hi)
         if kind in (_ARC, _LEMNISCATE):
             kappa = max(kappa, min(MIN_ROUND_CURVATURE, hi))
         for k in range(6):
             path[k] = 0.0
-        code, n_pf, end, n_way = _draw_path(rng, kind, length, kappa, pf, pi, path, points, s,
-                                            cum, kappa_s, buf)
-        measured, slowest = 0.0, 0.0
-        if n_pf:
-            measured, slowest = _geometry(code, pf, pi, end, s, cum, kappa_s, buf, True)
+        code, n_pf, end, n_way = _draw_path(g, kind, length, kappa, pf, pi, path, points,
+                                            lateral, s, cum, kappa_s, buf)
         # -- formation
-        shape = rng.integers(0, shapes.shape[0])
-        spacing = rng.uniform(sf[S_SPACING], sf[S_SPACING + 1])
-        jitter = rng.uniform(0.0, sf[S_JITTER])
+        shape = integers(g, 0, shapes.shape[0])
+        spacing = uniform(g, sf[S_SPACING], sf[S_SPACING + 1])
+        jitter = uniform(g, 0.0, sf[S_JITTER])
         shape_into(shapes[shape], m, spacing, pts, work)
         for i in range(m):
             for c in range(2):
-                pts[i, c] = pts[i, c] + rng.uniform(-1.0, 1.0) * jitter * spacing
+                pts[i, c] = pts[i, c] + uniform(g, -1.0, 1.0) * jitter * spacing
         centre(pts, m)
         # -- start poses
         x0, y0, dx0, dy0 = path_at(code, pf, pi, 0.0, buf)[:4]
         heading0 = math.atan2(dy0, dx0)
-        turn = heading0 + rng.uniform(-0.3, 0.3)
+        turn = heading0 + uniform(g, -0.3, 0.3)
         c, sn = math.cos(turn), math.sin(turn)
-        grow = rng.uniform(1.1, 1.3)
+        grow = uniform(g, 1.1, 1.3)
         for i in range(m):
             px, py = _rotate(grow * pts[i, 0], grow * pts[i, 1], c, sn)
-            xy[i, 0] = px + x0 + rng.uniform(-0.1, 0.1)
-            xy[i, 1] = py + y0 + rng.uniform(-0.1, 0.1)
+            xy[i, 0] = px + x0 + uniform(g, -0.1, 0.1)
+            xy[i, 1] = py + y0 + uniform(g, -0.1, 0.1)
             slots[i, 0], slots[i, 1] = _rotate(pts[i, 0], pts[i, 1], c, sn)
         for i in range(m):
-            phi[i] = heading0 + rng.uniform(-0.4, 0.4)
+            phi[i] = heading0 + uniform(g, -0.4, 0.4)
         # -- obstacles
-        n_obs = rng.integers(0, max_obstacles + 1)
+        n_obs = integers(g, 0, max_obstacles + 1)
         for j in range(n_obs):
-            radii[j] = rng.uniform(sf[S_RADIUS], sf[S_RADIUS + 1])
-        if n_pf == 0 or slowest <= MIN_PATH_SPEED:
-            rule, number = SPEED_RULE, slowest
-            continue
-        if not (lo <= measured <= hi):
-            rule, number = CURVATURE_RULE, measured
-            continue
+            radii[j] = uniform(g, sf[S_RADIUS], sf[S_RADIUS + 1])
+        # -- the rules, in order: the path's speed and curvature, the start gaps, the
+        # obstacles. Only the last draw's reason is reported, so an earlier draw stops at the
+        # first rule it is sure to fail: the gaps first (no path samples needed), the
+        # curvature as soon as a sample exceeds the range
         gap = math.inf
         for i in range(m):
             for k in range(i + 1, m):
                 ex, ey = xy[i, 0] - xy[k, 0], xy[i, 1] - xy[k, 1]
-                gap = min(gap, math.sqrt(ex * ex + ey * ey))
-        if gap < 2.0 * r_robot + 2.0 * noise + 0.1:
+                gap = min(gap, ex * ex + ey * ey)
+        gap = math.sqrt(gap)  # sqrt rounds monotonically: the root of the least square
+        crowded = gap < 2.0 * r_robot + 2.0 * noise + 0.1
+        if crowded and not last:
+            continue
+        measured, slowest, n_done = 0.0, 0.0, 0
+        if n_pf:
+            measured, slowest, n_done = _geometry(code, pf, pi, end, s, cum, kappa_s, buf, True,
+                                                  math.inf if last else hi)
+        if n_pf == 0 or slowest <= MIN_PATH_SPEED:
+            rule, number = SPEED_RULE, slowest
+            continue
+        if n_done < n_s or not (lo <= measured <= hi):
+            rule, number = CURVATURE_RULE, measured
+            continue
+        if crowded:
             rule, number = START_GAP_RULE, gap
             continue
-        if not _place_obstacles(rng, code, pf, pi, end, s, cum, xy, slots, radii[:n_obs],
-                                r_robot, noise, activation, placed, buf):
+        if not _place_obstacles(g, code, pf, pi, end, s, cum, xy, slots, radii[:n_obs],
+                                r_robot, noise, activation, placed, tracks, buf):
             rule, number = OBSTACLE_RULE, 0.0
             continue
         unit, form_f1, obst_f1, form_i1 = _write_task(n_pf, pf, pi, pts, sf, n_obs, placed,
-                                                      weights, tab_f[b], tab_i[b])
+                                                      weights, tab_f[b], tab_i[b], d, w, dl,
+                                                      wl, terms)
         row, irow = drawn_f[b], drawn_i[b]
         row[F_END], row[F_UNIT], row[F_LEADER], row[F_LEADER + 1] = end, unit, x0, y0
         row[F_LENGTH], row[F_CURVATURE], row[F_ARC_LENGTH] = length, measured, cum[n_s - 1]
@@ -658,23 +730,24 @@ def draw_into(rng, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndarray
     return rule
 
 
-@kernel(inline=True)
-def _place_obstacles(rng, code: int, pf: np.ndarray, pi: np.ndarray, end: float,
+@kernel
+def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: float,
                      s: np.ndarray, cum: np.ndarray, start: np.ndarray, slots: np.ndarray,
                      radii: np.ndarray, r_robot: float, noise: float, activation: float,
-                     out: np.ndarray, buf: np.ndarray) -> bool:
+                     out: np.ndarray, tracks: np.ndarray, buf: np.ndarray) -> bool:
     """Obstacles placed by the rules of the module docstring into ``out (n, 3)``; ``False``
     where one found no place in :data:`OBSTACLE_TRIES` tries.
 
     Args:
         start: ``(m, 2)`` the robots' start positions [m].
         slots: ``(m, 2)`` the formation's points around the leader, as it starts [m].
+        tracks: Scratch ``(5 ceil(n / 8) m + 5 m, 2)`` for the reference tracks.
     """
     n_s, m = s.shape[0], slots.shape[0]
     total = cum[n_s - 1]
     ex, ey = path_at(code, pf, pi, end, buf)[:2]
     reach = r_robot + noise + activation
-    tracks, n_tracks = np.empty((5 * ((n_s + 7) // 8) * m, 2)), 0
+    n_tracks = 0
     radius_f = 0.0
     for i in range(m):
         radius_f = max(radius_f, math.sqrt(slots[i, 0] * slots[i, 0] + slots[i, 1] * slots[i, 1]))
@@ -683,27 +756,26 @@ def _place_obstacles(rng, code: int, pf: np.ndarray, pi: np.ndarray, end: float,
         width = radius_f + r + activation
         found = False
         for _ in range(OBSTACLE_TRIES):
-            at = _interp(rng.uniform(0.0, max(total - 1.0, 0.0)), cum, s)
+            at = _interp(uniform(g, 0.0, max(total - 1.0, 0.0)), cum, s)
             qx, qy, dqx, dqy = path_at(code, pf, pi, at, buf)[:4]
             h = _py_hypot(dqx, dqy)
-            offset = rng.uniform(-width, width)
+            offset = uniform(g, -width, width)
             cx, cy = qx + offset * (-dqy / h), qy + offset * (dqx / h)
+            # sqrt rounds correctly and monotonically: the root of the smallest square is the
+            # smallest distance, bit for bit
             near = math.inf
             for i in range(m):
                 dx, dy = start[i, 0] - cx, start[i, 1] - cy
-                near = min(near, math.sqrt(dx * dx + dy * dy))
-            if near - r < reach:
+                near = min(near, dx * dx + dy * dy)
+            if math.sqrt(near) - r < reach:
                 continue
             dx, dy = ex - cx, ey - cy
             if math.sqrt(dx * dx + dy * dy) - r < radius_f + r_robot + 0.3:
                 continue
             if n_tracks == 0:  # the robots' reference tracks, once needed
-                n_tracks = _tracks(code, pf, pi, s, slots, tracks, buf)
-            near = math.inf
-            for k in range(n_tracks):
-                dx, dy = tracks[k, 0] - cx, tracks[k, 1] - cy
-                near = min(near, math.sqrt(dx * dx + dy * dy))
-            if near - r < r_robot + TRACK_MARGIN:
+                n_tracks = _tracks(code, pf, pi, s, slots, tracks[5 * m:], tracks[:5 * m], buf)
+            if _near_track(tracks[5 * m:5 * m + n_tracks], 5 * m, at / s[n_s - 1] * (n_s - 1) / 8,
+                           cx, cy, r, r_robot + TRACK_MARGIN):
                 continue
             gap = math.inf
             for k in range(j):
@@ -720,35 +792,62 @@ def _place_obstacles(rng, code: int, pf: np.ndarray, pi: np.ndarray, end: float,
 
 
 @kernel(inline=True)
+def _near_track(tracks: np.ndarray, block: int, first: float, cx: float, cy: float, r: float,
+                limit: float) -> bool:
+    """Whether an obstacle of radius ``r`` at ``(cx, cy)`` comes within ``limit`` of the
+    ``tracks`` (blocks of ``block`` points, one block per 8th path sample):
+    ``sqrt(min |track - c|^2) - r < limit``. The blocks are scanned from ``first`` (where
+    the obstacle sits along the path) on, round the end, and the scan stops once the
+    closest point so far is close enough: sqrt and the subtraction round monotonically, so
+    the answer is the full minimum's, bit for bit."""
+    n_blocks = tracks.shape[0] // block
+    start = min(max(int(first + 0.5), 0), n_blocks - 1)
+    near = math.inf
+    for t in range(n_blocks):
+        b = start + t if start + t < n_blocks else start + t - n_blocks
+        for k in range(b * block, (b + 1) * block):
+            dx, dy = tracks[k, 0] - cx, tracks[k, 1] - cy
+            near = min(near, dx * dx + dy * dy)
+        if math.sqrt(near) - r < limit:
+            return True
+    return False
+
+
+@kernel(inline=True)
 def _tracks(code: int, pf: np.ndarray, pi: np.ndarray, s: np.ndarray, slots: np.ndarray,
-            out: np.ndarray, buf: np.ndarray) -> int:
+            out: np.ndarray, turned: np.ndarray, buf: np.ndarray) -> int:
     """The robots' reference tracks into ``out``: the path at every 8th sample shifted by
     each slot ``(m, 2)`` [m], the formation turned by 5 angles from ``-TRACK_TURN`` to
-    ``TRACK_TURN`` (its final orientation depends on the start noise). Returns the count."""
-    n = 0
+    ``TRACK_TURN`` (its final orientation depends on the start noise; ``turned``: scratch
+    ``(5 m, 2)``). Returns the count."""
+    m = slots.shape[0]
     step = (TRACK_TURN - -TRACK_TURN) / 4  # numpy.linspace(-TRACK_TURN, TRACK_TURN, 5)
     for t in range(5):
         a = t * step + -TRACK_TURN if t < 4 else TRACK_TURN
         ca, sa = math.cos(a), math.sin(a)
-        for k in range(0, s.shape[0], 8):
-            px, py = path_at(code, pf, pi, s[k], buf)[:2]
-            for i in range(slots.shape[0]):
-                # slots @ [[cos a, sin a], [-sin a, cos a]] as numpy's @ rounds it
-                tx = fma(slots[i, 1], -sa, slots[i, 0] * ca + 0.0)
-                ty = fma(slots[i, 1], ca, slots[i, 0] * sa + 0.0)
-                out[n, 0], out[n, 1] = px + tx, py + ty
-                n += 1
+        for i in range(m):
+            # slots @ [[cos a, sin a], [-sin a, cos a]] as numpy's @ rounds it
+            turned[t * m + i, 0] = fma(slots[i, 1], -sa, slots[i, 0] * ca + 0.0)
+            turned[t * m + i, 1] = fma(slots[i, 1], ca, slots[i, 0] * sa + 0.0)
+    n = 0
+    for k in range(0, s.shape[0], 8):
+        px, py = path_at(code, pf, pi, s[k], buf)[:2]
+        for j in range(5 * m):
+            out[n, 0], out[n, 1] = px + turned[j, 0], py + turned[j, 1]
+            n += 1
     return n
 
 
 @kernel(inline=True)
 def _write_task(n_pf: int, pf: np.ndarray, pi: np.ndarray, pts: np.ndarray, sf: np.ndarray,
                 n_obs: int, placed: np.ndarray, weights: np.ndarray, row: np.ndarray,
-                irow: np.ndarray) -> tuple:
+                irow: np.ndarray, d: np.ndarray, w: np.ndarray, dl: np.ndarray, wl: np.ndarray,
+                terms: np.ndarray) -> tuple:
     """A task's rows of the kernels' tables (:func:`~formation_envs.sim.pack`'s layout:
     path, formation, obstacles, reward weights; zero-padded): the drawn path ``pf``, ``pi``,
     the rigid formation of ``pts`` with
-    :func:`~formation_envs.formations.rigid_with_stiffness`'s weights, the placed obstacles.
+    :func:`~formation_envs.formations.rigid_with_stiffness`'s weights, the placed obstacles
+    (``d``, ``w``: scratch ``(m, m)``; ``dl``, ``wl``: ``(m,)``; ``terms``: one per edge).
     Returns ``(the formation's error unit, the ends of the formation's and the obstacles'
     floats, the end of the formation's ints)``."""
     m = pts.shape[0]
@@ -757,13 +856,13 @@ def _write_task(n_pf: int, pf: np.ndarray, pi: np.ndarray, pts: np.ndarray, sf: 
     irow[0] = pi[0]
     # the formation: rigid_with_stiffness(pts) = from_points(pts, k, LEADER_RATIO k)
     weight = rigid_weight(pts, sf[S_STIFFNESS], sf[S_LEADER_RATIO])
-    d, w, dl, wl = np.empty((m, m)), np.full((m, m), weight), np.empty(m), \
-        np.full(m, sf[S_LEADER_RATIO] * weight)
     for i in range(m):
-        w[i, i] = 0.0
+        for j in range(m):
+            w[i, j] = weight if i != j else 0.0
+        wl[i] = sf[S_LEADER_RATIO] * weight
     point_distances(pts, d, dl)
     n_e = pack_rigid(d, w, dl, wl, row[n_pf:], irow[1:])
-    unit = max(rigid_error_unit(row[n_pf:], n_e, sf[S_FORMATION_SCALE], np.empty(n_e)), 1e-12)
+    unit = max(rigid_error_unit(row[n_pf:], n_e, sf[S_FORMATION_SCALE], terms), 1e-12)
     o = n_pf + 2 * n_e
     for j in range(n_obs):
         row[o + 3 * j], row[o + 3 * j + 1], row[o + 3 * j + 2] = placed[j, 0], placed[j, 1], \
@@ -776,6 +875,48 @@ def _write_task(n_pf: int, pf: np.ndarray, pi: np.ndarray, pts: np.ndarray, sf: 
     for k in range(2 + 2 * n_e, irow.shape[0]):
         irow[k] = 0
     return unit, n_pf + 2 * n_e, o, 2 + 2 * n_e
+
+
+@kernel
+def draw_serial(addresses: np.ndarray, idx: np.ndarray, sf: np.ndarray, kinds: np.ndarray,
+                shapes: np.ndarray, m: int, max_obstacles: int, max_tries: int,
+                weights: np.ndarray, tab_f: np.ndarray, tab_i: np.ndarray, drawn_f: np.ndarray,
+                drawn_i: np.ndarray, poses: np.ndarray, obstacles: np.ndarray,
+                results: np.ndarray, chunks: int, scratch: np.ndarray,
+                scratch_i: np.ndarray) -> None:
+    """:func:`draw_into` for the envs ``idx`` in turn (env ``idx[r]`` from the bit generator
+    at ``addresses[r]``, its result into ``results[r]``); ``chunks`` is ignored."""
+    for r in range(idx.shape[0]):
+        results[r] = draw_into(addresses[r], idx[r], sf, kinds, shapes, m, max_obstacles,
+                               max_tries, weights, tab_f, tab_i, drawn_f, drawn_i, poses,
+                               obstacles, scratch[0], scratch_i[0])
+
+
+@kernel(parallel=True)
+def draw_parallel(addresses: np.ndarray, idx: np.ndarray, sf: np.ndarray, kinds: np.ndarray,
+                  shapes: np.ndarray, m: int, max_obstacles: int, max_tries: int,
+                  weights: np.ndarray, tab_f: np.ndarray, tab_i: np.ndarray,
+                  drawn_f: np.ndarray, drawn_i: np.ndarray, poses: np.ndarray,
+                  obstacles: np.ndarray, results: np.ndarray, chunks: int,
+                  scratch: np.ndarray, scratch_i: np.ndarray) -> None:
+    """:func:`draw_serial` with the envs split into ``chunks`` over numba's threads (every
+    env's generator its own: each generator's stream is the same as in turn)."""
+    n = idx.shape[0]
+    for c in numba.prange(chunks):
+        for r in range(c * n // chunks, (c + 1) * n // chunks):
+            results[r] = draw_into(addresses[r], idx[r], sf, kinds, shapes, m, max_obstacles,
+                                   max_tries, weights, tab_f, tab_i, drawn_f, drawn_i, poses,
+                                   obstacles, scratch[c], scratch_i[c])
+
+
+def resolve_lapack() -> None:
+    """Call the LAPACK routines the draw uses (``dgesv``, ``dsyevd``) once from this thread.
+
+    numba looks each routine up under the GIL on its first call; in a worker thread of
+    :func:`draw_parallel` that call would wait for the GIL its caller holds. Call this
+    before the first parallel draw of a process (cheap afterwards)."""
+    spline_params(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 0.0]]), np.empty(19))
+    rigid_weight(fm.regular_polygon(3), TARGET_STIFFNESS, LEADER_RATIO)
 
 
 def draw_parameters(template: ScenarioConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -868,7 +1009,7 @@ def path_geometry(path: paths.Path, n: int = PATH_SAMPLES) -> tuple[np.ndarray, 
     :func:`_geometry`)."""
     kind, pf, pi = path.kernel_args
     s, cum, kappa = np.empty(n), np.empty(n), np.empty(n)
-    _path_geometry(kind, pf, pi, float(path.length), s, cum, kappa, np.empty(6))
+    _geometry(kind, pf, pi, float(path.length), s, cum, kappa, np.empty(6), True, math.inf)
     raise_callback_error()
     return s, cum, kappa
 
@@ -897,8 +1038,9 @@ def draw_task(template: ScenarioConfig, rng: np.random.Generator) -> tuple[Scena
     drawn_f, drawn_i = np.zeros((1, F_POINTS + 2 * m)), np.zeros((1, DRAWN_INTS), dtype=np.int64)
     poses, obstacles = np.zeros((1, m, 3)), np.zeros((1, k, 3))
     sf, kinds, shapes = draw_parameters(template)
-    result = draw_into(rng, 0, sf, kinds, shapes, m, k, spec.max_tries, weights, tab_f, tab_i,
-                       drawn_f, drawn_i, poses, obstacles)
+    result = draw_into(bitgen_address(rng), 0, sf, kinds, shapes, m, k, spec.max_tries, weights,
+                       tab_f, tab_i, drawn_f, drawn_i, poses, obstacles,
+                       np.zeros(draw_workspace_size(m, k)), np.zeros(1, dtype=np.int64))
     if result < 0:
         raise rejection_error(template, result, float(drawn_f[0, F_REASON]))
     return (task_config(template, drawn_f[0], drawn_i[0], poses[0], obstacles[0]),

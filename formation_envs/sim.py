@@ -36,15 +36,16 @@ import numba
 import numpy as np
 
 from . import jit
+from . import procedural as pr
 from .config import ScenarioConfig
 from .coordination import Coordination, advance, rates, reference_kinematics
 from .dynamics import clip, wrap, wrap_angle
 from .formations import PYTHON_CALLABLE as PYTHON_FORMATION
-from .formations import value_gradient
-from .jit import kernel
+from .formations import RIGID, value_gradient
+from .jit import kernel, uniform
 from .observations import Geometry, ObservationLayout, nearest_gaps, observe_robot, pairwise_geometry
 from .paths import PYTHON_CALLABLE as PYTHON_PATH
-from .procedural import TaskParams, check_template, draw_task
+from .procedural import TaskParams, check_template
 from .rewards import REWARD_TERMS, effort_scale, packed_weights, robot_terms
 
 #: The scenario's scalar parameters as the kernels read them (``p.<field>``).
@@ -379,6 +380,17 @@ def derive(model, tab_f, tab_i, pose, xt, s0, applied, mask, robot_d, env_d, scr
 
 
 @kernel
+def _uniforms(addresses: np.ndarray, out: np.ndarray) -> None:
+    """``out[r] = rng_r.uniform(-1, 1, out.shape[1:])`` for the generator of each bit
+    generator ``addresses[r]`` (:func:`~formation_envs.jit.bitgen_address`), in turn (the
+    same stream, envs sharing a generator included)."""
+    for r in range(out.shape[0]):
+        for i in range(out.shape[1]):
+            for c in range(out.shape[2]):
+                out[r, i, c] = uniform(addresses[r], -1.0, 1.0)
+
+
+@kernel
 def _count_nonfinite(x: np.ndarray) -> int:
     """Number of NaN/inf entries of ``x``."""
     n = 0
@@ -468,11 +480,16 @@ class TaskTables:
         ints: ``(B, W_i)`` each env's integer parameters (zero-padded).
     """
 
-    def __init__(self, num_envs: int, packed: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    def __init__(self, num_envs: int, packed: tuple[np.ndarray, np.ndarray, np.ndarray],
+                 widths: tuple[int, int] = (0, 0)) -> None:
+        """Every row holds ``packed`` (:func:`pack`); the rows are at least ``widths``
+        (floats, ints) wide (zero-padded)."""
         rec, floats, ints = packed
         self.record = np.repeat(rec, num_envs)
-        self.floats = np.tile(floats, (num_envs, 1))
-        self.ints = np.tile(ints, (num_envs, 1))
+        self.floats = np.zeros((num_envs, max(floats.size, widths[0])))
+        self.floats[:, :floats.size] = floats
+        self.ints = np.zeros((num_envs, max(ints.size, widths[1])), dtype=np.int64)
+        self.ints[:, :ints.size] = ints
 
     def put(self, b: int, packed: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
         """Make ``packed`` (:func:`pack`) env ``b``'s task; the tables widen as needed."""
@@ -488,9 +505,50 @@ class TaskTables:
             table[b, row.size:] = 0
         self.record[b] = rec[0]
 
+    def put_drawn(self, idx: np.ndarray, drawn_f: np.ndarray, drawn_i: np.ndarray) -> None:
+        """Complete the records of the envs ``idx`` whose rows
+        :func:`~formation_envs.procedural.draw_into` wrote (``drawn_f``, ``drawn_i``: its
+        records of those envs): the path's kind and end, the formation's error unit, and
+        where path, formation, obstacles and reward weights sit in the rows."""
+        rec = self.record
+        path_f1, form_f1, obst_f1 = (drawn_i[:, pr.I_PATH_F1], drawn_i[:, pr.I_FORM_F1],
+                                     drawn_i[:, pr.I_OBST_F1])
+        for name, value in (
+            ("length", drawn_f[:, pr.F_END]), ("formation_unit", drawn_f[:, pr.F_UNIT]),
+            ("path_kind", drawn_i[:, pr.I_PATH_CODE]), ("form_kind", RIGID),
+            ("path_f0", 0), ("path_f1", path_f1), ("path_i0", 0), ("path_i1", 1),
+            ("form_f0", path_f1), ("form_f1", form_f1), ("form_i0", 1),
+            ("form_i1", drawn_i[:, pr.I_FORM_I1]), ("obst_f0", form_f1), ("obst_f1", obst_f1),
+            ("reward_f0", obst_f1),
+        ):
+            rec[name][idx] = value
+
     def args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(record, floats, ints)``: the kernels' first three arguments."""
         return self.record, self.floats, self.ints
+
+
+class _Draws:
+    """A procedural simulator's draws: what :func:`~formation_envs.procedural.draw_into`
+    draws from and writes besides the tables (per env: the record the task is rebuilt
+    from, its obstacles), its scratch, and the configs and parameters built from the draws
+    (``None`` until read)."""
+
+    def __init__(self, config: ScenarioConfig, num_envs: int, chunks: int,
+                 weights: np.ndarray) -> None:
+        spec = config.procedural
+        m, k = spec.m, spec.max_obstacles
+        self.parameters = (*pr.draw_parameters(config), m, k, spec.max_tries, weights)
+        self.floats = np.zeros((num_envs, pr.F_POINTS + 2 * m))
+        self.ints = np.zeros((num_envs, pr.DRAWN_INTS), dtype=np.int64)
+        self.obstacles = np.zeros((num_envs, k, 3))
+        self.chunks = chunks
+        if chunks > 1:
+            pr.resolve_lapack()
+        self.scratch = np.zeros((chunks, pr.draw_workspace_size(m, k)))
+        self.scratch_i = np.zeros((chunks, 1), dtype=np.int64)
+        self.tasks: list[ScenarioConfig | None] = [config] * num_envs
+        self.params: list[TaskParams | None] = [None] * num_envs
 
 
 class FormationSim:
@@ -499,9 +557,9 @@ class FormationSim:
     Each env's task (path, formation, obstacles, start poses and the scalars derived from
     them) is a row of the kernels' tables (:class:`TaskTables`), so the envs of a batch may
     hold different tasks: for a ``procedural`` config (``config.procedural`` set) every
-    reset of an env draws a new task for it from its own generator
-    (:func:`~formation_envs.procedural.draw_task`) and writes it into its rows; a fixed
-    scenario has the same task in every row.
+    reset of an env draws a new task for it from its own generator, compiled, straight into
+    its rows (:func:`~formation_envs.procedural.draw_into`, one call for all the envs
+    reset); a fixed scenario has the same task in every row.
 
     Args:
         config: The validated scenario.
@@ -527,9 +585,10 @@ class FormationSim:
         obstacles: ``(K, 3)`` the scenario's obstacles (x [m], y [m], radius [m]);
             procedural: ``(B, K, 3)`` each env's, padded with zero rows to
             ``K = procedural.max_obstacles``.
-        tasks: Procedural: the ``B`` drawn tasks (ordinary configs); else ``None``.
+        tasks: Procedural: the ``B`` drawn tasks (ordinary configs, built when first read);
+            else ``None``.
         task_params: Procedural: the ``B`` :class:`~formation_envs.procedural.TaskParams`
-            (what was drawn); else ``None``.
+            (what was drawn, built when first read); else ``None``.
 
     The state arrays are updated in place by every step (copy what you keep); any of
     them may be replaced by an array of the same shape and dtype.
@@ -551,15 +610,15 @@ class FormationSim:
         #: Procedural: the generator's spec (each reset draws a task); else ``None``.
         self.procedural = spec
         self.coordination = Coordination(config.path, config.formation, config.gains, dt)
-        self.tasks: list[ScenarioConfig] | None = None if spec is None else [config] * b
-        self.task_params: list[TaskParams | None] | None = None if spec is None else [None] * b
         k_max = config.n_obstacles if spec is None else spec.max_obstacles
         self._obstacles = np.zeros((b, k_max, 3), dtype=dt)
         self._start_poses = np.zeros((b, m, 3))
         self._start_leader = np.zeros((b, 2), dtype=dt)
         self._formation_unit = np.zeros(b)
         self.path_length = np.zeros(b)
-        self._tables = TaskTables(b, self._pack(config))
+        weights = packed_weights(config.rewards)
+        widths = (0, 0) if spec is None else pr.table_widths(m, k_max, weights.size)
+        self._tables = TaskTables(b, self._pack(config), widths)
         self._set_task(np.arange(b), config)
         self.pose = np.zeros((b, m, 3), dtype=dt)
         self.xt = np.zeros((b, m, 2), dtype=dt)
@@ -591,6 +650,8 @@ class FormationSim:
         # the ctypes callbacks of Python user functions need the interpreter: one thread
         parallel = b >= jit.PARALLEL_MIN_ENVS and not python_callable
         self._parallel = parallel
+        if spec is not None:
+            self._draw = _Draws(config, b, self._max_chunks if parallel else 1, weights)
         self._step_kernel = step_parallel if parallel else step_serial
         self._step_dispatcher = _step_parallel if parallel else step_serial
         self._observe_kernel = observe_parallel if parallel else observe_serial
@@ -626,12 +687,65 @@ class FormationSim:
         self._obstacles[idx] = 0.0
         self._obstacles[idx, :k] = np.asarray(task.obstacles, dtype=self.dtype).reshape(-1, 3)
 
+    def _addresses(self, idx: np.ndarray) -> np.ndarray:
+        """The bit generators of the envs ``idx`` (:func:`~formation_envs.jit.bitgen_address`)."""
+        rngs = self._rngs
+        return np.fromiter((jit.bitgen_address(rngs[i]) for i in idx.tolist()), dtype=np.int64,
+                           count=idx.size)
+
     def _draw_tasks(self, idx: np.ndarray) -> None:
-        """Procedural: draw a new task for each env of ``idx`` from its own generator."""
-        for i in idx:
-            task, params = draw_task(self.config, self._rngs[int(i)])
-            self._set_task(np.array([i]), task)
-            self.tasks[int(i)], self.task_params[int(i)] = task, params
+        """Procedural: draw a new task for each env of ``idx`` from its own generator, into
+        its rows of the tables and its read-outs (one compiled call for all of them:
+        :func:`~formation_envs.procedural.draw_parallel` over numba's threads, or
+        :func:`~formation_envs.procedural.draw_serial` for a small batch or envs that share
+        a generator)."""
+        draw = self._draw
+        addresses = self._addresses(idx)
+        results = np.empty(idx.size, dtype=np.int64)
+        shared = np.unique(addresses).size < addresses.size
+        kernel = pr.draw_serial if draw.chunks == 1 or shared else pr.draw_parallel
+        kernel(addresses, idx, *draw.parameters, *self._tables.args()[1:], draw.floats,
+               draw.ints, self._start_poses, draw.obstacles, results,
+               min(draw.chunks, idx.size), draw.scratch, draw.scratch_i)
+        done = idx[results >= 0]
+        self._tables.put_drawn(done, draw.floats[done], draw.ints[done])
+        self._formation_unit[done] = draw.floats[done, pr.F_UNIT]
+        self.path_length[done] = draw.floats[done, pr.F_END]
+        self._start_leader[done] = draw.floats[done, pr.F_LEADER:pr.F_LEADER + 2]
+        self._obstacles[done] = draw.obstacles[done]
+        for i in done.tolist():
+            draw.tasks[i] = draw.params[i] = None
+        if done.size < idx.size:
+            first = int(np.flatnonzero(results < 0)[0])
+            raise pr.rejection_error(self.config, int(results[first]),
+                                     float(draw.floats[idx[first], pr.F_REASON]))
+
+    @property
+    def tasks(self) -> list[ScenarioConfig] | None:
+        """Procedural: the ``B`` drawn tasks, ordinary configs (built on first read of each
+        draw, through the public classes: :func:`~formation_envs.procedural.task_config`);
+        else ``None``."""
+        if self.procedural is None:
+            return None
+        draw = self._draw
+        for b, task in enumerate(draw.tasks):
+            if task is None:
+                draw.tasks[b] = pr.task_config(self.config, draw.floats[b], draw.ints[b],
+                                               self._start_poses[b], draw.obstacles[b])
+        return list(draw.tasks)
+
+    @property
+    def task_params(self) -> list[TaskParams] | None:
+        """Procedural: the ``B`` :class:`~formation_envs.procedural.TaskParams` (what was
+        drawn; built on first read); else ``None``."""
+        if self.procedural is None:
+            return None
+        draw = self._draw
+        for b, params in enumerate(draw.params):
+            if params is None:
+                draw.params[b] = pr.task_params(self.config, draw.floats[b], draw.ints[b],
+                                                draw.obstacles[b])
+        return list(draw.params)
 
     @property
     def obstacles(self) -> np.ndarray:
@@ -722,8 +836,8 @@ class FormationSim:
         noise = np.zeros((idx.size, self.m, 3))
         if cfg.init_position_noise > 0 or cfg.init_heading_noise > 0:
             bound = np.array([cfg.init_position_noise] * 2 + [cfg.init_heading_noise])
-            for row, i in enumerate(idx):
-                noise[row] = self._rngs[int(i)].uniform(-1.0, 1.0, size=(self.m, 3)) * bound
+            _uniforms(self._addresses(idx), noise)  # each env's rng.uniform(-1, 1, (m, 3))
+            noise *= bound
         pose = (self._start_poses[idx] + noise).astype(self.dtype)
         pose[..., 2] = wrap_angle(pose[..., 2])
         self.pose[idx] = pose
@@ -907,9 +1021,9 @@ class FormationSim:
         if self.procedural is None:
             return pairwise_geometry(xy, self.obstacles, r)
         k_max, parts = self._obstacles.shape[1], []
-        for b, task in enumerate(self.tasks):
-            g = pairwise_geometry(xy[b:b + 1], self._obstacles[b, :task.n_obstacles], r)
-            pad = k_max - task.n_obstacles
+        for b, k in enumerate(self._draw.ints[:, pr.I_OBSTACLES].tolist()):
+            g = pairwise_geometry(xy[b:b + 1], self._obstacles[b, :k], r)
+            pad = k_max - k
             parts.append(dataclasses.replace(
                 g, obstacle_diff=np.pad(g.obstacle_diff, ((0, 0), (0, 0), (0, pad), (0, 0))),
                 obstacle_clearance=np.pad(g.obstacle_clearance, ((0, 0), (0, 0), (0, pad)),

@@ -4,6 +4,7 @@ split's disjointness, the expert's solvability, and reset by mask."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import os
 
@@ -14,17 +15,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import formation_envs as fe
-from formation_envs import scenarios
+from formation_envs import formations, paths, scenarios
 from formation_envs.actors import ExpertPolicy
 from formation_envs.config import UnknownConfigKeyError, with_overrides
 from formation_envs.envs.vector import FormationVectorEnv
+from formation_envs.jit import PARALLEL_MIN_ENVS
 from formation_envs.procedural import (
     ProceduralSpec,
     draw_task,
     max_curvature,
+    path_geometry,
 )
 from formation_envs.rollout import record_episodes
-from formation_envs.sim import FormationSim, make_sim
+from formation_envs.sim import FormationSim, make_sim, pack
 
 EXAMPLES = int(os.environ.get("FORMATION_HYPOTHESIS_EXAMPLES", "60"))
 ID = "FormationEnvs/Procedural-v1"
@@ -181,6 +184,62 @@ def test_a_batch_of_different_tasks_equals_each_task_alone(precision):
             np.testing.assert_array_equal(sim.xt[b], single.xt[0])
             np.testing.assert_array_equal(result.reward[b], alone.reward[0])
             np.testing.assert_array_equal(sim.observe()[b], single.observe()[0])
+
+
+PATH_CLASSES = {"straight": paths.StraightPath, "sine": paths.SinePath, "arc": paths.CirclePath,
+                "lemniscate": paths.LemniscatePath, "waypoints": paths.WaypointPath}
+
+
+@pytest.mark.parametrize("split", ["train", "test"])
+def test_compiled_draws_equal_their_tasks_rebuilt_through_the_public_classes(split):
+    """The compiled draw of a batch (one parallel call; env b seeded b, 256 seeds) against
+    an independent reference per env: its config's path and formation rebuilt field by
+    field through their public classes pack (sim.pack) to exactly the record and table
+    rows the kernel wrote; that path's own geometry gives the TaskParams' length and
+    curvature; the read-outs are the config's; and the same seed drawn alone (draw_task,
+    the serial kernel) gives the same task and parameters."""
+    cfg = scenarios.get("procedural", split=split)
+    spec, ranges = cfg.procedural, cfg.procedural.ranges(split)
+    n = max(256, PARALLEL_MIN_ENVS)
+    sim = make_sim(cfg, num_envs=n, seed=0)
+    assert sim._parallel  # the batch is drawn by the parallel kernel
+    record, floats, ints = sim._tables.args()
+    kinds = set()
+    for b in range(n):
+        task, params = sim.tasks[b], sim.task_params[b]
+        path = type(task.path)(**{f.name: getattr(task.path, f.name)
+                                  for f in dataclasses.fields(task.path) if f.init})
+        form = task.formation
+        formation = formations.RigidFormation(form.distances, form.weights,
+                                              form.leader_distances, form.leader_weights)
+        rebuilt = dataclasses.replace(task, path=path, formation=formation)
+        unit = max(formation.scaled_value(cfg.rewards.formation_scale), 1e-12)
+        rec, row_f, row_i = pack(rebuilt, sim.layout, unit)
+        assert record[b] == rec[0], f"env {b}: record"
+        np.testing.assert_array_equal(floats[b, :row_f.size], row_f)
+        np.testing.assert_array_equal(ints[b, :row_i.size], row_i)
+        assert not floats[b, row_f.size:].any() and not ints[b, row_i.size:].any()
+        # what was drawn, measured on the rebuilt task
+        _, cum, kappa = path_geometry(path)
+        assert isinstance(path, PATH_CLASSES[params.path_kind]) and params.split == split
+        assert params.path_length == cum[-1] and params.curvature == kappa.max()
+        assert ranges.curvature[0] <= params.curvature <= ranges.curvature[1]
+        assert params.obstacle_radii == tuple(r for _, _, r in task.obstacles)
+        assert params.shape in spec.shapes and params.rejections >= 0
+        assert ranges.spacing[0] <= params.spacing <= ranges.spacing[1]
+        assert 0.0 <= params.jitter <= spec.jitter
+        np.testing.assert_array_equal(sim.initial_poses[b], np.asarray(task.initial_poses))
+        k = len(task.obstacles)
+        np.testing.assert_array_equal(sim.obstacles[b, :k], np.reshape(task.obstacles, (k, 3)))
+        assert sim.path_length[b] == path.length and sim.formation_unit[b] == unit
+        np.testing.assert_array_equal(sim._start_leader[b], path.evaluate(np.zeros(1))[0][0])
+        # the same seed alone
+        alone, alone_params = draw_task(cfg, np.random.default_rng(b))
+        assert alone == task and alone_params == params
+        kinds.add(params.path_kind)
+    # every kind the split accepts (the test split's range refuses every lemniscate drawn)
+    assert kinds == ({"straight", "sine", "arc", "lemniscate", "waypoints"} if split == "train"
+                     else {"sine", "arc", "waypoints"})
 
 
 # ------------------------------------------------------------------------------------------
