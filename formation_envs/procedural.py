@@ -443,19 +443,25 @@ def _cube(x: float) -> float:
     return cube + (fma(x, square, -cube) + x * square_lo)
 
 
+#: ``_geometry``'s curvature modes: none, the largest only, every sample's.
+NO_CURVATURE, LARGEST_CURVATURE, EVERY_CURVATURE = 0, 1, 2
+_BELOW = 1.0 - 2.0**-50  # see _geometry
+
+
 @kernel
 def _geometry(kind: int, pf: np.ndarray, pi: np.ndarray, length: float, s: np.ndarray,
-              cum: np.ndarray, kappa: np.ndarray, buf: np.ndarray, curvature: bool,
+              cum: np.ndarray, kappa: np.ndarray, buf: np.ndarray, curvature: int,
               limit: float) -> tuple:
-    r""":func:`path_geometry` into ``s``, ``cum`` and (with ``curvature``) ``kappa`` (each
-    ``(n,)``); returns ``(largest curvature [1/m] (0 without curvature), smallest speed,
+    r""":func:`path_geometry` into ``s``, ``cum`` and (``EVERY_CURVATURE``) ``kappa`` (each
+    ``(n,)``); returns ``(largest curvature [1/m] (0 with NO_CURVATURE), smallest speed,
     samples done)``. The pass stops after the first sample whose cumulative length (without
-    ``curvature``) or curvature (with it) exceeds ``limit``: what follows cannot change an
+    curvature) or curvature (with it) exceeds ``limit``: what follows cannot change an
     interpolation at ``limit`` or a rejection for too much curvature.
 
-    A kernel of its own (not inlined, no reference counting), as are
-    :func:`_place_obstacles`: the draw (:func:`draw_into`) runs with numba's runtime, whose
-    reference counting of the arrays in these loops would cost most of their time."""
+    ``LARGEST_CURVATURE`` divides only where the sample can raise the maximum: a numerator
+    ``|p' x p''|`` at most ``fl(fl(top * |p'|^3) (1 - 2^-50))`` bounds the quotient below
+    ``top`` whatever the roundings, so the maximum is the one of every sample's, bit for bit.
+    (A kernel of its own, as is :func:`_place_obstacles`: one compiled copy for all callers.)"""
     n = s.shape[0]
     step = length / (n - 1)
     top, slowest, previous = 0.0, math.inf, 0.0
@@ -466,12 +472,19 @@ def _geometry(kind: int, pf: np.ndarray, pi: np.ndarray, length: float, s: np.nd
         cum[i] = 0.0 if i == 0 else cum[i - 1] + (0.5 * (speed + previous)) * (s[i] - s[i - 1])
         previous = speed
         slowest = min(slowest, speed)
-        if curvature:
-            kappa[i] = abs(dx * ddy - dy * ddx) / _cube(speed)
-            top = max(top, kappa[i])
-            if kappa[i] > limit:
+        if curvature == NO_CURVATURE:
+            if cum[i] > limit:
                 return top, slowest, i + 1
-        elif cum[i] > limit:
+            continue
+        cross, cube = abs(dx * ddy - dy * ddx), _cube(speed)
+        bound = top * cube
+        if curvature == LARGEST_CURVATURE and bound > 1e-300 and cross <= bound * _BELOW:
+            continue  # this sample's curvature is below top
+        k = cross / cube
+        if curvature == EVERY_CURVATURE:
+            kappa[i] = k
+        top = max(top, k)
+        if k > limit:
             return top, slowest, i + 1
     return top, slowest, n
 
@@ -514,7 +527,7 @@ def _draw_path(g: int, kind: int, length: float, kappa: float, pf: np.ndarray, p
         k = 2.0 * math.pi / wavelength
         amplitude = (-1.0 if integers(g, 0, 2) == 0 else 1.0) * kappa / c_pow(k, 2.0)
         sine_params(0.0, 0.0, heading, amplitude, wavelength, pf)
-        n = _geometry(paths.SINE, pf, pi, length, s, cum, kappa_s, buf, False, length)[2]
+        n = _geometry(paths.SINE, pf, pi, length, s, cum, kappa_s, buf, NO_CURVATURE, length)[2]
         cut = _interp(length, cum[:n], s[:n])
         path[0], path[1], path[2], path[3] = amplitude, wavelength, cut, heading
         return paths.SINE, 6, cut, 0
@@ -533,7 +546,8 @@ def _draw_path(g: int, kind: int, length: float, kappa: float, pf: np.ndarray, p
         # one loop of the eight is longer than 4 * size (it spans 2 * size twice)
         turned = heading - math.pi / 4
         probe = lemniscate_params(0.0, 0.0, turned, size, length / (4.0 * size) + 0.5, pf)
-        n = _geometry(paths.LEMNISCATE, pf, pi, probe, s, cum, kappa_s, buf, False, length)[2]
+        n = _geometry(paths.LEMNISCATE, pf, pi, probe, s, cum, kappa_s, buf, NO_CURVATURE,
+                      length)[2]
         laps = _interp(length, cum[:n], s[:n]) / (2 * math.pi)
         end = lemniscate_params(0.0, 0.0, turned, size, laps, pf)
         path[0], path[1], path[2] = size, laps, turned
@@ -555,7 +569,7 @@ def _draw_path(g: int, kind: int, length: float, kappa: float, pf: np.ndarray, p
         _waypoints(n, lateral, amp, 1.0, c, sn, points)
         spline_params(points[:n], pf)
         top, slowest = _geometry(paths.WAYPOINTS, pf, pi, pf[n - 1], s, cum, kappa_s, buf,
-                                 True, math.inf)[:2]
+                                 LARGEST_CURVATURE, math.inf)[:2]
         if slowest <= MIN_PATH_SPEED:
             return paths.WAYPOINTS, 0, 0.0, n
         got = top * cum[n_s - 1]
@@ -688,7 +702,8 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
             continue
         measured, slowest, n_done = 0.0, 0.0, 0
         if n_pf:
-            measured, slowest, n_done = _geometry(code, pf, pi, end, s, cum, kappa_s, buf, True,
+            measured, slowest, n_done = _geometry(code, pf, pi, end, s, cum, kappa_s, buf,
+                                                  LARGEST_CURVATURE,
                                                   math.inf if last else hi)
         if n_pf == 0 or slowest <= MIN_PATH_SPEED:
             rule, number = SPEED_RULE, slowest
@@ -805,9 +820,22 @@ def _near_track(tracks: np.ndarray, block: int, first: float, cx: float, cy: flo
     near = math.inf
     for t in range(n_blocks):
         b = start + t if start + t < n_blocks else start + t - n_blocks
-        for k in range(b * block, (b + 1) * block):
-            dx, dy = tracks[k, 0] - cx, tracks[k, 1] - cy
-            near = min(near, dx * dx + dy * dy)
+        # four running minima (the minimum of a set does not depend on the order)
+        n0, n1, n2, n3 = near, near, near, near
+        k, stop = b * block, (b + 1) * block
+        while k + 4 <= stop:
+            ax, ay = tracks[k, 0] - cx, tracks[k, 1] - cy
+            bx, by = tracks[k + 1, 0] - cx, tracks[k + 1, 1] - cy
+            qx, qy = tracks[k + 2, 0] - cx, tracks[k + 2, 1] - cy
+            ex, ey = tracks[k + 3, 0] - cx, tracks[k + 3, 1] - cy
+            n0, n1 = min(n0, ax * ax + ay * ay), min(n1, bx * bx + by * by)
+            n2, n3 = min(n2, qx * qx + qy * qy), min(n3, ex * ex + ey * ey)
+            k += 4
+        while k < stop:
+            ax, ay = tracks[k, 0] - cx, tracks[k, 1] - cy
+            n0 = min(n0, ax * ax + ay * ay)
+            k += 1
+        near = min(min(n0, n1), min(n2, n3))
         if math.sqrt(near) - r < limit:
             return True
     return False
@@ -1009,7 +1037,8 @@ def path_geometry(path: paths.Path, n: int = PATH_SAMPLES) -> tuple[np.ndarray, 
     :func:`_geometry`)."""
     kind, pf, pi = path.kernel_args
     s, cum, kappa = np.empty(n), np.empty(n), np.empty(n)
-    _geometry(kind, pf, pi, float(path.length), s, cum, kappa, np.empty(6), True, math.inf)
+    _geometry(kind, pf, pi, float(path.length), s, cum, kappa, np.empty(6), EVERY_CURVATURE,
+              math.inf)
     raise_callback_error()
     return s, cum, kappa
 
