@@ -450,10 +450,11 @@ _BELOW = 1.0 - 2.0**-50  # see _geometry
 
 @kernel
 def _geometry(kind: int, pf: np.ndarray, pi: np.ndarray, length: float, s: np.ndarray,
-              cum: np.ndarray, kappa: np.ndarray, buf: np.ndarray, curvature: int,
-              limit: float) -> tuple:
+              cum: np.ndarray, kappa: np.ndarray, positions: np.ndarray, buf: np.ndarray,
+              curvature: int, limit: float) -> tuple:
     r""":func:`path_geometry` into ``s``, ``cum`` and (``EVERY_CURVATURE``) ``kappa`` (each
-    ``(n,)``); returns ``(largest curvature [1/m] (0 with NO_CURVATURE), smallest speed,
+    ``(n,)``), the path's points at every 8th sample into ``positions`` ``(ceil(n / 8), 2)``
+    [m]; returns ``(largest curvature [1/m] (0 with NO_CURVATURE), smallest speed,
     samples done)``. The pass stops after the first sample whose cumulative length (without
     curvature) or curvature (with it) exceeds ``limit``: what follows cannot change an
     interpolation at ``limit`` or a rejection for too much curvature.
@@ -467,7 +468,9 @@ def _geometry(kind: int, pf: np.ndarray, pi: np.ndarray, length: float, s: np.nd
     top, slowest, previous = 0.0, math.inf, 0.0
     for i in range(n):
         s[i] = i * step if i < n - 1 else length
-        dx, dy, ddx, ddy = path_at(kind, pf, pi, s[i], buf)[2:]
+        px, py, dx, dy, ddx, ddy = path_at(kind, pf, pi, s[i], buf)
+        if i % 8 == 0:
+            positions[i // 8, 0], positions[i // 8, 1] = px, py
         speed = math.hypot(dx, dy)
         cum[i] = 0.0 if i == 0 else cum[i - 1] + (0.5 * (speed + previous)) * (s[i] - s[i - 1])
         previous = speed
@@ -510,7 +513,8 @@ def _waypoints(n: int, lateral: np.ndarray, amp: float, scale: float, c: float, 
 @kernel(inline=True)
 def _draw_path(g: int, kind: int, length: float, kappa: float, pf: np.ndarray, pi: np.ndarray,
                path: np.ndarray, points: np.ndarray, lateral: np.ndarray, s: np.ndarray,
-               cum: np.ndarray, kappa_s: np.ndarray, buf: np.ndarray) -> tuple:
+               cum: np.ndarray, kappa_s: np.ndarray, positions: np.ndarray,
+               buf: np.ndarray) -> tuple:
     """A path of ``kind`` (index into :data:`PATH_KINDS`) from the origin, ``length`` [m]
     long, largest curvature ``kappa`` [1/m], drawn from the bit generator ``g``: its kernel
     parameters into ``pf``, ``pi``, what builds it (:func:`_task_path`) into ``path (6,)``
@@ -527,7 +531,8 @@ def _draw_path(g: int, kind: int, length: float, kappa: float, pf: np.ndarray, p
         k = 2.0 * math.pi / wavelength
         amplitude = (-1.0 if integers(g, 0, 2) == 0 else 1.0) * kappa / c_pow(k, 2.0)
         sine_params(0.0, 0.0, heading, amplitude, wavelength, pf)
-        n = _geometry(paths.SINE, pf, pi, length, s, cum, kappa_s, buf, NO_CURVATURE, length)[2]
+        n = _geometry(paths.SINE, pf, pi, length, s, cum, kappa_s, positions, buf, NO_CURVATURE,
+                      length)[2]
         cut = _interp(length, cum[:n], s[:n])
         path[0], path[1], path[2], path[3] = amplitude, wavelength, cut, heading
         return paths.SINE, 6, cut, 0
@@ -546,8 +551,8 @@ def _draw_path(g: int, kind: int, length: float, kappa: float, pf: np.ndarray, p
         # one loop of the eight is longer than 4 * size (it spans 2 * size twice)
         turned = heading - math.pi / 4
         probe = lemniscate_params(0.0, 0.0, turned, size, length / (4.0 * size) + 0.5, pf)
-        n = _geometry(paths.LEMNISCATE, pf, pi, probe, s, cum, kappa_s, buf, NO_CURVATURE,
-                      length)[2]
+        n = _geometry(paths.LEMNISCATE, pf, pi, probe, s, cum, kappa_s, positions, buf,
+                      NO_CURVATURE, length)[2]
         laps = _interp(length, cum[:n], s[:n]) / (2 * math.pi)
         end = lemniscate_params(0.0, 0.0, turned, size, laps, pf)
         path[0], path[1], path[2] = size, laps, turned
@@ -568,8 +573,8 @@ def _draw_path(g: int, kind: int, length: float, kappa: float, pf: np.ndarray, p
     for _ in range(8):
         _waypoints(n, lateral, amp, 1.0, c, sn, points)
         spline_params(points[:n], pf)
-        top, slowest = _geometry(paths.WAYPOINTS, pf, pi, pf[n - 1], s, cum, kappa_s, buf,
-                                 LARGEST_CURVATURE, math.inf)[:2]
+        top, slowest = _geometry(paths.WAYPOINTS, pf, pi, pf[n - 1], s, cum, kappa_s,
+                                 positions, buf, LARGEST_CURVATURE, math.inf)[:2]
         if slowest <= MIN_PATH_SPEED:
             return paths.WAYPOINTS, 0, 0.0, n
         got = top * cum[n_s - 1]
@@ -587,7 +592,8 @@ def draw_workspace_size(m: int, max_obstacles: int) -> int:
     n_tracks = 5 * ((PATH_SAMPLES + 7) // 8) * m + 5 * m
     edges = m * (m - 1) // 2 + m
     return (3 * PATH_SAMPLES + 6 + PATH_FLOATS + 6 + 3 * MAX_WAYPOINTS + (2 * m + 1) * 2
-            + 7 * m + 4 * max_obstacles + 2 * n_tracks + 2 * m * m + 2 * m + edges)
+            + 7 * m + 4 * max_obstacles + 2 * n_tracks + 2 * ((PATH_SAMPLES + 7) // 8)
+            + 2 * m * m + 2 * m + edges)
 
 
 @kernel(inline=True)
@@ -611,12 +617,14 @@ def _draw_workspace(row: np.ndarray, m: int, k: int) -> tuple:
     o += 4 * k
     tracks = row[o:o + 2 * n_tracks].reshape((n_tracks, 2))
     o += 2 * n_tracks
+    positions = row[o:o + 2 * ((n_s + 7) // 8)].reshape(((n_s + 7) // 8, 2))
+    o += 2 * ((n_s + 7) // 8)
     square = row[o:o + 2 * m * m].reshape((2, m, m))  # distances, weights
     leader = row[o + 2 * m * m:o + 2 * m * m + 2 * m].reshape((2, m))
     terms = row[o + 2 * m * m + 2 * m:o + 2 * m * m + 2 * m + m * (m - 1) // 2 + m]
     return (samples[0], samples[1], samples[2], buf, pf, path, points, lateral, work,
-            planar[0], planar[1], planar[2], phi, radii, placed, tracks, square[0], square[1],
-            leader[0], leader[1], terms)
+            planar[0], planar[1], planar[2], phi, radii, placed, tracks, positions, square[0],
+            square[1], leader[0], leader[1], terms)
 
 
 @kernel
@@ -644,7 +652,7 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
         ``max_tries`` draws (``*_RULE < 0``; its number in ``drawn_f[b, F_REASON]``).
     """
     (s, cum, kappa_s, buf, pf, path, points, lateral, work, pts, xy, slots, phi, radii, placed,
-     tracks, d, w, dl, wl, terms) = _draw_workspace(scratch, m, max_obstacles)
+     tracks, positions, d, w, dl, wl, terms) = _draw_workspace(scratch, m, max_obstacles)
     n_s = s.shape[0]
     lo, hi = sf[S_CURVATURE], sf[S_CURVATURE + 1]
     r_robot, noise, activation = sf[S_ROBOT_RADIUS], sf[S_NOISE], sf[S_ACTIVATION]
@@ -660,7 +668,7 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
         for k in range(6):
             path[k] = 0.0
         code, n_pf, end, n_way = _draw_path(g, kind, length, kappa, pf, pi, path, points,
-                                            lateral, s, cum, kappa_s, buf)
+                                            lateral, s, cum, kappa_s, positions, buf)
         # -- formation
         shape = integers(g, 0, shapes.shape[0])
         spacing = uniform(g, sf[S_SPACING], sf[S_SPACING + 1])
@@ -702,8 +710,8 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
             continue
         measured, slowest, n_done = 0.0, 0.0, 0
         if n_pf:
-            measured, slowest, n_done = _geometry(code, pf, pi, end, s, cum, kappa_s, buf,
-                                                  LARGEST_CURVATURE,
+            measured, slowest, n_done = _geometry(code, pf, pi, end, s, cum, kappa_s,
+                                                  positions, buf, LARGEST_CURVATURE,
                                                   math.inf if last else hi)
         if n_pf == 0 or slowest <= MIN_PATH_SPEED:
             rule, number = SPEED_RULE, slowest
@@ -714,8 +722,8 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
         if crowded:
             rule, number = START_GAP_RULE, gap
             continue
-        if not _place_obstacles(g, code, pf, pi, end, s, cum, xy, slots, radii[:n_obs],
-                                r_robot, noise, activation, placed, tracks, buf):
+        if not _place_obstacles(g, code, pf, pi, end, s, cum, positions, xy, slots,
+                                radii[:n_obs], r_robot, noise, activation, placed, tracks, buf):
             rule, number = OBSTACLE_RULE, 0.0
             continue
         unit, form_f1, obst_f1, form_i1 = _write_task(n_pf, pf, pi, pts, sf, n_obs, placed,
@@ -747,13 +755,15 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
 
 @kernel
 def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: float,
-                     s: np.ndarray, cum: np.ndarray, start: np.ndarray, slots: np.ndarray,
+                     s: np.ndarray, cum: np.ndarray, positions: np.ndarray, start: np.ndarray,
+                     slots: np.ndarray,
                      radii: np.ndarray, r_robot: float, noise: float, activation: float,
                      out: np.ndarray, tracks: np.ndarray, buf: np.ndarray) -> bool:
     """Obstacles placed by the rules of the module docstring into ``out (n, 3)``; ``False``
     where one found no place in :data:`OBSTACLE_TRIES` tries.
 
     Args:
+        s, cum, positions: The path's :func:`_geometry`.
         start: ``(m, 2)`` the robots' start positions [m].
         slots: ``(m, 2)`` the formation's points around the leader, as it starts [m].
         tracks: Scratch ``(5 ceil(n / 8) m + 5 m, 2)`` for the reference tracks.
@@ -788,7 +798,7 @@ def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: flo
             if math.sqrt(dx * dx + dy * dy) - r < radius_f + r_robot + 0.3:
                 continue
             if n_tracks == 0:  # the robots' reference tracks, once needed
-                n_tracks = _tracks(code, pf, pi, s, slots, tracks[5 * m:], tracks[:5 * m], buf)
+                n_tracks = _tracks(positions, slots, tracks[5 * m:], tracks[:5 * m])
             if _near_track(tracks[5 * m:5 * m + n_tracks], 5 * m, at / s[n_s - 1] * (n_s - 1) / 8,
                            cx, cy, r, r_robot + TRACK_MARGIN):
                 continue
@@ -842,12 +852,12 @@ def _near_track(tracks: np.ndarray, block: int, first: float, cx: float, cy: flo
 
 
 @kernel(inline=True)
-def _tracks(code: int, pf: np.ndarray, pi: np.ndarray, s: np.ndarray, slots: np.ndarray,
-            out: np.ndarray, turned: np.ndarray, buf: np.ndarray) -> int:
-    """The robots' reference tracks into ``out``: the path at every 8th sample shifted by
-    each slot ``(m, 2)`` [m], the formation turned by 5 angles from ``-TRACK_TURN`` to
-    ``TRACK_TURN`` (its final orientation depends on the start noise; ``turned``: scratch
-    ``(5 m, 2)``). Returns the count."""
+def _tracks(positions: np.ndarray, slots: np.ndarray, out: np.ndarray,
+            turned: np.ndarray) -> int:
+    """The robots' reference tracks into ``out``: the path at every 8th sample
+    (``positions``) shifted by each slot ``(m, 2)`` [m], the formation turned by 5 angles
+    from ``-TRACK_TURN`` to ``TRACK_TURN`` (its final orientation depends on the start
+    noise; ``turned``: scratch ``(5 m, 2)``). Returns the count."""
     m = slots.shape[0]
     step = (TRACK_TURN - -TRACK_TURN) / 4  # numpy.linspace(-TRACK_TURN, TRACK_TURN, 5)
     for t in range(5):
@@ -858,8 +868,8 @@ def _tracks(code: int, pf: np.ndarray, pi: np.ndarray, s: np.ndarray, slots: np.
             turned[t * m + i, 0] = fma(slots[i, 1], -sa, slots[i, 0] * ca + 0.0)
             turned[t * m + i, 1] = fma(slots[i, 1], ca, slots[i, 0] * sa + 0.0)
     n = 0
-    for k in range(0, s.shape[0], 8):
-        px, py = path_at(code, pf, pi, s[k], buf)[:2]
+    for k in range(positions.shape[0]):
+        px, py = positions[k, 0], positions[k, 1]
         for j in range(5 * m):
             out[n, 0], out[n, 1] = px + turned[j, 0], py + turned[j, 1]
             n += 1
@@ -1037,8 +1047,8 @@ def path_geometry(path: paths.Path, n: int = PATH_SAMPLES) -> tuple[np.ndarray, 
     :func:`_geometry`)."""
     kind, pf, pi = path.kernel_args
     s, cum, kappa = np.empty(n), np.empty(n), np.empty(n)
-    _geometry(kind, pf, pi, float(path.length), s, cum, kappa, np.empty(6), EVERY_CURVATURE,
-              math.inf)
+    _geometry(kind, pf, pi, float(path.length), s, cum, kappa, np.empty(((n + 7) // 8, 2)),
+              np.empty(6), EVERY_CURVATURE, math.inf)
     raise_callback_error()
     return s, cum, kappa
 
