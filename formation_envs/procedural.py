@@ -85,12 +85,16 @@ obstacles, the rejections included, written straight into the env's table rows);
 operations, and the draws call the envs' generators through their C bit generators
 (:func:`~formation_envs.jit.bitgen_address`), so the streams are numpy's. Measured with
 ``benchmarks/bench_envs.py`` (``--measure reset 1 1024 procedural``, 2 threads, on the shared
-2-core machine): a reset of 1024 envs takes about 50 ms (it took 2.6 s when the draw was
-Python: about 5.8 ms per env, most of it building the configs and paths), against about 75 ms
-for 100 steps of that batch. The arithmetic is the Python draw's, operation for operation
-(see the comment above :data:`F_LENGTH`): on 5500 seeds of both splits (m = 2, 4, 6) no
-decision differs from it and 96 % of the draws are bit-identical, the rest (waypoint splines,
-some curvatures) within 5e-15 relative.
+2-core machine): a reset of 1024 envs takes about 50 ms (it took 2.2-2.6 s when the draw was
+Python: about 2 ms per env, most of it building the configs and paths), about the time of 100
+steps of that batch (``--measure core 1.5 1024 float64 procedural``: 1.9-2.2 million env-steps/s
+beside it). Serial, a draw costs about 90 µs (train) / 150 µs (test), nearly all of it the
+path samples (each pass evaluates the path, its speed and curvature at ``PATH_SAMPLES``
+points; a sine or lemniscate takes two passes, a spline one per fixed-point step). The
+arithmetic is the Python draw's, operation for operation (see the comment above
+:data:`F_LENGTH`): on 5500 seeds of both splits (m = 2, 4, 6) no decision differs from it and
+96 % of the draws are bit-identical, the rest (waypoint splines, some curvatures) within
+5e-15 relative.
 """
 
 from __future__ import annotations
@@ -304,13 +308,19 @@ class TaskParams:
 # ----------------------------------------------------------------------------------------------
 
 # The draw reproduces, operation for operation, what numpy and CPython computed when the draw
-# was Python: numpy's ``linspace``, sequential ``cumsum``, ``interp``, ``mean`` and ``norm``
-# orders; CPython's ``math.hypot`` (:func:`_py_hypot`) and ``float ** 2`` (``c_pow``); the
-# fused multiply-adds of numpy's ``@`` on 2 x 2 rotations (``fma``); LAPACK for the spline and
-# the stiffness. One exception: the curvature's ``speed ** 3`` was numpy's vectorised ``pow``
-# (Intel SVML on AVX-512 machines), which no C library reproduces; the C library's ``pow`` is
-# used, so a measured curvature can differ in its last bit (and, through the waypoint
-# iteration, a waypoint spline by as little).
+# was Python, so that every seed draws the task it drew then: the generator's calls in the
+# same order with the same arguments (through its C bit generator: jit.uniform, jit.integers);
+# numpy's linspace, sequential cumsum, interp, mean and norm orders and its hypot (the C
+# library's); CPython's math.hypot (_py_hypot) and float ** 2 (c_pow); the fused multiply-adds
+# of numpy's @ on the 2 x 2 rotations (fma); LAPACK's dgesv and dsyevd for the spline and the
+# stiffness (numba calls the routines numpy calls). One exception: the curvature's speed ** 3
+# was numpy's vectorised pow (Intel SVML on AVX-512 machines), which is not correctly rounded
+# and which no C library reproduces; the draw uses the correctly rounded cube (_cube), which
+# agrees with it on about 95 % of samples, so a measured curvature can differ in its last bit
+# and, through the waypoint iteration, a waypoint spline by about as little. Shortcuts never
+# change a decision: a draw is abandoned as soon as its rejection is certain (only the last
+# draw's reason is reported), and minima of distances are taken over squares (sqrt rounds
+# monotonically).
 
 #: Columns of a draw's float record (``drawn_f[b]``): drawn length [m], measured largest
 #: curvature [1/m], length along the curve [m], spacing [m], relative jitter, the last
@@ -340,7 +350,6 @@ PATH_FLOATS = MAX_WAYPOINTS + 8 * (MAX_WAYPOINTS - 1)
 #: (:func:`~formation_envs.formations.rigid_with_stiffness`'s defaults).
 TARGET_STIFFNESS, LEADER_RATIO = 20.0, 2.0
 _STRAIGHT, _SINE, _ARC, _LEMNISCATE, _WAYPOINTS = range(5)  # indices into PATH_KINDS
-_PATH_CODES = (paths.STRAIGHT, paths.SINE, paths.CIRCLE, paths.LEMNISCATE, paths.WAYPOINTS)
 _T27 = 134217729.0  # 2**27 + 1: Veltkamp-Dekker splitting
 
 
@@ -1197,9 +1206,14 @@ __all__ = [
     "SplitRanges",
     "TaskParams",
     "check_template",
+    "draw_into",
+    "draw_parallel",
+    "draw_serial",
     "draw_task",
     "max_curvature",
     "path_geometry",
     "procedural_config",
+    "task_config",
+    "task_params",
     "template_config",
 ]
