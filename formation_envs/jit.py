@@ -62,6 +62,7 @@ import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 #: Options of every kernel: cached, IEEE arithmetic (no fastmath), numpy's error model.
@@ -74,10 +75,20 @@ PARALLEL_MIN_ENVS = 256
 NOTICE_AFTER_S = 2.0
 
 
-def kernel(fn: Callable | None = None, *, parallel: bool = False, inline: bool = False) -> Any:
+def kernel(fn: Callable | None = None, *, parallel: bool = False, inline: bool = False,
+           nrt: bool = False) -> Any:
     """``numba.njit`` with :data:`JIT_OPTIONS` (``parallel=True`` enables ``prange``;
-    ``inline=True`` inlines a small scalar helper into its callers at numba's level)."""
-    options = dict(JIT_OPTIONS, parallel=parallel)
+    ``inline=True`` inlines a small scalar helper into its callers at numba's level).
+
+    ``nrt=True`` compiles with numba's runtime, for the few kernels that cannot avoid
+    allocating: the procedural draw (:mod:`~formation_envs.procedural`) and the helpers it
+    shares with the Python classes, because numba's ``Generator.integers`` returns its
+    draw through a new array and ``np.linalg.solve`` / ``np.linalg.eigvalsh`` (the waypoint
+    spline, a formation's stiffness: the same LAPACK routines numpy calls, so the same
+    bits) allocate their results and workspaces. The step and observation kernels never
+    use it.
+    """
+    options = dict(JIT_OPTIONS, parallel=parallel, _nrt=nrt)
     if inline:
         options["inline"] = "always"
     if fn is None:
@@ -132,6 +143,44 @@ def ensure_compiled(dispatcher: Any, args: tuple) -> None:
     _READY.add(key)
 
 
+_DOUBLE = ir.DoubleType()
+_DOUBLE_PTR = _DOUBLE.as_pointer()
+_I64 = ir.IntType(64)
+
+# ----------------------------------------------------------------------------------------------
+# Arithmetic as numpy and CPython round it
+# ----------------------------------------------------------------------------------------------
+
+
+@intrinsic
+def fma(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+    """``a * b + c`` rounded once (IEEE fused multiply-add): how numpy's ``@`` (OpenBLAS's
+    kernels) accumulates the products of a small matrix product, which the procedural
+    draw reproduces bit for bit."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+@intrinsic
+def c_pow(typingctx: Any, x: Any, y: Any) -> Any:
+    """C's ``pow(x, y)``, which Python's ``float ** float`` calls. Declared ``nobuiltin``:
+    LLVM would otherwise rewrite ``pow(x, 2.0)`` as ``x * x``, which rounds differently
+    from the C library in about one case in a thousand."""
+    sig = types.float64(types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(_DOUBLE, [_DOUBLE, _DOUBLE])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "pow")
+        fn.attributes.add("nobuiltin")
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
 # ----------------------------------------------------------------------------------------------
 # Calls through C function pointers (numba-compiled user functions)
 # ----------------------------------------------------------------------------------------------
@@ -182,9 +231,6 @@ VALUE_GRADIENT_PROTOTYPE = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_int64,
 HVP_PROTOTYPE = ctypes.CFUNCTYPE(None, ctypes.c_int64, ctypes.POINTER(ctypes.c_double),
                                  ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double))
 
-_DOUBLE = ir.DoubleType()
-_DOUBLE_PTR = _DOUBLE.as_pointer()
-_I64 = ir.IntType(64)
 
 
 def _data(context: Any, builder: Any, arrtype: Any, arr: Any) -> Any:
@@ -232,3 +278,82 @@ def call_hvp(typingctx: Any, address: Any, m: Any, x: Any, v: Any, out: Any) -> 
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+# ----------------------------------------------------------------------------------------------
+# numpy bit generators, called through their C interface
+# ----------------------------------------------------------------------------------------------
+
+
+def bitgen_address(rng: np.random.Generator) -> int:
+    """The address of ``rng``'s C bit generator (numpy's ``bitgen_t``: the state and the
+    ``next_uint64``, ``next_uint32``, ``next_double`` functions), for :func:`next_double`,
+    :func:`next_uint32` and the draws :func:`uniform` and :func:`integers`, which give the
+    streams of ``rng.uniform`` and ``rng.integers`` and advance ``rng``. Valid while ``rng``
+    lives; calls through it bypass the generator's lock (a kernel's threads must not share
+    a generator)."""
+    return rng.bit_generator.ctypes.bit_generator.value
+
+
+def _bitgen_call(builder: Any, address: Any, field: int, result: Any) -> Any:
+    """Call field ``field`` (a ``result (*)(void *state)``) of the ``bitgen_t`` at ``address``."""
+    void_ptr = ir.IntType(8).as_pointer()
+    fnty = ir.FunctionType(result, [void_ptr])
+    struct = ir.LiteralStructType([void_ptr, fnty.as_pointer(), fnty.as_pointer(),
+                                   fnty.as_pointer(), fnty.as_pointer()])
+    bitgen = builder.inttoptr(address, struct.as_pointer())
+    zero = ir.Constant(ir.IntType(32), 0)
+    state = builder.load(builder.gep(bitgen, [zero, zero]))
+    fn = builder.load(builder.gep(bitgen, [zero, ir.Constant(ir.IntType(32), field)]))
+    return builder.call(builder.bitcast(fn, fnty.as_pointer()), [state])
+
+
+@intrinsic
+def next_double(typingctx: Any, address: Any) -> Any:
+    """The next double in ``[0, 1)`` of the bit generator at ``address`` (:func:`bitgen_address`):
+    what ``Generator.random()`` returns."""
+    sig = types.float64(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return _bitgen_call(builder, args[0], 3, _DOUBLE)
+
+    return sig, codegen
+
+
+@intrinsic
+def next_uint32(typingctx: Any, address: Any) -> Any:
+    """The next 32 random bits of the bit generator at ``address`` (:func:`bitgen_address`)."""
+    sig = types.uint64(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.zext(_bitgen_call(builder, args[0], 2, ir.IntType(32)), _I64)
+
+    return sig, codegen
+
+
+@kernel(inline=True)
+def uniform(address: int, low: float, high: float) -> float:
+    """``Generator.uniform(low, high)`` of the bit generator at ``address``: numpy's
+    ``low + (high - low) * next_double``."""
+    return low + (high - low) * next_double(address)
+
+
+@kernel(inline=True)
+def integers(address: int, low: int, high: int) -> int:
+    """``Generator.integers(low, high)`` (int64, ``high`` excluded, ``high - low < 2**32``) of
+    the bit generator at ``address``: numpy's ``random_bounded_uint64_fill`` for a 32-bit
+    range, Lemire's multiply-and-reject on ``next_uint32``."""
+    rng = np.uint64(high - 1 - low)
+    if rng == 0:
+        return low
+    if rng == np.uint64(0xFFFFFFFF):  # pragma: no cover - the draw's ranges are small
+        return low + np.int64(next_uint32(address))
+    excl = rng + np.uint64(1)
+    m = next_uint32(address) * excl
+    left = m & np.uint64(0xFFFFFFFF)
+    if left < excl:
+        threshold = (np.uint64(0xFFFFFFFF) - rng) % excl
+        while left < threshold:
+            m = next_uint32(address) * excl
+            left = m & np.uint64(0xFFFFFFFF)
+    return low + np.int64(m >> np.uint64(32))

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from . import dynamics, expert, jit, rewards, scenarios
+from . import dynamics, expert, formations, jit, paths, procedural, rewards, scenarios
 from .actions import to_controls
 from .actors import ExpertPolicy
 from .sim import FormationSim
@@ -42,6 +42,20 @@ def precompile() -> None:
             dynamics.wrap_angle(np.zeros(2, dtype=dtype))
             dynamics.saturate(np.zeros((2, 2), dtype=dtype), 1.0, 1.0)
             rewards.robot_mean(np.zeros((2, 3), dtype=dtype))
+        # the procedural draw (serial and parallel) and what rebuilds its configs
+        template = scenarios.get("procedural")
+        for b in (1, jit.PARALLEL_MIN_ENVS):
+            sim = FormationSim(template, num_envs=b, seed=0)
+            sim.step(ExpertPolicy(template).controls(sim.observe()))
+            sim.reset(mask=np.arange(b) % 2 == 0)
+            _ = sim.tasks[0], sim.task_params[0], sim.derived
+        procedural.draw_task(template, np.random.default_rng(0))
+        for path in (paths.StraightPath(), paths.SinePath(), paths.CirclePath(),
+                     paths.LemniscatePath(), paths.WaypointPath()):
+            procedural.max_curvature(path)
+        for shape in formations.SHAPES:
+            formations.shape_points(shape, 4, 1.0)
+        formations.wedge(3, 1.0, 0.5)
         to_controls(np.zeros((2, cfg.m, 2)), cfg)
         dynamics.unicycle_step(np.zeros(3), np.zeros(2), 0.1)
         expert.smoothstep(np.zeros(3))
