@@ -11,7 +11,14 @@ numba's runtime (``_nrt=False``): they allocate nothing (outputs and scratch
 arrays are passed in; Python allocates them once) and so do not count references
 to arrays. With the runtime, every array argument of every call and every array
 view was counted in and out with atomic operations, which cost most of a step's
-time and serialised the threads.
+time and serialised the threads. The exceptions are a few small functions that call
+LAPACK through numba (a waypoint spline, a formation's stiffness), compiled with the
+runtime (``kernel(nrt=True)``) and called once per draw, never inside a loop.
+
+**Random draws.** The procedural draw calls each env's ``numpy.random.Generator``
+through its C bit generator (:func:`bitgen_address`, :func:`uniform`,
+:func:`integers`): numpy's streams, without passing Generator objects (which a
+parallel kernel over many envs cannot take).
 
 **Inlined helpers.** The per-env helpers (path, formation, right-hand side, RK4, the
 safeguard, the derived state, rewards, observation) are ``kernel(inline=True)``: numba
