@@ -984,6 +984,10 @@ DESCRIPTION = (
 )
 
 
+#: Episode length of the ``procedural`` scenario [steps].
+MAX_CYCLES = 1200
+
+
 def template_config(spec: ProceduralSpec, split: str = "train") -> ScenarioConfig:
     """The ``procedural`` config of ``spec`` and ``split``.
 
@@ -1001,7 +1005,7 @@ def template_config(spec: ProceduralSpec, split: str = "train") -> ScenarioConfi
         path=paths.StraightPath(length=float(np.mean(spec.path_length))),
         initial_poses=val.as_tuple(poses),
         dt=0.05,
-        max_cycles=1200,
+        max_cycles=MAX_CYCLES,
         init_position_noise=0.05,
         init_heading_noise=0.1,
         procedural=spec,
@@ -1074,6 +1078,7 @@ def check_template(config: ScenarioConfig) -> None:
 
 __all__ = [
     "DRAWN_FIELDS",
+    "MAX_CYCLES",
     "PATH_KINDS",
     "RANGE_LIMITS",
     "SHAPE_KINDS",

@@ -59,8 +59,8 @@ def make_vector_env(scenario: str | ScenarioConfig = "triangle", num_envs: int =
     whose time limit is ``max_episode_steps`` as ``gymnasium.make`` reads it (``None``: the
     registered value, ``-1``: none), with ``max_cycles``, if given, as its own limit."""
     if max_episode_steps is None:  # what register_envs() registered for this scenario
-        max_episode_steps = (scenario if isinstance(scenario, ScenarioConfig)
-                             else scenarios.get(scenario)).max_cycles
+        max_episode_steps = (scenario.max_cycles if isinstance(scenario, ScenarioConfig)
+                             else scenarios.max_cycles(scenario))
     return FormationVectorEnv(scenario, num_envs=num_envs, render_mode=render_mode,
                               max_episode_steps=max_episode_steps, **overrides)
 
@@ -75,6 +75,6 @@ def register_envs() -> None:
             id=ident,
             entry_point="formation_envs.registration:make_env",
             vector_entry_point="formation_envs.registration:make_vector_env",
-            max_episode_steps=scenarios.get(name).max_cycles,
+            max_episode_steps=scenarios.max_cycles(name),  # no config is built at import
             kwargs={"scenario": name},
         )

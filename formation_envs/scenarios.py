@@ -42,31 +42,36 @@ from .validation import as_tuple, choice
 
 @dataclass(frozen=True)
 class _Entry:
-    """A registered scenario: its train config and its test split's own overrides, or a
-    ``custom`` getter ``(split, **overrides) -> ScenarioConfig`` that handles both."""
+    """A registered scenario: its train config (``build(max_cycles=...)``), its test split's
+    own overrides and its episode length (known without building the config: what the
+    Gymnasium registration reads at import), or a ``custom`` getter
+    ``(split, **overrides) -> ScenarioConfig`` that handles both splits."""
 
-    build: Callable[[], ScenarioConfig] | None
+    build: Callable[..., ScenarioConfig] | None
     test: Mapping[str, Any]
+    max_cycles: int
     custom: Callable[..., ScenarioConfig] | None = None
 
 
 _REGISTRY: dict[str, _Entry] = {}
 
 
-def _scenario(test: Mapping[str, Any]) -> Callable[[Callable[[], ScenarioConfig]],
-                                                  Callable[[], ScenarioConfig]]:
-    """Register a scenario function with the path perturbation of its test split."""
+def _scenario(test: Mapping[str, Any], max_cycles: int
+              ) -> Callable[[Callable[..., ScenarioConfig]], Callable[..., ScenarioConfig]]:
+    """Register a scenario function ``(max_cycles) -> ScenarioConfig`` with the path
+    perturbation of its test split and its episode length [steps]."""
 
-    def register(func: Callable[[], ScenarioConfig]) -> Callable[[], ScenarioConfig]:
-        _REGISTRY[func.__name__] = _Entry(func, MappingProxyType(dict(test)))
+    def register(func: Callable[..., ScenarioConfig]) -> Callable[..., ScenarioConfig]:
+        _REGISTRY[func.__name__] = _Entry(func, MappingProxyType(dict(test)), max_cycles)
         return func
 
     return register
 
 
-def register_custom(name: str, getter: Callable[..., ScenarioConfig]) -> None:
-    """Register a scenario built by ``getter(split=..., **overrides)`` (e.g. ``procedural``)."""
-    _REGISTRY[name] = _Entry(None, MappingProxyType({}), getter)
+def register_custom(name: str, getter: Callable[..., ScenarioConfig], max_cycles: int) -> None:
+    """Register a scenario built by ``getter(split=..., **overrides)`` (e.g. ``procedural``)
+    whose configs have ``max_cycles`` by default."""
+    _REGISTRY[name] = _Entry(None, MappingProxyType({}), max_cycles, getter)
 
 
 def _start_poses(
@@ -85,8 +90,8 @@ def _start_poses(
     return as_tuple(np.column_stack([xy, phi]))
 
 
-@_scenario(test={"path": {"amplitude": 0.8, "wavelength": 5.0}})
-def triangle() -> ScenarioConfig:
+@_scenario(test={"path": {"amplitude": 0.8, "wavelength": 5.0}}, max_cycles=600)
+def triangle(max_cycles: int) -> ScenarioConfig:
     path = paths.SinePath(amplitude=0.6, wavelength=6.0, length=4.0)
     return ScenarioConfig(
         name="triangle",
@@ -100,14 +105,14 @@ def triangle() -> ScenarioConfig:
         initial_poses=((-0.3, 0.9, 0.3), (0.5, -0.6, 1.6), (-1.0, -0.5, -0.6)),
         gains=Gains(gamma=5.0, k=2.0, c=1.0, alpha=1.0, c0=0.3, alpha0=1.0, eps=0.05),
         dt=0.05,
-        max_cycles=600,
+        max_cycles=max_cycles,
         init_position_noise=0.05,
         init_heading_noise=0.1,
     )
 
 
-@_scenario(test={"path": {"heading": 0.1}})
-def triangle_obstacle() -> ScenarioConfig:
+@_scenario(test={"path": {"heading": 0.1}}, max_cycles=600)
+def triangle_obstacle(max_cycles: int) -> ScenarioConfig:
     path = paths.StraightPath(length=4.0, start=(-1.0, 0.0), heading=0.0)
     tri = fm.regular_polygon(3, 1.0)  # one vertex ahead, on the path
     return ScenarioConfig(
@@ -124,7 +129,7 @@ def triangle_obstacle() -> ScenarioConfig:
         obstacles=((1.0, 0.0, 0.2),),
         gains=Gains(gamma=5.0, k=2.0, c=1.0, alpha=1.0, c0=0.3, alpha0=1.0, eps=0.05),
         dt=0.05,
-        max_cycles=600,
+        max_cycles=max_cycles,
         init_position_noise=0.05,
         init_heading_noise=0.1,
     )
@@ -153,20 +158,21 @@ def _shape_scenario(
     )
 
 
-@_scenario(test={"path": {"amplitude": 1.25, "wavelength": 7.0}})
-def line_sine() -> ScenarioConfig:
+@_scenario(test={"path": {"amplitude": 1.25, "wavelength": 7.0}}, max_cycles=1200)
+def line_sine(max_cycles: int) -> ScenarioConfig:
     return _shape_scenario(
         "line_sine",
         "Four robots line abreast (0.8 m apart, rigid form) along a sinusoid.",
         fm.line(4, 0.8),
         paths.SinePath(amplitude=1.0, wavelength=8.0, length=8.0),
         start={"spread": 1.3, "rotation": 0.4, "seed": 3},
-        max_cycles=1200,
+        max_cycles=max_cycles,
     )
 
 
-@_scenario(test={"path": {"waypoints": ((0, 0), (2.5, 0.6), (5, 0.2), (7.5, -0.8), (10, 0))}})
-def wedge_waypoints() -> ScenarioConfig:
+@_scenario(test={"path": {"waypoints": ((0, 0), (2.5, 0.6), (5, 0.2), (7.5, -0.8), (10, 0))}},
+           max_cycles=1500)
+def wedge_waypoints(max_cycles: int) -> ScenarioConfig:
     return _shape_scenario(
         "wedge_waypoints",
         "Five robots in a V (wedge, 0.7 m spacing) on a smooth path through waypoints, "
@@ -175,24 +181,24 @@ def wedge_waypoints() -> ScenarioConfig:
         paths.WaypointPath(waypoints=((0, 0), (2.5, 0.8), (5, 0), (7.5, -1.0), (10, 0))),
         start={"spread": 1.2, "rotation": -0.3, "seed": 5},
         obstacles=((4.0, 1.3, 0.25), (7.0, -2.1, 0.3)),
-        max_cycles=1500,
+        max_cycles=max_cycles,
     )
 
 
-@_scenario(test={"path": {"radius": 2.6}})
-def octagon_circle() -> ScenarioConfig:
+@_scenario(test={"path": {"radius": 2.6}}, max_cycles=1500)
+def octagon_circle(max_cycles: int) -> ScenarioConfig:
     return _shape_scenario(
         "octagon_circle",
         "Eight robots on a regular octagon (side 0.6 m) circling for three quarters of a lap.",
         fm.regular_polygon(8, 0.6),
         paths.CirclePath(radius=3.0, laps=0.75),
         start={"spread": 1.25, "rotation": 0.2, "seed": 8},
-        max_cycles=1500,
+        max_cycles=max_cycles,
     )
 
 
-@_scenario(test={"path": {"size": 2.6}})
-def square_figure_eight() -> ScenarioConfig:
+@_scenario(test={"path": {"size": 2.6}}, max_cycles=2000)
+def square_figure_eight(max_cycles: int) -> ScenarioConfig:
     pts = fm.square(0.8)
     return _shape_scenario(
         "square_figure_eight",
@@ -202,12 +208,12 @@ def square_figure_eight() -> ScenarioConfig:
         paths.LemniscatePath(size=3.0),
         start={"spread": 1.4, "rotation": 0.3, "seed": 4},
         formation=fm.OffsetFormation(offsets=as_tuple(pts)),
-        max_cycles=2000,
+        max_cycles=max_cycles,
     )
 
 
-@_scenario(test={"path": {"heading": 0.05}})
-def column_obstacles() -> ScenarioConfig:
+@_scenario(test={"path": {"heading": 0.05}}, max_cycles=2000)
+def column_obstacles(max_cycles: int) -> ScenarioConfig:
     return _shape_scenario(
         "column_obstacles",
         "Four robots in a column (0.7 m apart) on a straight path, weaving past three "
@@ -216,19 +222,19 @@ def column_obstacles() -> ScenarioConfig:
         paths.StraightPath(length=10.0),
         start={"spread": 1.1, "rotation": 0.0, "seed": 6},
         obstacles=((2.5, 0.35, 0.2), (4.5, -0.3, 0.2), (6.5, 0.0, 0.2)),
-        max_cycles=2000,
+        max_cycles=max_cycles,
     )
 
 
-@_scenario(test={"path": {"amplitude": 1.0, "wavelength": 9.0}})
-def grid_nine() -> ScenarioConfig:
+@_scenario(test={"path": {"amplitude": 1.0, "wavelength": 9.0}}, max_cycles=1500)
+def grid_nine(max_cycles: int) -> ScenarioConfig:
     return _shape_scenario(
         "grid_nine",
         "Nine robots in a 3 x 3 grid (0.7 m spacing) along a gentle sinusoid.",
         fm.grid(3, 3, 0.7),
         paths.SinePath(amplitude=0.8, wavelength=10.0, length=8.0),
         start={"spread": 1.2, "rotation": 0.15, "seed": 9},
-        max_cycles=1500,
+        max_cycles=max_cycles,
     )
 
 
@@ -274,10 +280,16 @@ def get(name: str, /, *, split: str = "train", **overrides: Any) -> ScenarioConf
     if entry.custom is not None:
         return entry.custom(split=split, **overrides)
     assert entry.build is not None
-    config = entry.build()
+    config = entry.build(max_cycles=entry.max_cycles)
     if split != config.split:
         config = with_overrides(replace(config, split=split), **test_conditions(name))
     return with_overrides(config, **overrides) if overrides else config
+
+
+def max_cycles(name: str) -> int:
+    """Scenario ``name``'s episode length [steps] (``get(name).max_cycles``, without building
+    the config)."""
+    return _entry(name).max_cycles
 
 
 def describe(name: str) -> str:
@@ -285,6 +297,6 @@ def describe(name: str) -> str:
     return get(name).description
 
 
-from .procedural import procedural_config  # noqa: E402  (last: "procedural" is the last name)
+from .procedural import MAX_CYCLES, procedural_config  # noqa: E402  (last: the last name)
 
-register_custom("procedural", procedural_config)
+register_custom("procedural", procedural_config, MAX_CYCLES)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import formation_envs as fe
 from formation_envs import scenarios, simulate
 
 
@@ -63,3 +64,24 @@ def test_fig1_triangle_forms_from_off_formation_start():
     assert traj.F_robots[-1] < 0.01
     side = np.linalg.norm(traj.poses[-1, [0, 1, 2], :2] - traj.poses[-1, [1, 2, 0], :2], axis=1)
     np.testing.assert_allclose(side, 1.0, atol=0.1)
+
+
+def test_episode_lengths_are_known_without_building_a_config():
+    import gymnasium as gym
+
+    for name in scenarios.names():
+        assert scenarios.max_cycles(name) == scenarios.get(name).max_cycles
+        assert gym.spec(fe.env_id(name)).max_episode_steps == scenarios.max_cycles(name)
+
+
+def test_importing_the_package_builds_and_compiles_nothing():
+    """``import formation_envs`` registers every ID without building a config, so it loads
+    no compiled kernel (numba's array registry, loaded by the first kernel, stays out)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, formation_envs; "
+            "print('numba.np.arraymath' in sys.modules, 'numba.np.linalg' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "False"]
