@@ -59,6 +59,8 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import hashlib
+import os
 import sys
 import threading
 import time
@@ -71,6 +73,61 @@ from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
+
+#: Where the package's sources lie (their digest guards the kernel cache beside them).
+PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
+#: File beside the cached kernels holding the digest of the sources they were compiled from.
+SOURCE_STAMP = "formation_envs_sources.sha256"
+
+
+def sources_digest(package_dir: str = PACKAGE_DIR) -> str:
+    """SHA-256 of every ``.py`` file of the package (paths and contents, sorted)."""
+    digest = hashlib.sha256()
+    for folder, dirs, files in sorted(os.walk(package_dir)):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        for name in sorted(f for f in files if f.endswith(".py")):
+            path = os.path.join(folder, name)
+            digest.update(os.path.relpath(path, package_dir).encode())
+            with open(path, "rb") as fh:
+                digest.update(fh.read())
+    return digest.hexdigest()
+
+
+def drop_stale_cache(package_dir: str = PACKAGE_DIR) -> bool:
+    """Delete the package's cached kernels (``__pycache__/*.nbi``, ``*.nbc``) when its sources
+    changed since they were cached; returns whether it did.
+
+    numba checks a cached kernel against its own module's source file only, while the step,
+    observation and draw kernels inline helpers of other modules: without this, editing (or
+    pulling a change to) ``coordination.py`` would leave ``sim.py``'s cached step kernel
+    running the old code. Runs once at import (a digest of the sources, about a millisecond);
+    a cache that cannot be written (a read-only install) is left alone, and with
+    ``NUMBA_CACHE_DIR`` set the cache is the user's to manage.
+    """
+    stamp = os.path.join(package_dir, "__pycache__", SOURCE_STAMP)
+    digest = sources_digest(package_dir)
+    try:
+        with open(stamp, encoding="ascii") as fh:
+            if fh.read().strip() == digest:
+                return False
+    except OSError:
+        pass
+    try:
+        for folder, _, files in os.walk(package_dir):
+            if os.path.basename(folder) == "__pycache__":
+                for name in files:
+                    if name.endswith((".nbi", ".nbc")):
+                        os.remove(os.path.join(folder, name))
+        os.makedirs(os.path.dirname(stamp), exist_ok=True)
+        with open(stamp, "w", encoding="ascii") as fh:
+            fh.write(digest + "\n")
+    except OSError:
+        return False
+    return True
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    drop_stale_cache()
 
 #: Options of every kernel: cached, IEEE arithmetic (no fastmath), numpy's error model.
 JIT_OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": "numpy",

@@ -311,3 +311,22 @@ def test_a_long_compilation_prints_one_notice(monkeypatch, capsys):
     with jit.compile_notice("quick kernels"):
         pass
     assert "quick" not in capsys.readouterr().err
+
+
+def test_a_source_change_drops_the_cached_kernels(tmp_path):
+    """numba checks a cached kernel against its own module only; the package drops every
+    cached kernel when any of its sources changed (kernels inline other modules)."""
+    from formation_envs.jit import SOURCE_STAMP, drop_stale_cache
+
+    pkg = tmp_path / "pkg"
+    (pkg / "__pycache__").mkdir(parents=True)
+    (pkg / "sim.py").write_text("X = 1\n")
+    (pkg / "coordination.py").write_text("Y = 1\n")
+    cached = pkg / "__pycache__" / "sim.step-1.py311.nbi"
+    cached.write_text("index")
+    assert drop_stale_cache(str(pkg)) and not cached.exists()  # no stamp yet: dropped
+    assert (pkg / "__pycache__" / SOURCE_STAMP).exists()
+    cached.write_text("index")
+    assert not drop_stale_cache(str(pkg)) and cached.exists()  # sources unchanged: kept
+    (pkg / "coordination.py").write_text("Y = 2\n")  # another module than the kernel's
+    assert drop_stale_cache(str(pkg)) and not cached.exists()
