@@ -21,6 +21,11 @@ is instead a bounded correction of Algorithm III.1's controls
 
 so :math:`a = 0` is the paper's controller and :math:`\beta` (``residual_scale``)
 bounds how far a learned policy may move away from it (docs/method.md §7).
+
+With a wheel speed limit (``wheel_speed_limit``, the Robotarium preset) both modes then
+scale the controls into the differential drive's diamond
+:math:`|v| + (l/2)|\omega| \le r w_{max}`
+(:func:`~formation_envs.dynamics.wheel_saturate`), as the simulator does.
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ import math
 import numpy as np
 
 from .config import ScenarioConfig
-from .dynamics import clip
+from .dynamics import clip, wheel_saturate
 from .expert import ExpertParams, expert_controls
 from .jit import kernel
 from .observations import ObservationLayout
@@ -39,13 +44,15 @@ from .observations import ObservationLayout
 class _Mapping:
     """What the action mapping of one config needs, computed once per config."""
 
-    __slots__ = ("beta", "config", "layout", "params", "residual", "scale")
+    __slots__ = ("beta", "config", "half_base", "layout", "params", "residual", "scale",
+                 "wheel_limit")
 
     def __init__(self, config: ScenarioConfig) -> None:
         self.config = config  # keeps the id used as the cache key alive
         self.scale = config.action_scale
         self.residual = config.action_mode == "residual"
         self.beta = config.residual_scale
+        self.wheel_limit, self.half_base = config.wheel_limit, config.half_base
         self.layout = ObservationLayout.from_config(config) if self.residual else None
         self.params = ExpertParams.from_config(config) if self.residual else None
 
@@ -67,6 +74,14 @@ def _scale_actions(a: np.ndarray, v_max: float, omega_max: float, out: np.ndarra
                 out[n, c] = x
                 bad += 1
     return bad
+
+
+@kernel
+def _into_diamond(u: np.ndarray, wheel_limit: float, half_base: float) -> None:
+    """Rows ``u (N, 2)`` with finite entries scaled into the wheel-speed diamond, in place."""
+    for n in range(u.shape[0]):
+        if math.isfinite(u[n, 0]) and math.isfinite(u[n, 1]):
+            u[n, 0], u[n, 1] = wheel_saturate(u[n, 0], u[n, 1], wheel_limit, half_base)
 
 
 def _mapping(config: ScenarioConfig) -> _Mapping:
@@ -120,6 +135,9 @@ def to_controls(actions: np.ndarray, config: ScenarioConfig,
         if bad:  # NaN/inf stay non-finite: the simulator refuses them, or zeroes and counts them
             nonfinite = ~np.isfinite(a)
             out[nonfinite] = a[nonfinite]
+    if math.isfinite(mp.wheel_limit):
+        out = np.ascontiguousarray(out)
+        _into_diamond(out.reshape(-1, 2), mp.wheel_limit, mp.half_base)
     return out
 
 

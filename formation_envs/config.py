@@ -374,6 +374,53 @@ class ProceduralSpec:
 
 
 
+SAFETY_FILTERS: tuple[str, ...] = ("none", "barrier")
+#: Platform presets (:mod:`formation_envs.presets`): ``scenarios.get(name, preset=...)``.
+PRESETS: tuple[str, ...] = ("robotarium",)
+
+
+@dataclass(frozen=True)
+class BarrierConfig:
+    r"""The unicycle barrier certificate's parameters (``safety="barrier"``), as the
+    Robotarium's ``rps`` names them (``create_unicycle_barrier_certificate_with_boundary``;
+    the math is in :mod:`formation_envs.safety` and docs/method.md).
+
+    Attributes:
+        gain: Barrier gain :math:`\gamma` (how fast robots may approach each other and the
+            walls) [1/(m^4 s)], > 0.
+        safety_radius: Centre distance the robots keep [m], >= 0.12 (``rps`` refuses less).
+        projection_distance: How far ahead of each robot its single-integrator point sits
+            [m], in (0, 0.5].
+        magnitude_limit: Cap on each point's velocity before the QP [m/s], in (0, 0.2].
+    """
+
+    gain: float = 100.0
+    safety_radius: float = 0.12
+    projection_distance: float = 0.05
+    magnitude_limit: float = 0.2
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "gain", val.positive("barrier.gain", self.gain))
+        set_(self, "safety_radius", val.real("barrier.safety_radius", self.safety_radius,
+                                             low=0.12, high=10.0))
+        set_(self, "projection_distance", val.real(
+            "barrier.projection_distance", self.projection_distance, low=0.0, high=0.5,
+            low_inclusive=False))
+        set_(self, "magnitude_limit", val.real("barrier.magnitude_limit", self.magnitude_limit,
+                                               low=0.0, high=0.2, low_inclusive=False))
+
+
+def _arena(value: Any) -> tuple[float, float, float, float] | None:
+    if value is None:
+        return None
+    box = val.array("arena", value, (4,))
+    if not np.all(np.isfinite(box)) or box[0] >= box[1] or box[2] >= box[3]:
+        raise ValueError(f"arena: expected finite (x_min, x_max, y_min, y_max) with x_min < "
+                         f"x_max and y_min < y_max [m], got {tuple(box.tolist())}")
+    return (float(box[0]), float(box[1]), float(box[2]), float(box[3]))
+
+
 def _obstacles(value: Any) -> tuple[tuple[float, float, float], ...]:
     if value is None or (isinstance(value, (list, tuple)) and len(value) == 0):
         return ()
@@ -412,6 +459,21 @@ class ScenarioConfig:
         init_heading_noise: Each start heading is perturbed uniformly in ``±init_heading_noise`` [rad].
         max_cycles: Episode truncation length [steps].
         terminate_on_collision: End the episode when any robot collides.
+        arena: ``(x_min, x_max, y_min, y_max)`` walls [m], or ``None`` (an open plane). A
+            robot's centre distance to the nearest wall enters the obstacle reward terms
+            like an obstacle's clearance (a centre outside the arena counts as a contact
+            there), and every start must lie inside it.
+        terminate_outside_arena: End the episode when any robot's centre leaves the arena.
+        wheel_speed_limit: Wheel speed limit :math:`w_{max}` [rad/s] of a differential
+            drive; finite, it makes the feasible controls the diamond
+            :math:`|v| + (l/2)|\\omega| \\le r w_{max}` inside the ``v_max``/``omega_max`` box
+            (:func:`formation_envs.dynamics.wheel_saturate`); ``inf`` (default): none.
+        wheel_radius: :math:`r` [m] (used with a finite ``wheel_speed_limit``).
+        base_length: Axle length :math:`l` [m] (used with a finite ``wheel_speed_limit``).
+        safety: ``"none"`` (default) or ``"barrier"``: filter the saturated controls
+            through the unicycle barrier certificate (:mod:`formation_envs.safety`) inside
+            every step, with the arena's walls as its boundary when there is one.
+        barrier: The certificate's parameters (:class:`BarrierConfig`).
         invalid_actions: ``"raise"`` refuses NaN/inf actions; ``"zero"`` replaces
             them by 0 and counts them in ``info["invalid_actions"]``.
         action_mode: How the env views read a robot's action :math:`a \\in [-1, 1]^2`.
@@ -430,6 +492,9 @@ class ScenarioConfig:
         split: ``"train"`` (the scenario's nominal distribution) or ``"test"`` (its
             held-out conditions); set through ``scenarios.get(name, split=...)``,
             recorded here.
+        preset: ``None``, or the platform preset the task was refitted to
+            (``"robotarium"``, :mod:`formation_envs.presets`); set through
+            ``scenarios.get(name, preset=...)``, recorded here.
         procedural: For the ``procedural`` scenario, the generator that draws a new
             task at every reset (:class:`formation_envs.procedural.ProceduralSpec`);
             ``None`` for fixed scenarios.
@@ -456,12 +521,20 @@ class ScenarioConfig:
     init_heading_noise: float = 0.0
     max_cycles: int = 1000
     terminate_on_collision: bool = False
+    arena: tuple[float, float, float, float] | None = None
+    terminate_outside_arena: bool = False
+    wheel_speed_limit: float = math.inf
+    wheel_radius: float = 0.016
+    base_length: float = 0.105
+    safety: str = "none"
+    barrier: BarrierConfig = field(default_factory=BarrierConfig)
     invalid_actions: str = "raise"
     action_mode: str = "direct"
     residual_scale: float = 0.25
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     disturbance: tuple[float, float] = (0.0, 0.0)
     split: str = "train"
+    preset: str | None = None
     procedural: ProceduralSpec | None = None
     rewards: RewardWeights = field(default_factory=RewardWeights)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
@@ -475,7 +548,8 @@ class ScenarioConfig:
         if not isinstance(self.path, Path):
             raise ValueError("path: expected a formation_envs.paths.Path")
         for name, cls in (("gains", Gains), ("rewards", RewardWeights),
-                          ("observation", ObservationConfig), ("noise", NoiseConfig)):
+                          ("observation", ObservationConfig), ("noise", NoiseConfig),
+                          ("barrier", BarrierConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"{name}: expected a {cls.__name__}")
         m = self.formation.m
@@ -499,6 +573,19 @@ class ScenarioConfig:
         set_(self, "max_cycles", val.integer("max_cycles", self.max_cycles, low=1))
         set_(self, "terminate_on_collision", val.boolean("terminate_on_collision",
                                                          self.terminate_on_collision))
+        set_(self, "arena", _arena(self.arena))
+        set_(self, "terminate_outside_arena", val.boolean("terminate_outside_arena",
+                                                          self.terminate_outside_arena))
+        set_(self, "wheel_speed_limit", val.positive("wheel_speed_limit", self.wheel_speed_limit,
+                                                     allow_inf=True))
+        set_(self, "wheel_radius", val.real("wheel_radius", self.wheel_radius, low=0.0,
+                                            high=1.0, low_inclusive=False))
+        set_(self, "base_length", val.real("base_length", self.base_length, low=0.0, high=2.0,
+                                           low_inclusive=False))
+        val.choice("safety", self.safety, list(SAFETY_FILTERS))
+        if self.terminate_outside_arena and self.arena is None:
+            raise ValueError("terminate_outside_arena: needs an arena (set arena = (x_min, "
+                             "x_max, y_min, y_max))")
         val.choice("invalid_actions", self.invalid_actions, ["raise", "zero"])
         val.choice("action_mode", self.action_mode, list(ACTION_MODES))
         set_(self, "residual_scale", val.real("residual_scale", self.residual_scale,
@@ -508,6 +595,8 @@ class ScenarioConfig:
             raise ValueError(f"disturbance: |d| must be <= 10 m/s, got {np.hypot(*drift):g}")
         set_(self, "disturbance", (float(drift[0]), float(drift[1])))
         val.choice("split", self.split, list(SPLITS))
+        if self.preset is not None:
+            val.choice("preset", self.preset, list(PRESETS))
         if self.procedural is not None and not isinstance(self.procedural, ProceduralSpec):
             raise ValueError("procedural: expected a formation_envs.procedural.ProceduralSpec "
                              "or None")
@@ -523,6 +612,21 @@ class ScenarioConfig:
         if nn is not None and nn > m - 1:
             raise ValueError(f"observation.n_neighbors: must be in [0, m - 1 = {m - 1}], got {nn}")
         self._check_start_clear(poses)
+        self._check_start_inside(poses)
+
+    def _check_start_inside(self, poses: np.ndarray) -> None:
+        """Every start, even after the worst start noise, lies inside the arena."""
+        if self.arena is None:
+            return
+        x0, x1, y0, y1 = self.arena
+        noise = self.init_position_noise
+        gap = np.minimum.reduce([poses[:, 0] - noise - x0, x1 - poses[:, 0] - noise,
+                                 poses[:, 1] - noise - y0, y1 - poses[:, 1] - noise])
+        if np.any(gap < 0.0):
+            i = int(np.argmin(gap))
+            raise ValueError(f"arena: the start of robot {i} ({poses[i, 0]:.3g}, "
+                             f"{poses[i, 1]:.3g}) m, +- init_position_noise = {noise:.3g} m, "
+                             f"leaves the arena {self.arena}")
 
     def _check_start_clear(self, poses: np.ndarray) -> None:
         """Obstacles must not cover any start pose, even after the worst start noise."""
@@ -544,6 +648,17 @@ class ScenarioConfig:
     def m(self) -> int:
         """Number of robots."""
         return self.formation.m
+
+    @property
+    def wheel_limit(self) -> float:
+        """:math:`r w_{max}` [m/s]: the speed of a robot driving straight at full wheel speed
+        (``inf`` without a wheel speed limit)."""
+        return self.wheel_radius * self.wheel_speed_limit
+
+    @property
+    def half_base(self) -> float:
+        """:math:`l/2` [m], the turn rate's weight in the wheel-speed diamond."""
+        return 0.5 * self.base_length
 
     @property
     def n_obstacles(self) -> int:
@@ -637,5 +752,11 @@ def with_overrides(config: ScenarioConfig, **overrides: Any) -> ScenarioConfig:
             f"split: a config's split is chosen when it is built: use "
             f"formation_envs.scenarios.get({config.name!r}, split={overrides['split']!r}) "
             f"(allowed: {', '.join(SPLITS)})"
+        )
+    if "preset" in overrides and overrides["preset"] != config.preset:
+        raise ValueError(
+            f"preset: a config's preset is chosen when it is built (it refits the task): use "
+            f"formation_envs.scenarios.get({config.name!r}, preset={overrides['preset']!r}) "
+            f"(known: {', '.join(PRESETS)})"
         )
     return _replace(config, overrides, "")

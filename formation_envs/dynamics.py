@@ -66,6 +66,36 @@ def arc_position(x: float, y: float, cos_phi: float, sin_phi: float, v: float, o
             y + chord * (sin_phi * cos_h + cos_phi * sin_h))  # sin(phi + h)
 
 
+#: Relative margin by which :func:`wheel_saturate` stays inside the wheel-speed diamond, so
+#: that rounding in a wheel-speed check (``rps`` recomputes the wheel speeds) never reads a
+#: saturated control as above the limit.
+DIAMOND_MARGIN = 1e-9
+
+
+@kernel(inline=True)
+def wheel_saturate(v: float, omega: float, wheel_limit: float, half_base: float) -> tuple:
+    r"""``(v, omega)`` scaled into the differential drive's feasible set.
+
+    A robot with wheel radius :math:`r`, axle length :math:`l` and wheel speeds
+    :math:`|w_{l,r}| \le w_{max}` drives at :math:`v = r(w_r + w_l)/2`,
+    :math:`\omega = r(w_r - w_l)/l`, so its feasible controls are the diamond
+
+    .. math::
+
+        |v| + \tfrac{l}{2}\,|\omega| \le r\,w_{max}
+
+    (``wheel_limit`` :math:`= r w_{max}` [m/s], ``half_base`` :math:`= l/2` [m]). Outside
+    it both controls are scaled by the same factor onto it (times
+    :math:`1 -` :data:`DIAMOND_MARGIN`), which keeps the curvature :math:`\omega/v` of the
+    commanded arc. ``wheel_limit = inf`` leaves them unchanged.
+    """
+    load = abs(v) + half_base * abs(omega)
+    if load > wheel_limit:
+        f = wheel_limit / load * (1.0 - DIAMOND_MARGIN)
+        return v * f, omega * f
+    return v, omega
+
+
 @kernel
 def _wrap_all(angle: np.ndarray, out: np.ndarray) -> None:
     for k in range(angle.shape[0]):
@@ -73,10 +103,11 @@ def _wrap_all(angle: np.ndarray, out: np.ndarray) -> None:
 
 
 @kernel
-def _saturate_all(u: np.ndarray, v_max: float, omega_max: float) -> None:
+def _saturate_all(u: np.ndarray, v_max: float, omega_max: float, wheel_limit: float,
+                  half_base: float) -> None:
     for k in range(u.shape[0]):
-        u[k, 0] = clip(u[k, 0], v_max)
-        u[k, 1] = clip(u[k, 1], omega_max)
+        u[k, 0], u[k, 1] = wheel_saturate(clip(u[k, 0], v_max), clip(u[k, 1], omega_max),
+                                          wheel_limit, half_base)
 
 
 @kernel
@@ -99,15 +130,19 @@ def wrap_angle(angle: np.ndarray) -> np.ndarray:
     return out.reshape(angle.shape).astype(angle.dtype, copy=False)
 
 
-def saturate(controls: np.ndarray, v_max: float, omega_max: float) -> np.ndarray:
-    """Clip controls ``(..., 2)`` = (v [m/s], omega [rad/s]) to ``|v| <= v_max``, ``|omega| <= omega_max``.
+def saturate(controls: np.ndarray, v_max: float, omega_max: float, wheel_limit: float = math.inf,
+             half_base: float = 0.0) -> np.ndarray:
+    """Clip controls ``(..., 2)`` = (v [m/s], omega [rad/s]) to ``|v| <= v_max``, ``|omega| <= omega_max``,
+    then scale them into the wheel-speed diamond ``|v| + half_base |omega| <= wheel_limit``
+    (:func:`wheel_saturate`; ``wheel_limit`` [m/s], ``half_base`` [m]).
 
     Infinite limits leave the corresponding control untouched (the paper's
     unsaturated law). Always returns a new array (float dtype kept).
     """
     controls = as_float(controls)
     out = np.array(controls, dtype=np.float64, order="C", copy=True)
-    _saturate_all(out.reshape(-1, 2), float(v_max), float(omega_max))
+    _saturate_all(out.reshape(-1, 2), float(v_max), float(omega_max), float(wheel_limit),
+                  float(half_base))
     return out.astype(controls.dtype, copy=False)
 
 

@@ -64,7 +64,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import ScenarioConfig
-from .dynamics import clip, wrap
+from .dynamics import clip, wheel_saturate, wrap
 from .jit import kernel
 
 #: Speed [m/s] below which the reference's heading rate is regularised.
@@ -84,6 +84,8 @@ class ExpertParams:
     obstacle_gain: float
     v_max: float
     omega_max: float
+    wheel_limit: float = math.inf
+    half_base: float = 0.0
 
     @classmethod
     def from_config(cls, config: ScenarioConfig) -> ExpertParams:
@@ -96,13 +98,16 @@ class ExpertParams:
             obstacle_gain=config.obstacle_gain,
             v_max=config.v_max,
             omega_max=config.omega_max,
+            wheel_limit=config.wheel_limit,
+            half_base=config.half_base,
         )
 
     @property
     def packed(self) -> np.ndarray:
         """The constants as the kernel's float64 array (field order)."""
         return np.array([self.gamma, self.k, self.eps, self.obstacle_activation,
-                         self.obstacle_gain, self.v_max, self.omega_max])
+                         self.obstacle_gain, self.v_max, self.omega_max, self.wheel_limit,
+                         self.half_base])
 
 
 @kernel
@@ -135,14 +140,16 @@ def expert_robot(q: np.ndarray, rx: float, ry: float, ux: float, uy: float, ax: 
     r"""Algorithm III.1 with obstacle avoidance for one robot, in its body frame.
 
     Args:
-        q: :attr:`ExpertParams.packed` (gamma, k, eps, activation, gain, v_max, omega_max).
+        q: :attr:`ExpertParams.packed` (gamma, k, eps, activation, gain, v_max, omega_max,
+            wheel_limit, half_base).
         rx, ry: Its reference relative to it [m].
         ux, uy, ax, ay: The reference's velocity [m/s] and acceleration [m/s²].
         centres: ``(n_ob, 2)`` obstacle centres relative to it [m].
         radius, present: ``(n_ob,)`` their radii [m], 1 for a real obstacle.
 
     Returns:
-        ``(v [m/s], omega [rad/s])`` within the limits.
+        ``(v [m/s], omega [rad/s])`` within the limits: the box, then the wheel-speed
+        diamond (:func:`~formation_envs.dynamics.wheel_saturate`).
     """
     gamma, k, eps, activation, gain, v_max, omega_max = q[0], q[1], q[2], q[3], q[4], q[5], q[6]
     v = clip(gamma * rx, v_max)  # v = gamma rho cos(dphi), the speed applied
@@ -155,7 +162,7 @@ def expert_robot(q: np.ndarray, rx: float, ry: float, ux: float, uy: float, ax: 
             d = max(math.sqrt(ox * ox + oy * oy), OBSTACLE_D_MIN)
             if present[j] > 0.5 and d < radius[j] + activation:
                 avoid += gain / (d * d) * wrap(math.pi + math.atan2(oy, ox))
-    return v, clip(omega + avoid, omega_max)
+    return wheel_saturate(v, clip(omega + avoid, omega_max), q[7], q[8])
 
 
 @kernel

@@ -80,8 +80,11 @@ def robot_terms(w: np.ndarray, rho: float, formation_error: float, progress: flo
         progress: The leader's distance this step over ``c0 * dt``.
         u0, u1: Its commanded controls of this step over the limits.
         prev0, prev1: Those of the previous step (0 after a reset).
-        obstacle_gap, robot_gap: Clearance to the nearest obstacle's surface and gap to
-            the nearest other robot's body [m] (``nan``: none; the terms are then 0).
+        obstacle_gap, robot_gap: Clearance to the nearest obstacle's surface (or the
+            centre's distance to the nearest wall, if nearer) and gap to the nearest other
+            robot's body [m] (``nan``: none; the terms are then 0). Bodies in contact
+            (``robot_gap <= 0``, centres at most a diameter apart, as the Robotarium counts
+            a collision) or a centre past a wall or inside an obstacle (``< 0``) collide.
     """
     a0, a1 = min(max(u0, -1.0), 1.0), min(max(u1, -1.0), 1.0)
     d0, d1 = a0 - min(max(prev0, -1.0), 1.0), a1 - min(max(prev1, -1.0), 1.0)
@@ -94,7 +97,7 @@ def robot_terms(w: np.ndarray, rho: float, formation_error: float, progress: flo
         obstacle_collision = -w[W.obstacle_collision] if obstacle_gap < 0.0 else 0.0
     if not math.isnan(robot_gap):
         robot_margin = -w[W.robot_margin] * margin_violation(robot_gap, w[W.safety_distance])
-        robot_collision = -w[W.robot_collision] if robot_gap < 0.0 else 0.0
+        robot_collision = -w[W.robot_collision] if robot_gap <= 0.0 else 0.0  # as rps: <= 2r
     return (-w[W.tracking] * saturate(rho * (1.0 / w[W.tracking_scale])),
             -w[W.formation] * saturate(formation_error),
             w[W.progress] * min(max(progress, 0.0), 1.0),

@@ -203,7 +203,8 @@ def record_episodes(
         buf["poses"][:, k] = sim.pose
         buf["refs"][:, k] = sim.refs_world
         buf["leader"][:, k] = sim.leader_xy
-        buf["controls"][:, k] = saturate(controls, config.v_max, config.omega_max)
+        buf["controls"][:, k] = saturate(controls, config.v_max, config.omega_max, config.wheel_limit,
+                                           config.half_base)
         buf["rewards"][:, k] = reward
         for key in METRIC_ARRAYS:
             if key in buf:

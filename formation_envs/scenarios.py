@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from . import formations as fm
-from . import paths
+from . import paths, presets
 from .config import SPLITS, TEST_CONDITIONS, Gains, ScenarioConfig, with_overrides
 from .validation import as_tuple, choice
 
@@ -263,26 +263,34 @@ def test_conditions(name: str) -> dict[str, Any]:
     return {**TEST_CONDITIONS, **entry.test}
 
 
-def get(name: str, /, *, split: str = "train", **overrides: Any) -> ScenarioConfig:
+def get(name: str, /, *, split: str = "train", preset: str | None = None,
+        **overrides: Any) -> ScenarioConfig:
     """The validated config of scenario ``name`` and ``split``, with keyword overrides applied.
 
     Args:
         name: A name from :func:`names`.
         split: ``"train"`` (nominal) or ``"test"`` (held-out conditions, see the module
             docstring); user overrides apply on top of either.
+        preset: ``None``, or a platform preset that refits the split's task
+            (``"robotarium"``: :mod:`formation_envs.presets`); user overrides apply on top,
+            in the preset's units.
         **overrides: Config fields (nested groups as dicts).
 
     Raises:
-        ValueError: unknown scenario or split, unknown override key or invalid value.
+        ValueError: unknown scenario, split or preset, unknown override key or invalid
+            value.
     """
     entry = _entry(name)
     choice("split", split, list(SPLITS))
     if entry.custom is not None:
+        if preset is not None:
+            presets.apply(entry.custom(split=split), preset)  # refuses with the reason
         return entry.custom(split=split, **overrides)
     assert entry.build is not None
     config = entry.build(max_cycles=entry.max_cycles)
     if split != config.split:
         config = with_overrides(replace(config, split=split), **test_conditions(name))
+    config = presets.apply(config, preset)
     return with_overrides(config, **overrides) if overrides else config
 
 

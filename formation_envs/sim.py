@@ -49,7 +49,7 @@ from .coordination import (
     rates,
     reference_kinematics,
 )
-from .dynamics import clip, wrap, wrap_angle
+from .dynamics import clip, wheel_saturate, wrap, wrap_angle
 from .formations import PYTHON_CALLABLE as PYTHON_FORMATION
 from .formations import RIGID, value_gradient
 from .jit import kernel, uniform
@@ -66,12 +66,15 @@ MODEL = np.dtype([
     # control limits, reward normalisation, bodies
     ("v_max", "f8"), ("omega_max", "f8"), ("effort_v", "f8"), ("effort_w", "f8"),
     ("formation_unit", "f8"), ("robot_radius", "f8"),
+    # the wheel-speed diamond (r w_max [m/s], l / 2 [m]) and the arena's walls [m]
+    ("wheel_limit", "f8"), ("half_base", "f8"), ("arena_x0", "f8"), ("arena_x1", "f8"),
+    ("arena_y0", "f8"), ("arena_y1", "f8"),
     # observation clips and the last action's bounds
     ("position_clip", "f8"), ("velocity_clip", "f8"), ("acceleration_clip", "f8"),
     ("v_bound", "f8"), ("omega_bound", "f8"),
     # sizes and switches
     ("m", "i8"), ("substeps", "i8"), ("n_nb", "i8"), ("n_ob", "i8"),
-    ("terminate_on_collision", "i8"),
+    ("terminate_on_collision", "i8"), ("terminate_outside_arena", "i8"),
     # where the path, formation, obstacles and reward weights sit in the packed tables
     ("path_kind", "i8"), ("path_f0", "i8"), ("path_f1", "i8"), ("path_i0", "i8"),
     ("path_i1", "i8"), ("form_kind", "i8"), ("form_f0", "i8"), ("form_f1", "i8"),
@@ -166,6 +169,9 @@ def pack(config: ScenarioConfig, layout: ObservationLayout,
         "v_max": config.v_max, "omega_max": config.omega_max,
         "effort_v": effort[0], "effort_w": effort[1], "formation_unit": formation_unit,
         "robot_radius": config.robot_radius,
+        "wheel_limit": config.wheel_limit, "half_base": config.half_base,
+        **dict(zip(("arena_x0", "arena_x1", "arena_y0", "arena_y1"),
+                   config.arena or (-np.inf, np.inf, -np.inf, np.inf), strict=True)),
         "position_clip": oc.position_clip, "velocity_clip": oc.velocity_clip,
         "acceleration_clip": oc.acceleration_clip,
         "v_bound": layout.high[sl["last_action"].start],
@@ -173,6 +179,7 @@ def pack(config: ScenarioConfig, layout: ObservationLayout,
         "m": config.m, "substeps": config.substeps, "n_nb": config.n_neighbors,
         "n_ob": config.n_observed_obstacles,
         "terminate_on_collision": int(config.terminate_on_collision),
+        "terminate_outside_arena": int(config.terminate_outside_arena),
         "path_kind": path_kind, "path_f0": starts[0], "path_f1": starts[1],
         "path_i0": istarts[0], "path_i1": istarts[1],
         "form_kind": form_kind, "form_f0": starts[1], "form_f1": starts[2],
@@ -309,8 +316,9 @@ def _step_chunk(lo: int, hi: int, tables: Tables, state: SimState, inputs: StepI
             x0[i, 0], x0[i, 1] = xt[b, i, 0], xt[b, i, 1]
             # saturated commanded controls; the applied ones carry the actuation noise
             previous[b, i, 0], previous[b, i, 1] = controls[b, i, 0], controls[b, i, 1]
-            controls[b, i, 0] = clip(inputs.controls[b, i, 0], p.v_max)
-            controls[b, i, 1] = clip(inputs.controls[b, i, 1], p.omega_max)
+            controls[b, i, 0], controls[b, i, 1] = wheel_saturate(
+                clip(inputs.controls[b, i, 0], p.v_max), clip(inputs.controls[b, i, 1], p.omega_max),
+                p.wheel_limit, p.half_base)
             applied[b, i, 0] = controls[b, i, 0] + inputs.actuation_noise[b, i, 0]
             applied[b, i, 1] = controls[b, i, 1] + inputs.actuation_noise[b, i, 1]
             u[i, 0], u[i, 1] = applied[b, i, 0], applied[b, i, 1]
@@ -344,12 +352,20 @@ def _step_chunk(lo: int, hi: int, tables: Tables, state: SimState, inputs: StepI
         # rewards and episode flags
         formation_error = math.sqrt(max(env_d[b, ENV.f_robots], 0.0) * (1.0 / p.formation_unit))
         progress = (arc[b] - arc_before) / (p.c0 * p.dt)
-        collided = False
+        collided = outside = False
         finite = True
         for i in range(m):
             obstacle_gap = robot_d[b, i, ROBOT.clearance] if task.obstacles.shape[0] > 0 else np.nan
             robot_gap = robot_d[b, i, ROBOT.separation] - 2.0 * p.robot_radius if m > 1 else np.nan
-            collided = collided or obstacle_gap < 0.0 or robot_gap < 0.0
+            collided = collided or obstacle_gap < 0.0 or robot_gap <= 0.0
+            # the centre's distance to the nearest wall (inf without an arena) joins the
+            # obstacle terms: negative outside the arena
+            wall_gap = min(pose[b, i, 0] - p.arena_x0, p.arena_x1 - pose[b, i, 0],
+                           pose[b, i, 1] - p.arena_y0, p.arena_y1 - pose[b, i, 1])
+            outside = outside or wall_gap < 0.0
+            if math.isfinite(wall_gap):
+                obstacle_gap = wall_gap if math.isnan(obstacle_gap) else min(obstacle_gap,
+                                                                             wall_gap)
             terms = robot_terms(task.weights, robot_d[b, i, ROBOT.rho], formation_error, progress,
                                 controls[b, i, 0] / p.effort_v, controls[b, i, 1] / p.effort_w,
                                 previous[b, i, 0] / p.effort_v, previous[b, i, 1] / p.effort_w,
@@ -367,7 +383,8 @@ def _step_chunk(lo: int, hi: int, tables: Tables, state: SimState, inputs: StepI
             for i in range(m):
                 total += out[t, b, i]
             means[t, b] = total / m
-        terminated = s0[b] >= p.length or (p.terminate_on_collision != 0 and collided)
+        terminated = (s0[b] >= p.length or (p.terminate_on_collision != 0 and collided)
+                      or (p.terminate_outside_arena != 0 and outside))
         done[0, b] = terminated
         done[1, b] = state.steps[b] >= max_cycles and not terminated
         if not finite:

@@ -14,7 +14,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from .. import scenarios
+from .. import presets, scenarios
 from ..config import ScenarioConfig, with_overrides
 from ..render import Renderer
 from ..sim import make_sim
@@ -23,6 +23,9 @@ from ..sim import make_sim
 def resolve_config(scenario: str | ScenarioConfig, overrides: Mapping[str, Any]) -> ScenarioConfig:
     """A validated config from a scenario name or config plus keyword overrides."""
     if isinstance(scenario, ScenarioConfig):
+        overrides = dict(overrides)
+        if overrides.get("preset") is not None and scenario.preset is None:
+            scenario = presets.apply(scenario, overrides.pop("preset"))
         return with_overrides(scenario, **overrides) if overrides else scenario
     return scenarios.get(scenario, **overrides)
 
