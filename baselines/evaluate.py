@@ -54,7 +54,9 @@ def format_table(result: Mapping[str, Any]) -> str:
     agg = result["aggregate"]
     lines = [f"{'metric':34s} {'mean':>11s} {'std':>11s}   {'95% CI':23s} {'n':>4s}"]
     for name in (*METRICS, "finish_rate"):
-        a = agg[name]
+        a = agg.get(name)
+        if a is None:  # a result file written before the metric existed
+            a = {"mean": None, "std": None, "ci95_low": None, "ci95_high": None, "n": 0}
         ci = ("n/a" if a["ci95_low"] is None
               else f"[{format_value(a['ci95_low'])}, {format_value(a['ci95_high'])}]")
         lines.append(f"{name:34s} {format_value(a['mean']):>11s} {format_value(a['std']):>11s}"

@@ -35,11 +35,12 @@ import numpy as np
 
 import formation_envs
 from formation_envs.atomic import write_json_atomic
-from formation_envs.metrics import METRICS, METRICS_DOC
+from formation_envs.metrics import METRICS, METRICS_DOC, VIOLATION_METRICS
 
 from .overrides import json_safe
 from .policies import PolicyInfo
 from .rollout import Rollout
+from .stats import summarize
 
 SCHEMA_VERSION = 1
 KIND = "evaluation"
@@ -49,6 +50,10 @@ RESULT_KEYS: tuple[str, ...] = (
     "seed", "seeds", "deterministic", "scenario_info", "versions", "metrics_doc", "per_episode",
     "aggregate",
 )
+#: Metrics added after schema version 1 was fixed: a file written before them lacks them
+#: and is read with them null (``per_episode``: ``None``; ``aggregate``: no values,
+#: ``n = 0``), so tables show ``n/a``; the file itself is not changed.
+LATER_METRICS: tuple[str, ...] = VIOLATION_METRICS
 #: Keys of each aggregated metric.
 AGGREGATE_KEYS: tuple[str, ...] = ("n", "mean", "std", "ci95_low", "ci95_high", "ci95_halfwidth")
 
@@ -123,6 +128,14 @@ def validate_result(data: Any, source: str = "result") -> dict[str, Any]:
     missing = [k for k in RESULT_KEYS if k not in data]
     if missing:
         raise ValueError(f"{source}: missing keys {', '.join(missing)}")
+    if not isinstance(data["aggregate"], dict) or not isinstance(data["per_episode"], list):
+        raise ValueError(f"{source}: aggregate must be an object and per_episode a list")
+    for name in LATER_METRICS:  # files written before these metrics existed: null
+        if name not in data["aggregate"] and all(
+                isinstance(ep, dict) and name not in ep for ep in data["per_episode"]):
+            data["aggregate"][name] = summarize([])
+            for ep in data["per_episode"]:
+                ep[name] = None
     for name in METRICS:
         agg = data["aggregate"].get(name)
         if not isinstance(agg, dict) or any(k not in agg for k in AGGREGATE_KEYS):

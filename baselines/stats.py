@@ -228,10 +228,10 @@ def summarize_group(runs: Sequence[Sequence[float | None]]) -> dict[str, Any]:
 
 def metric_values(per_episode: Sequence[Mapping[str, Any]], name: str) -> list[float | None]:
     """One metric over episodes; ``finish_rate`` is 1.0 for a finished episode
-    (``time_to_finish`` not null), else 0.0."""
+    (``time_to_finish`` not null), else 0.0; a metric an episode lacks is ``None``."""
     if name == "finish_rate":
         return [float(ep["time_to_finish"] is not None) for ep in per_episode]
-    return [ep[name] for ep in per_episode]
+    return [ep.get(name) for ep in per_episode]  # absent (a file older than the metric): null
 
 
 def aggregate(per_episode: Sequence[Mapping[str, float | int | None]]) -> dict[str, dict]:

@@ -11,6 +11,7 @@ statistics in :mod:`baselines.stats`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -42,13 +43,117 @@ METRICS_DOC: dict[str, str] = {
     "control_effort": "mean over steps and robots of (v^2 + omega^2) / 2 of the applied controls "
                       "normalised by the limits (v / v_max, omega / omega_max) [1]",
     "steps": "environment steps in the episode [count]",
+    "boundary_violations": "iterations k = 0 .. T-2 at which any robot centre lies outside "
+                           "the arena (config.arena); 0 without an arena; the Robotarium's "
+                           "check, see rps_violations [count]",
+    "collision_violations": "iterations k = 0 .. T-2 at which any pair of robot centres is "
+                            "at most a body diameter (2 robot_radius) apart; see "
+                            "rps_violations [count]",
+    "actuator_violations": "iterations k = 0 .. T-2 whose controls ask any wheel for more "
+                           "than wheel_speed_limit, |(2 v -/+ l omega) / (2 r)|; 0 without a "
+                           "limit; see rps_violations [count]",
 }
 METRICS: tuple[str, ...] = tuple(METRICS_DOC)
 #: Metrics where lower is better (for tables and plots).
 LOWER_IS_BETTER = frozenset({
     "mean_tracking_error", "tail_tracking_error", "final_reference_formation_error",
     "mean_robot_formation_error", "time_to_finish", "obstacle_collisions", "control_effort",
+    "boundary_violations", "collision_violations", "actuator_violations",
 })
+#: The Robotarium-style violation counts (:func:`rps_violations`). Result files written
+#: before they existed lack them; readers show them as absent (``None`` / ``n/a``).
+VIOLATION_METRICS: tuple[str, ...] = ("boundary_violations", "collision_violations",
+                                      "actuator_violations")
+#: Defaults of the scenario fields the violation counts read, for configs that predate
+#: them (``name -> default``; robot diameter = 2 ``robot_radius``).
+VIOLATION_FIELDS: dict[str, object] = {
+    "arena": None, "wheel_speed_limit": math.inf, "wheel_radius": 0.016, "base_length": 0.105,
+}
+
+
+def rps_violations(
+    poses: np.ndarray,
+    controls: np.ndarray,
+    *,
+    arena: tuple[float, float, float, float] | None,
+    robot_diameter: float,
+    wheel_radius: float,
+    base_length: float,
+    wheel_speed_limit: float,
+) -> dict[str, int]:
+    """Violation counts as the Robotarium's simulator checks them, per iteration.
+
+    Iteration ``k = 0 .. T-2`` is the step from pose ``k`` to ``k + 1`` with the controls
+    ``controls[k]`` (:attr:`formation_envs.rollout.Trajectory.controls`: applied from
+    sample ``k`` to ``k + 1``); the last row of ``controls`` is not used. This is what
+    ``rps.robotarium.Robotarium.step`` checks (``RobotariumABC._validate``), before it
+    moves the robots, on the current poses and the velocities set for that step.
+
+    Returns ``{"boundary_violations", "collision_violations", "actuator_violations"}``,
+    each the number of *iterations* with
+
+    * boundary: any robot centre outside ``[x_min, x_max] x [y_min, y_max]`` (strictly
+      outside, as rps: a centre on the edge is inside); ``arena=None``: 0;
+    * collision: any pair of robots whose centre distance is ``<= robot_diameter``
+      (rps: ``<=``, so a pair exactly one diameter apart counts);
+    * actuator: any wheel speed ``|(2 v - l omega) / (2 r)|`` (left) or
+      ``|(2 v + l omega) / (2 r)|`` (right) ``> wheel_speed_limit`` (strictly above);
+      ``wheel_speed_limit=inf``: 0.
+
+    How rps's own counters differ (``Robotarium._errors`` after a run): its
+    ``"actuator"`` is the same iteration count, but its ``"boundary"`` adds one per
+    robot outside per iteration (robot-iterations) and its ``"collision"`` adds one per
+    colliding pair per iteration (pair-iterations), so rps's numbers are ``>=`` these and
+    equal them when at most one robot is outside / one pair collides at every iteration
+    (always for one robot / two robots). rps's ``_validate`` also keeps its counts in a
+    mutable default argument shared by every ``Robotarium`` of a process, so its counts
+    are only per run in a fresh process. rps's arena is ``boundaries = [-1.6, -1, 3.2, 2]``
+    (lower-left corner, width, height), i.e. ``arena = (-1.6, 1.6, -1.0, 1.0)``;
+    ``robot_diameter = 0.11``, ``wheel_radius = 0.016``, ``base_length = 0.105``,
+    ``wheel_speed_limit = 0.2 / 0.016``.
+
+    Args:
+        poses: ``(T, m, 3)`` poses (x [m], y [m], phi [rad]).
+        controls: ``(T, m, 2)`` (or ``(T - 1, m, 2)``) controls (v [m/s], omega [rad/s]).
+        arena: ``(x_min, x_max, y_min, y_max)`` [m], or ``None`` for no arena.
+        robot_diameter: Centre distance at or below which two robots collide [m].
+        wheel_radius: ``r`` [m].
+        base_length: ``l``, the distance between the wheels [m].
+        wheel_speed_limit: Largest wheel speed allowed [rad/s] (``inf``: none).
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    controls = np.asarray(controls, dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[-1] != 3:
+        raise ValueError(f"poses: expected shape (T, m, 3), got {poses.shape}")
+    n = max(poses.shape[0] - 1, 0)
+    if controls.ndim != 3 or controls.shape[-1] != 2 or controls.shape[0] < n \
+            or controls.shape[1] != poses.shape[1]:
+        raise ValueError(f"controls: expected shape (T, m, 2) or (T - 1, m, 2) for poses "
+                         f"{poses.shape}, got {controls.shape}")
+    xy, u = poses[:n, :, :2], controls[:n]
+    if arena is None:
+        boundary = 0
+    else:
+        x_min, x_max, y_min, y_max = (float(a) for a in arena)
+        x, y = xy[..., 0], xy[..., 1]
+        outside = (x < x_min) | (x > x_max) | (y < y_min) | (y > y_max)
+        boundary = int(outside.any(axis=1).sum())
+    m = xy.shape[1]
+    if m > 1 and n:
+        i, j = np.triu_indices(m, k=1)
+        dist = np.linalg.norm(xy[:, i] - xy[:, j], axis=-1)
+        collision = int((dist <= robot_diameter).any(axis=1).sum())
+    else:
+        collision = 0
+    if math.isinf(wheel_speed_limit) and wheel_speed_limit > 0:
+        actuator = 0
+    else:
+        v, w = u[..., 0], u[..., 1]
+        lw = base_length * w
+        wheels = np.abs(np.stack([2.0 * v - lw, 2.0 * v + lw], axis=-1)) / (2.0 * wheel_radius)
+        actuator = int((wheels > wheel_speed_limit).any(axis=(1, 2)).sum())
+    return {"boundary_violations": boundary, "collision_violations": collision,
+            "actuator_violations": actuator}
 
 
 def episode_metrics(
@@ -70,6 +175,11 @@ def episode_metrics(
     if clearance is not None and not np.isfinite(clearance).any():
         clearance = None  # a drawn task without obstacles (procedural)
     separation = arrays.get("separation")
+    # getattr with defaults: the arena / wheel fields of ScenarioConfig land with the
+    # robotarium preset; until then every config counts no boundary or actuator violation
+    fields = {k: getattr(config, k, d) for k, d in VIOLATION_FIELDS.items()}
+    violations = rps_violations(arrays["poses"], arrays["controls"],
+                                robot_diameter=2.0 * config.robot_radius, **fields)
     return {
         "return": float(arrays["rewards"].mean(axis=1).sum()),
         "mean_tracking_error": float(rho.mean()),
@@ -83,6 +193,7 @@ def episode_metrics(
         "min_robot_separation": None if separation is None else float(separation.min()),
         "control_effort": float((0.5 * (u**2).sum(axis=-1)).mean()) if t > 1 else 0.0,
         "steps": int(t - 1),
+        **violations,
     }
 
 

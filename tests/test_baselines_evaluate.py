@@ -25,7 +25,8 @@ TOP_KEYS = {"schema_version", "kind", "created", "scenario", "split", "overrides
 EPISODE_KEYS = {"seed", "return", "mean_tracking_error", "tail_tracking_error",
                 "final_reference_formation_error", "mean_robot_formation_error",
                 "path_progress", "time_to_finish", "obstacle_collisions",
-                "min_obstacle_clearance", "min_robot_separation", "control_effort", "steps"}
+                "min_obstacle_clearance", "min_robot_separation", "control_effort", "steps",
+                "boundary_violations", "collision_violations", "actuator_violations"}
 AGG_KEYS = {"n", "mean", "std", "ci95_low", "ci95_high", "ci95_halfwidth"}
 POLICY_KEYS = {"spec", "kind", "label", "algo", "model_path", "vecnormalize_path", "run_dir"}
 

@@ -104,7 +104,7 @@ def test_collisions_and_unfinished_episodes():
     # clearance < 0 after a step counts as a collision (sample 0 is the start)
     arrays = {"rho": np.zeros((3, 1)), "leader_s": np.zeros(3), "F_refs": np.zeros(3),
               "F_robots": np.zeros(3), "rewards": np.zeros((3, 1)), "controls": np.zeros((3, 1, 2)),
-              "clearance": np.array([[0.1], [-0.01], [-0.02]])}
+              "poses": np.zeros((3, 1, 3)), "clearance": np.array([[0.1], [-0.01], [-0.02]])}
     one = scenarios.get("triangle")
     met = episode_metrics(arrays, one, None)
     assert met["obstacle_collisions"] == 2 and met["min_obstacle_clearance"] == -0.02
