@@ -64,11 +64,6 @@ LOWER_IS_BETTER = frozenset({
 #: before they existed lack them; readers show them as absent (``None`` / ``n/a``).
 VIOLATION_METRICS: tuple[str, ...] = ("boundary_violations", "collision_violations",
                                       "actuator_violations")
-#: Defaults of the scenario fields the violation counts read, for configs that predate
-#: them (``name -> default``; robot diameter = 2 ``robot_radius``).
-VIOLATION_FIELDS: dict[str, object] = {
-    "arena": None, "wheel_speed_limit": math.inf, "wheel_radius": 0.016, "base_length": 0.105,
-}
 
 
 def rps_violations(
@@ -175,11 +170,11 @@ def episode_metrics(
     if clearance is not None and not np.isfinite(clearance).any():
         clearance = None  # a drawn task without obstacles (procedural)
     separation = arrays.get("separation")
-    # getattr with defaults: the arena / wheel fields of ScenarioConfig land with the
-    # robotarium preset; until then every config counts no boundary or actuator violation
-    fields = {k: getattr(config, k, d) for k, d in VIOLATION_FIELDS.items()}
-    violations = rps_violations(arrays["poses"], arrays["controls"],
-                                robot_diameter=2.0 * config.robot_radius, **fields)
+    violations = rps_violations(arrays["poses"], arrays["controls"], arena=config.arena,
+                                robot_diameter=2.0 * config.robot_radius,
+                                wheel_radius=config.wheel_radius,
+                                base_length=config.base_length,
+                                wheel_speed_limit=config.wheel_speed_limit)
     return {
         "return": float(arrays["rewards"].mean(axis=1).sum()),
         "mean_tracking_error": float(rho.mean()),

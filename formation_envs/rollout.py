@@ -217,6 +217,8 @@ def record_episodes(
             break
         controls[~active] = 0.0
         result = sim.step(controls)
+        # what the step commanded: saturated, and filtered by the barrier certificate when on
+        buf["controls"][:, k] = sim.controls
         reward = result.reward
         refinements += (result.refinements != 0) & active
         k += 1

@@ -57,6 +57,22 @@ from .observations import Geometry, ObservationLayout, nearest_gaps, observe_rob
 from .paths import PYTHON_CALLABLE as PYTHON_PATH
 from .procedural import TaskParams, check_template
 from .rewards import REWARD_TERMS, W, effort_scale, packed_weights, robot_terms
+from .safety import (
+    N_PARAMS as N_BARRIER_PARAMS,
+)
+from .safety import (
+    P_GAIN,
+    P_MAGNITUDE,
+    P_OMEGA_LIMIT,
+    P_PROJECTION,
+    P_SAFETY_RADIUS,
+    P_X_MAX,
+    P_X_MIN,
+    P_Y_MAX,
+    P_Y_MIN,
+    barrier_kernel,
+    barrier_scratch_size,
+)
 
 #: The scenario's scalar parameters as the kernels read them (``p.<field>``).
 MODEL = np.dtype([
@@ -69,12 +85,16 @@ MODEL = np.dtype([
     # the wheel-speed diamond (r w_max [m/s], l / 2 [m]) and the arena's walls [m]
     ("wheel_limit", "f8"), ("half_base", "f8"), ("arena_x0", "f8"), ("arena_x1", "f8"),
     ("arena_y0", "f8"), ("arena_y1", "f8"),
+    # the barrier certificate (safety = "barrier"): gain, safety radius, projection
+    # distance [m], magnitude limit [m/s] (formation_envs.safety)
+    ("barrier_gain", "f8"), ("barrier_radius", "f8"), ("barrier_projection", "f8"),
+    ("barrier_magnitude", "f8"),
     # observation clips and the last action's bounds
     ("position_clip", "f8"), ("velocity_clip", "f8"), ("acceleration_clip", "f8"),
     ("v_bound", "f8"), ("omega_bound", "f8"),
     # sizes and switches
     ("m", "i8"), ("substeps", "i8"), ("n_nb", "i8"), ("n_ob", "i8"),
-    ("terminate_on_collision", "i8"), ("terminate_outside_arena", "i8"),
+    ("terminate_on_collision", "i8"), ("terminate_outside_arena", "i8"), ("barrier", "i8"),
     # where the path, formation, obstacles and reward weights sit in the packed tables
     ("path_kind", "i8"), ("path_f0", "i8"), ("path_f1", "i8"), ("path_i0", "i8"),
     ("path_i1", "i8"), ("form_kind", "i8"), ("form_f0", "i8"), ("form_f1", "i8"),
@@ -143,7 +163,10 @@ N_PLANAR, N_PER_ROBOT = len(PLANAR_SLOTS), len(PER_ROBOT_SLOTS)
 #: (x, y, cos phi, sin phi of the robots now).
 Workspace = namedtuple("Workspace", (
     "step", "kin", "x0", "x_new", "k1_xt_dot", "u", "refs", "robot_vel", "vel", "acc", "rel",
-    "clearance", "separation", "pose"))
+    "clearance", "separation", "pose", "barrier_params", "barrier_scratch"))
+#: The barrier's boundary where a task has no arena [m] (finite: the certificate refuses
+#: infinite parameters; far enough that its wall rows never bind).
+OPEN_BOUNDARY = 1e6
 
 
 def pack(config: ScenarioConfig, layout: ObservationLayout,
@@ -180,6 +203,10 @@ def pack(config: ScenarioConfig, layout: ObservationLayout,
         "n_ob": config.n_observed_obstacles,
         "terminate_on_collision": int(config.terminate_on_collision),
         "terminate_outside_arena": int(config.terminate_outside_arena),
+        "barrier": int(config.safety == "barrier"), "barrier_gain": config.barrier.gain,
+        "barrier_radius": config.barrier.safety_radius,
+        "barrier_projection": config.barrier.projection_distance,
+        "barrier_magnitude": config.barrier.magnitude_limit,
         "path_kind": path_kind, "path_f0": starts[0], "path_f1": starts[1],
         "path_i0": istarts[0], "path_i1": istarts[1],
         "form_kind": form_kind, "form_f0": starts[1], "form_f1": starts[2],
@@ -218,14 +245,15 @@ def _task(tables: Tables, b: int) -> Task:
 
 def workspace_size(m: int) -> int:
     """Floats of scratch one chunk of envs needs (:func:`_workspace`)."""
-    return N_PLANAR * 2 * m + N_PER_ROBOT * m + 4 * m + 6
+    return N_PLANAR * 2 * m + N_PER_ROBOT * m + 4 * m + 6 + N_BARRIER_PARAMS \
+        + barrier_scratch_size(m)
 
 
 @kernel(inline=True)
 def _workspace(row: np.ndarray, m: int) -> Workspace:
     """One chunk's scratch as named views of ``row`` (:func:`workspace_size` floats): the
     :data:`PLANAR_SLOTS` ``(m, 2)``, the :data:`PER_ROBOT_SLOTS` ``(m,)``, a pose ``(m, 4)``
-    and a ``(6,)`` buffer."""
+    a ``(6,)`` buffer, then the barrier certificate's parameters and scratch (the rest)."""
     end_planar = N_PLANAR * 2 * m
     end_robot = end_planar + N_PER_ROBOT * m
     planar = row[:end_planar].reshape((N_PLANAR, m, 2))
@@ -244,7 +272,9 @@ def _workspace(row: np.ndarray, m: int) -> Workspace:
         robot_vel=planar[PLANAR.robot_vel], vel=planar[PLANAR.vel], acc=planar[PLANAR.acc],
         rel=planar[PLANAR.rel], clearance=per[PER_ROBOT.clearance],
         separation=per[PER_ROBOT.separation],
-        pose=row[end_robot:end_robot + 4 * m].reshape((m, 4)))
+        pose=row[end_robot:end_robot + 4 * m].reshape((m, 4)),
+        barrier_params=row[end_robot + 4 * m + 6:end_robot + 4 * m + 6 + N_BARRIER_PARAMS],
+        barrier_scratch=row[end_robot + 4 * m + 6 + N_BARRIER_PARAMS:])
 
 
 @kernel(inline=True)
@@ -291,6 +321,25 @@ def _derive_env(task: Task, b: int, ws: Workspace, xt: np.ndarray, s0: np.ndarra
         robot_d[b, i, ROBOT.cos], robot_d[b, i, ROBOT.sin] = pose_w[i, 2], pose_w[i, 3]
 
 
+@kernel(inline=True)
+def _barrier(p: Any, pose: np.ndarray, controls: np.ndarray, ws: Workspace) -> None:
+    """Env ``p``'s saturated ``controls (m, 2)`` through the unicycle barrier certificate at
+    ``pose (m, 3)``, with the arena's walls as its boundary, then saturated again."""
+    bp = ws.barrier_params
+    bp[P_GAIN], bp[P_SAFETY_RADIUS] = p.barrier_gain, p.barrier_radius
+    bp[P_PROJECTION], bp[P_MAGNITUDE] = p.barrier_projection, p.barrier_magnitude
+    bp[P_X_MIN] = max(p.arena_x0, -OPEN_BOUNDARY)
+    bp[P_X_MAX] = min(p.arena_x1, OPEN_BOUNDARY)
+    bp[P_Y_MIN] = max(p.arena_y0, -OPEN_BOUNDARY)
+    bp[P_Y_MAX] = min(p.arena_y1, OPEN_BOUNDARY)
+    bp[P_OMEGA_LIMIT] = math.pi  # rps's si-to-unicycle map clamps omega to pi
+    barrier_kernel(pose, controls, bp, ws.barrier_scratch)
+    for i in range(controls.shape[0]):
+        controls[i, 0], controls[i, 1] = wheel_saturate(
+            clip(controls[i, 0], p.v_max), clip(controls[i, 1], p.omega_max), p.wheel_limit,
+            p.half_base)
+
+
 @kernel
 def _step_chunk(lo: int, hi: int, tables: Tables, state: SimState, inputs: StepInputs,
                 derived: DerivedState, outputs: StepOutputs, max_cycles: int,
@@ -319,6 +368,9 @@ def _step_chunk(lo: int, hi: int, tables: Tables, state: SimState, inputs: StepI
             controls[b, i, 0], controls[b, i, 1] = wheel_saturate(
                 clip(inputs.controls[b, i, 0], p.v_max), clip(inputs.controls[b, i, 1], p.omega_max),
                 p.wheel_limit, p.half_base)
+        if p.barrier != 0:  # the certificate's controls, saturated again (safety.py)
+            _barrier(p, pose[b], controls[b], ws)
+        for i in range(m):
             applied[b, i, 0] = controls[b, i, 0] + inputs.actuation_noise[b, i, 0]
             applied[b, i, 1] = controls[b, i, 1] + inputs.actuation_noise[b, i, 1]
             u[i, 0], u[i, 1] = applied[b, i, 0], applied[b, i, 1]

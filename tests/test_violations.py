@@ -96,31 +96,22 @@ def _arrays(poses, controls):
             "controls": controls}
 
 
-class _WithFields:
-    """``config`` with extra or replaced attributes."""
-
-    def __init__(self, config, **fields):
-        self._config = config
-        self.__dict__.update(fields)
-
-    def __getattr__(self, name):
-        return getattr(self._config, name)
-
-
-def test_episode_metrics_read_the_config_fields_with_defaults():
+def test_episode_metrics_read_the_config_fields():
     from formation_envs import scenarios
+    from formation_envs.config import with_overrides
 
     cfg = scenarios.get("triangle")
     poses, controls = _still(4, [(0.0, 0.0), (0.05, 0.0), (3.0, 0.0)])
     controls[:, 0] = (10.0, 0.0)
     met = episode_metrics(_arrays(poses, controls), cfg, None)
-    # no arena, no wheel limit on today's configs; diameter 2 * robot_radius = 0.1
+    # no arena, no wheel limit on the paper-scale configs; diameter 2 * robot_radius = 0.1
     assert (met["boundary_violations"], met["collision_violations"],
             met["actuator_violations"]) == (0, 3, 0)
-    # a config with the robotarium preset's fields (read with getattr until config.py has them)
-    robotarium = _WithFields(cfg, arena=(-1.0, 1.0, -1.0, 1.0), wheel_speed_limit=12.5,
-                             robot_radius=0.01)
-    met = episode_metrics(_arrays(poses, controls), robotarium, None)
+    walled = with_overrides(cfg, arena=(-2.0, 2.0, -2.0, 2.0), wheel_speed_limit=12.5,
+                            robot_radius=0.01)
+    poses[..., 0] -= 1.5  # robot 2 at x = 1.5 stays inside; move everyone left
+    poses[:, 0, 0] = -3.0  # robot 0 outside every iteration
+    met = episode_metrics(_arrays(poses, controls), walled, None)
     assert (met["boundary_violations"], met["collision_violations"],
             met["actuator_violations"]) == (3, 0, 3)
 

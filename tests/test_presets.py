@@ -1,0 +1,175 @@
+"""The Robotarium preset: its constants are rps's, every fixed scenario fits the arena, the
+expert finishes each with no violation as rps counts them, the wheel-speed diamond holds
+for any action, and the barrier certificate runs inside the step.
+
+Oracles: the constants are copied by hand from rps 0.0.0 (``rps/robotarium_abc.py``,
+``RobotariumABC.__init__``: ``time_step = 0.033``, ``robot_diameter = 0.11``,
+``wheel_radius = 0.016``, ``base_length = 0.105``, ``max_linear_velocity = 0.2``,
+``boundaries = [-1.6, -1, 3.2, 2]``), and tests/robotarium checks them against the
+installed rps; the violation counts are checked against rps's own ``_validate`` in
+tests/robotarium/test_violations_rps.py; the in-step barrier against
+:func:`formation_envs.safety.unicycle_barrier`, itself checked against quadprog and rps.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium
+import numpy as np
+import pytest
+
+import formation_envs  # noqa: F401  (registers the Gymnasium IDs)
+from formation_envs import parallel_env, presets, scenarios
+from formation_envs.config import with_overrides
+from formation_envs.metrics import episode_metrics
+from formation_envs.rollout import simulate
+from formation_envs.safety import unicycle_barrier
+from formation_envs.sim import make_sim
+
+FIXED = [n for n in scenarios.names() if n != "procedural"]
+RPS = {"dt": 0.033, "diameter": 0.11, "r": 0.016, "l": 0.105, "v": 0.2,
+       "arena": (-1.6, 1.6, -1.0, 1.0)}
+
+
+def _wheels(u: np.ndarray) -> np.ndarray:
+    """rps's ``_uni_to_diff``: wheel speeds [rad/s] of controls ``(..., 2)``."""
+    r, ell = RPS["r"], RPS["l"]
+    return np.stack([(2 * u[..., 0] - ell * u[..., 1]) / (2 * r),
+                     (2 * u[..., 0] + ell * u[..., 1]) / (2 * r)])
+
+
+def test_the_preset_takes_rps_constants():
+    cfg = scenarios.get("triangle", preset="robotarium")
+    assert cfg.preset == "robotarium"
+    assert cfg.dt == RPS["dt"] and 2 * cfg.robot_radius == pytest.approx(RPS["diameter"])
+    assert cfg.v_max == RPS["v"]
+    assert cfg.omega_max == pytest.approx(2 * (RPS["r"] / RPS["diameter"]) * (RPS["v"] / RPS["r"]))
+    assert cfg.wheel_speed_limit == pytest.approx(RPS["v"] / RPS["r"])
+    assert (cfg.wheel_radius, cfg.base_length) == (RPS["r"], RPS["l"])
+    assert cfg.arena == RPS["arena"]
+    assert cfg.wheel_limit == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize("split", ["train", "test"])
+@pytest.mark.parametrize("name", FIXED)
+def test_every_scenario_fits_and_the_expert_finishes_without_violations(name, split):
+    cfg = scenarios.get(name, split=split, preset="robotarium")
+    x0, x1, y0, y1 = cfg.arena
+    path = cfg.path.sample(400)
+    assert np.all((path[:, 0] > x0) & (path[:, 0] < x1) & (path[:, 1] > y0) & (path[:, 1] < y1))
+    for seed in (0, 1):
+        traj = simulate(cfg, seed=seed)
+        met = episode_metrics(traj.arrays(), cfg, traj.terminated_at)
+        assert met["time_to_finish"] is not None, f"{name}/{split}/{seed}: did not finish"
+        assert (met["boundary_violations"], met["collision_violations"],
+                met["actuator_violations"]) == (0, 0, 0), f"{name}/{split}/{seed}: {met}"
+        # independently of rps_violations: wheel speeds within rps's limit, bodies apart
+        assert np.abs(_wheels(traj.controls[:-1])).max() <= RPS["v"] / RPS["r"]
+        assert met["min_robot_separation"] > RPS["diameter"]
+
+
+def test_unknown_presets_and_procedural_are_refused():
+    with pytest.raises(ValueError, match="known: robotarium"):
+        scenarios.get("triangle", preset="turtlebot")
+    with pytest.raises(ValueError, match="procedural"):
+        scenarios.get("procedural", preset="robotarium")
+    with pytest.raises(ValueError, match="preset"):
+        with_overrides(scenarios.get("triangle"), preset="robotarium")
+    with pytest.raises(ValueError, match="known: robotarium"):
+        presets.apply(scenarios.get("triangle"), "robotarium2")
+
+
+def test_every_view_takes_the_preset():
+    par = parallel_env("triangle", preset="robotarium")
+    assert par.config.preset == "robotarium" and par.config.dt == RPS["dt"]
+    par.close()
+    env = gymnasium.make("FormationEnvs/Triangle-v1", preset="robotarium")
+    assert env.unwrapped.config.preset == "robotarium"
+    env.close()
+    vec = gymnasium.make_vec("FormationEnvs/Triangle-v1", num_envs=2, preset="robotarium")
+    assert vec.unwrapped.config.preset == "robotarium"
+    vec.close()
+    from formation_envs.envs.sb3 import FormationSB3VecEnv
+
+    sb3 = FormationSB3VecEnv("triangle", num_envs=2, preset="robotarium")
+    assert sb3.config.preset == "robotarium"
+    sb3.close()
+    # a config object plus preset= is refitted, not relabelled
+    par = parallel_env(scenarios.get("triangle"), preset="robotarium")
+    assert par.config.dt == RPS["dt"]
+    par.close()
+
+
+def test_any_action_stays_inside_the_wheel_speed_diamond():
+    cfg = scenarios.get("line_sine", preset="robotarium")
+    traj = simulate(cfg, policy="random", seed=3, steps=300)
+    wheels = np.abs(_wheels(traj.controls[:-1]))
+    assert wheels.max() <= RPS["v"] / RPS["r"]
+    assert wheels.max() > 0.99 * RPS["v"] / RPS["r"]  # random actions do reach the limit
+    # saturation keeps the commanded arc's curvature
+    sim = make_sim(cfg, num_envs=1)
+    sim.reset(seeds=[0] * 1)
+    sim.step(np.tile([[0.2, 3.0]], (cfg.m, 1))[None])
+    v, w = sim.controls[0, 0]
+    assert w / v == pytest.approx(15.0) and abs(v) + 0.0525 * abs(w) <= 0.2
+
+
+def test_arena_walls_penalise_and_can_terminate():
+    cfg = scenarios.get("triangle", preset="robotarium")
+    # drive every robot straight at full speed: someone leaves the arena
+    walled = with_overrides(cfg, terminate_outside_arena=True)
+    sim = make_sim(walled, num_envs=1)
+    sim.reset(seeds=[0] * 1)
+    for _ in range(int(20.0 / cfg.dt)):
+        result = sim.step(np.tile([[0.2, 0.0]], (cfg.m, 1))[None])
+        if result.terminated[0]:
+            break
+    assert result.terminated[0]
+    assert result.terms["obstacle_collision"][0].min() == -cfg.rewards.obstacle_collision
+    x0, x1, y0, y1 = cfg.arena
+    xy = sim.pose[0, :, :2]
+    assert np.any((xy[:, 0] < x0) | (xy[:, 0] > x1) | (xy[:, 1] < y0) | (xy[:, 1] > y1))
+    with pytest.raises(ValueError, match="terminate_outside_arena"):
+        with_overrides(scenarios.get("triangle"), terminate_outside_arena=True)
+    with pytest.raises(ValueError, match="arena"):
+        with_overrides(cfg, arena=(1.0, -1.0, 0.0, 1.0))
+
+
+def test_the_barrier_in_the_step_is_safety_unicycle_barrier():
+    """safety="barrier": the step's commanded controls are unicycle_barrier's output for
+    the saturated controls at the step's start, saturated again."""
+    cfg = scenarios.get("grid_nine", preset="robotarium", safety="barrier")
+    sim = make_sim(cfg, num_envs=3)
+    sim.reset(seeds=[5] * 3)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        pose = sim.pose.copy()
+        u = rng.uniform(-1, 1, size=(3, cfg.m, 2)) * [0.2, 3.6]
+        sim.step(u)
+        for b in range(3):
+            sat = np.clip(u[b], [-0.2, -cfg.omega_max], [0.2, cfg.omega_max])
+            load = np.abs(sat[:, 0]) + 0.0525 * np.abs(sat[:, 1])
+            sat *= np.where(load > 0.2, 0.2 / load * (1 - 1e-9), 1.0)[:, None]
+            want = unicycle_barrier(pose[b], sat, boundary=cfg.arena)
+            load = np.abs(want[:, 0]) + 0.0525 * np.abs(want[:, 1])
+            want *= np.where(load > 0.2, 0.2 / load * (1 - 1e-9), 1.0)[:, None]
+            np.testing.assert_allclose(sim.controls[b], want, rtol=0, atol=1e-12)
+
+
+def test_the_barrier_keeps_a_head_on_pair_apart():
+    cfg = with_overrides(scenarios.get("triangle", preset="robotarium"),
+                         initial_poses=((-0.4, 0.0, 0.0), (0.4, 0.0, math.pi), (0.0, 0.6, 0.0)),
+                         init_position_noise=0.0, init_heading_noise=0.0)
+    head_on = np.array([[[0.15, 0.0], [0.15, 0.0], [0.0, 0.0]]])
+    gaps = {}
+    for safety in ("none", "barrier"):
+        sim = make_sim(with_overrides(cfg, safety=safety), num_envs=1)
+        sim.reset(seeds=[0] * 1)
+        gap = np.inf
+        for _ in range(200):
+            sim.step(head_on)
+            gap = min(gap, float(np.linalg.norm(sim.pose[0, 0, :2] - sim.pose[0, 1, :2])))
+        gaps[safety] = gap
+    assert gaps["none"] < RPS["diameter"]  # without it they collide
+    assert gaps["barrier"] > RPS["diameter"]
