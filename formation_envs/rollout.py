@@ -218,7 +218,7 @@ def record_episodes(
         controls[~active] = 0.0
         result = sim.step(controls)
         # what the step commanded: saturated, and filtered by the barrier certificate when on
-        buf["controls"][:, k] = sim.controls
+        buf["controls"][active, k] = sim.controls[active]
         reward = result.reward
         refinements += (result.refinements != 0) & active
         k += 1
