@@ -25,7 +25,6 @@ from typing import Any
 
 from formation_envs.atomic import write_json_atomic, write_text_atomic
 from formation_envs.config import SPLITS
-from formation_envs.metrics import METRICS
 
 from .cli import ArgumentParser, nonnegative_int, positive_int, run
 from .overrides import make_config, parse_overrides, resolve_scenario
@@ -33,7 +32,7 @@ from .policies import NAMED_POLICIES, PolicyInfo, find_model, is_named, load_act
 from .results import make_result, write_result
 from .rollout import Rollout, run_episodes
 from .runs import EVAL_DIR, Run, read_run_file
-from .stats import INTERVAL_METHOD
+from .stats import AGGREGATED, INTERVAL_METHOD
 from .tables import comparison_document, markdown_table
 
 #: Scenario when neither ``--scenario`` nor the model's run says one.
@@ -53,7 +52,7 @@ def format_table(result: Mapping[str, Any]) -> str:
     """The aggregate metrics of a result document as a text table."""
     agg = result["aggregate"]
     lines = [f"{'metric':34s} {'mean':>11s} {'std':>11s}   {'95% CI':23s} {'n':>4s}"]
-    for name in (*METRICS, "finish_rate"):
+    for name in AGGREGATED:
         a = agg.get(name)
         if a is None:  # a result file written before the metric existed
             a = {"mean": None, "std": None, "ci95_low": None, "ci95_high": None, "n": 0}

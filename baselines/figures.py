@@ -28,6 +28,7 @@ from formation_envs.metrics import LOWER_IS_BETTER
 from formation_envs.render import Renderer, save_video
 
 from .rollout import Rollout
+from .stats import DERIVED_LOWER_IS_BETTER
 
 
 def _pyplot() -> Any:
@@ -137,7 +138,7 @@ def plot_metric_bars(columns: Sequence[Any], metrics: Sequence[str],
         ax.set_xticks(x, ticks, rotation=30 if n > 3 else 0, ha="right" if n > 3 else "center",
                       fontsize=7.5)
         unit = metric_unit(name)
-        arrow = " (lower is better)" if name in LOWER_IS_BETTER else ""
+        arrow = " (lower is better)" if name in LOWER_IS_BETTER | DERIVED_LOWER_IS_BETTER else ""
         ax.set_title(f"{name} [{unit}]{arrow}" if unit else name + arrow, fontsize=9)
         ax.grid(True, axis="y", alpha=0.3)
         finite = np.abs([v for v in values if np.isfinite(v) and v != 0])

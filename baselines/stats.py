@@ -226,19 +226,42 @@ def summarize_group(runs: Sequence[Sequence[float | None]]) -> dict[str, Any]:
     return out
 
 
+#: Per-episode indicators derived from the metrics, aggregated like them (their mean is a
+#: share of episodes): ``name -> definition``.
+DERIVED_METRICS: dict[str, str] = {
+    "finish_rate": "fraction of episodes that finished [1]",
+    "contact_share": "fraction of episodes with any contact: a robot overlapping an obstacle "
+                     "or two robots at most a diameter apart (obstacle_collisions or "
+                     "collision_violations > 0) [1]",
+}
+#: The derived indicators where lower is better.
+DERIVED_LOWER_IS_BETTER = frozenset({"contact_share"})
+#: Every aggregated quantity: the metrics, then :data:`DERIVED_METRICS`.
+AGGREGATED: tuple[str, ...] = (*METRICS, *DERIVED_METRICS)
+
+
+def _contact(ep: Mapping[str, Any]) -> float:
+    # files older than collision_violations count obstacle contacts only
+    return float((ep.get("obstacle_collisions") or 0) > 0
+                 or (ep.get("collision_violations") or 0) > 0)
+
+
 def metric_values(per_episode: Sequence[Mapping[str, Any]], name: str) -> list[float | None]:
     """One metric over episodes; ``finish_rate`` is 1.0 for a finished episode
-    (``time_to_finish`` not null), else 0.0; a metric an episode lacks is ``None``."""
+    (``time_to_finish`` not null), else 0.0; ``contact_share`` 1.0 for an episode with any
+    contact (:data:`DERIVED_METRICS`); a metric an episode lacks is ``None``."""
     if name == "finish_rate":
         return [float(ep["time_to_finish"] is not None) for ep in per_episode]
+    if name == "contact_share":
+        return [_contact(ep) for ep in per_episode]
     return [ep.get(name) for ep in per_episode]  # absent (a file older than the metric): null
 
 
 def aggregate(per_episode: Sequence[Mapping[str, float | int | None]]) -> dict[str, dict]:
     """:func:`summarize` of every metric of :data:`formation_envs.metrics.METRICS`
-    over episodes (nulls left out), and of ``finish_rate`` (fraction of episodes that
-    finished)."""
-    return {name: summarize(metric_values(per_episode, name)) for name in (*METRICS, "finish_rate")}
+    over episodes (nulls left out), and of :data:`DERIVED_METRICS` (``finish_rate``,
+    ``contact_share``: fractions of episodes)."""
+    return {name: summarize(metric_values(per_episode, name)) for name in AGGREGATED}
 
 
 def aggregate_group(runs: Sequence[Sequence[Mapping[str, Any]]]) -> dict[str, dict]:
@@ -257,4 +280,4 @@ def aggregate_group(runs: Sequence[Sequence[Mapping[str, Any]]]) -> dict[str, di
     if any(s != seeds[0] for s in seeds[1:]):
         raise ValueError("group: the runs were evaluated on different episodes (seeds)")
     return {name: summarize_group([metric_values(run, name) for run in runs])
-            for name in (*METRICS, "finish_rate")}
+            for name in AGGREGATED}

@@ -18,15 +18,22 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from formation_envs.metrics import LOWER_IS_BETTER, METRICS, METRICS_DOC
+from formation_envs.metrics import LOWER_IS_BETTER, METRICS_DOC
 
-from .stats import GROUP_INTERVAL_METHOD, INTERVAL_METHOD, aggregate, aggregate_group
+from .stats import (
+    AGGREGATED,
+    DERIVED_LOWER_IS_BETTER,
+    DERIVED_METRICS,
+    GROUP_INTERVAL_METHOD,
+    INTERVAL_METHOD,
+    aggregate,
+    aggregate_group,
+)
 
-#: Rows of the tables: every metric and the finish rate.
-TABLE_METRICS: tuple[str, ...] = (*METRICS, "finish_rate")
-#: Definitions of the rows (the metrics' and the finish rate's).
-TABLE_DOC: dict[str, str] = {**METRICS_DOC,
-                             "finish_rate": "fraction of episodes that finished [1]"}
+#: Rows of the tables: every metric, the finish rate and the share of episodes with contact.
+TABLE_METRICS: tuple[str, ...] = AGGREGATED
+#: Definitions of the rows.
+TABLE_DOC: dict[str, str] = {**METRICS_DOC, **DERIVED_METRICS}
 #: What two results must share to be on the same episodes.
 SETUP_KEYS: tuple[str, ...] = ("scenario", "split", "seeds", "overrides", "deterministic")
 
@@ -200,7 +207,7 @@ def group_column(results: Sequence[Mapping[str, Any]], label: str,
 
 def _row_name(name: str) -> str:
     unit = metric_unit(name)
-    arrow = " ↓" if name in LOWER_IS_BETTER else ""
+    arrow = " ↓" if name in LOWER_IS_BETTER | DERIVED_LOWER_IS_BETTER else ""
     return f"{name} [{unit}]{arrow}" if unit else name + arrow
 
 

@@ -36,6 +36,7 @@ from typing import Any
 
 import yaml
 
+from formation_envs.sim import make_sim
 from formation_envs.validation import boolean, integer
 
 from .algos import check_algo
@@ -352,8 +353,30 @@ def fresh_config(args: argparse.Namespace, framework: str) -> dict[str, Any]:
         apply_arguments(raw, args, {"num_env_runners": args.num_env_runners})
     cfg = validate(raw, source, framework)
     cfg["scenario"] = resolve_scenario(cfg["scenario"])
-    make_config(cfg["scenario"], cfg["env"])  # fail early on bad overrides
+    check_scenario(cfg, source)  # fail early, before training, on overrides that cannot run
     return cfg
+
+
+def check_scenario(cfg: Mapping[str, Any], source: str) -> None:
+    """Build the run's scenario config and, for a generated scenario (``procedural``), draw
+    one task, so that a config whose ``env:`` overrides leave the scenario nothing to run
+    stops before training with a message naming them.
+
+    Raises:
+        ValueError: a bad override, or (procedural) no task passes the rejection rules.
+    """
+    config = make_config(cfg["scenario"], cfg["env"])
+    if config.procedural is None:
+        return
+    try:
+        make_sim(config, num_envs=1, seed=cfg.get("seed")).reset()
+    except ValueError as exc:
+        shown = ", ".join(f"{k}={v!r}" for k, v in cfg["env"].items()) or "none"
+        raise ValueError(
+            f"{source}: scenario {cfg['scenario']!r} cannot run with this config's env "
+            f"overrides ({shown}): {exc}. The shipped configs' wide starts "
+            "(init_position_noise=0.25) are for the fixed scenarios; for procedural pass e.g. "
+            "--set init_position_noise=0.05") from exc
 
 
 #: Options that change what a run is; refused with --resume.

@@ -75,7 +75,7 @@ def test_result_schema_is_stable(tmp_path):
     assert set(res["policy"]) == POLICY_KEYS and res["policy"]["kind"] == "random"
     assert set(res["metrics_doc"]) == set(METRICS) == EPISODE_KEYS - {"seed"}
     assert all(set(ep) == EPISODE_KEYS for ep in res["per_episode"])
-    assert set(res["aggregate"]) == set(METRICS) | {"finish_rate"}
+    assert set(res["aggregate"]) == set(METRICS) | {"finish_rate", "contact_share"}
     assert all(set(a) == AGG_KEYS for a in res["aggregate"].values())
     # undefined values are null, not NaN
     assert all(ep["time_to_finish"] is None for ep in res["per_episode"])

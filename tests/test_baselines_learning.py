@@ -26,14 +26,15 @@ def test_a_short_run_from_the_shipped_config_beats_random(tmp_path):
     assert train.main(["--algo", "ppo", "--scenario", "triangle", "--timesteps", "1000000",
                        "--set", "init_heading_noise=0.1", "--set", "init_position_noise=0.05",
                        "--run-dir", str(run), "--eval-episodes", "0", "--no-progress"]) == 0
-    score = {spec: evaluate("triangle", spec, episodes=5, seed=77)[1]["aggregate"]["return"]["mean"]
-             for spec in ("random", "expert", str(run))}
+    aggregate = {spec: evaluate("triangle", spec, episodes=5, seed=77)[1]["aggregate"]
+                 for spec in ("random", "expert", str(run))}
+    score = {spec: agg["return"]["mean"] for spec, agg in aggregate.items()}
     gap = score["expert"] - score["random"]
     assert gap > 0
     assert score[str(run)] > score["random"] + 0.25 * gap, score
-
-
-@pytest.mark.slow
+    # the paper's metric too: the tail tracking error lies between random's and the expert's
+    tail = {spec: agg["tail_tracking_error"]["mean"] for spec, agg in aggregate.items()}
+    assert tail["expert"] < tail[str(run)] < tail["random"], tail
 
 
 def _comparison(run):
@@ -42,6 +43,7 @@ def _comparison(run):
     return {name: (row["expert"]["mean"], row[model]["mean"]) for name, row in doc["table"].items()}
 
 
+@pytest.mark.slow
 def test_bc_with_the_shipped_config_matches_the_expert_around_the_obstacle(tmp_path):
     run = tmp_path / "bc"
     assert train.main(["--algo", "bc", "--scenario", "triangle_obstacle", "--run-dir", str(run),

@@ -118,7 +118,7 @@ def test_group_aggregation_of_result_documents_matches_numpy():
     finished = [[True, True, False, True], [True, False, False, False], [False] * 4]
     runs = [[_episode(100 + j, rng, f) for j, f in enumerate(fin)] for fin in finished]
     agg = aggregate_group(runs)
-    assert set(agg) == {*METRICS, "finish_rate"}
+    assert set(agg) == {*METRICS, "finish_rate", "contact_share"}
     for name in ("return", "mean_tracking_error", "obstacle_collisions"):
         values = np.array([[ep[name] for ep in run] for run in runs], dtype=float)
         g = agg[name]
@@ -136,6 +136,10 @@ def test_group_aggregation_of_result_documents_matches_numpy():
     assert t["run_means"][:2] == pytest.approx([np.mean(done[0]), np.mean(done[1])])
     assert t["iqm"] == pytest.approx(trim_mean(done[0] + done[1], 0.25))
     assert agg["finish_rate"]["run_means"] == pytest.approx([0.75, 0.25, 0.0])
+    # the share of episodes with any contact (obstacle or robot), counted by hand
+    contact = [np.mean([(ep["obstacle_collisions"] > 0) or (ep["collision_violations"] > 0)
+                        for ep in run]) for run in runs]
+    assert agg["contact_share"]["run_means"] == pytest.approx(contact)
     clearance = agg["min_obstacle_clearance"]
     assert clearance["iqm"] is None and clearance["mean"] is None and clearance["n"] == 0
     assert clearance["iqm_ci95_low"] is None and clearance["run_means"] == [None] * 3

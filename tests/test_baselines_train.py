@@ -228,3 +228,19 @@ def test_sigterm_saves_a_checkpoint(tmp_path):
     info = json.loads((run / "run.json").read_text())
     assert info["status"] == "interrupted"
     assert latest_checkpoint(str(run / "checkpoints")).timesteps == info["num_timesteps"]
+
+
+def test_a_shipped_config_says_before_training_which_scenario_it_cannot_run(tmp_path, capsys):
+    """ppo.yaml's wide starts (+-0.25 m) leave procedural no task that passes its rejection
+    rules: train stops before building a model, naming the overrides and the fix, and
+    the suggested override runs."""
+    run = tmp_path / "proc"
+    assert train.main(["--algo", "ppo", "--scenario", "procedural", "--timesteps", "64",
+                       "--run-dir", str(run), "--eval-episodes", "0", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "init_position_noise=0.25" in err and "--set init_position_noise=0.05" in err
+    assert not (run / "model.zip").exists()
+    from baselines.training_config import check_scenario
+
+    check_scenario({"scenario": "procedural", "env": {"init_position_noise": 0.05}, "seed": 0},
+                   "ppo.yaml")
