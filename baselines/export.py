@@ -24,8 +24,18 @@ in ``[-1, 1]`` (a residual policy's output is its residual, as in training: the
 graph's metadata says ``action_mode``). The file's ``metadata_props`` record the
 scenario, the policy and the action interface.
 
+``--format robotarium`` (:func:`baselines.robotarium_export.export_robotarium`) writes one
+standalone Python script for the Robotarium that imports only ``rps`` and ``numpy`` (and
+``math``, ``argparse``, ``sys``), with the task and the policy (``expert``, or an SB3
+PPO / A2C ``MlpPolicy`` run, direct or residual) inlined; a scenario name gets
+``preset=robotarium`` by itself, a run must have been trained with it::
+
+    python -m baselines.export --policy expert --scenario triangle --format robotarium \\
+        --out experiment.py
+    python experiment.py --no-figure        # headless under rps, as fast as it can
+
 torch and onnx (the ``robotarium`` extra) are imported only when a model is exported.
-More formats go into :data:`FORMATS` (``robotarium`` is planned).
+More formats go into :data:`FORMATS`.
 """
 
 from __future__ import annotations
@@ -44,6 +54,7 @@ from formation_envs.config import ScenarioConfig
 from .cli import ArgumentParser, run
 from .overrides import make_config, parse_overrides, resolve_scenario
 from .policies import NAMED_POLICIES, find_model, is_named, load_actor, policy_config
+from .robotarium_export import export_robotarium
 from .runs import read_run_file
 
 #: The hint for a missing torch / onnx.
@@ -213,6 +224,7 @@ def export_onnx(policy: str, config: ScenarioConfig, out: str | os.PathLike[str]
 #: ``--format`` name -> ``exporter(policy, config, out, algo) -> summary``.
 FORMATS: dict[str, Callable[..., Mapping[str, Any]]] = {
     "onnx": export_onnx,
+    "robotarium": export_robotarium,
 }
 
 
@@ -220,11 +232,13 @@ def build_parser() -> ArgumentParser:
     parser = ArgumentParser(
         prog="python -m baselines.export",
         description="Export a trained policy (the deterministic actor of an SB3 run) for "
-                    "another runtime.",
+                    "another runtime, or a policy and its scenario as a standalone rps "
+                    "script for the Robotarium (--format robotarium, also --policy expert).",
     )
     parser.add_argument("--policy", required=True,
                         help="PATH of an SB3 run directory, model .zip or checkpoint "
-                             f"({' | '.join(NAMED_POLICIES)} are not networks)")
+                             f"({' | '.join(NAMED_POLICIES)} are not networks; "
+                             "--format robotarium also takes expert)")
     parser.add_argument("--scenario", help="scenario name or Gymnasium ID (default: the "
                         "model's training scenario)")
     parser.add_argument("--format", choices=tuple(FORMATS), default="onnx",
@@ -239,19 +253,31 @@ def build_parser() -> ArgumentParser:
 
 
 def _main(args: argparse.Namespace) -> int:
+    robotarium = args.format == "robotarium"
     if is_named(args.policy):
-        raise _not_a_network(args.policy)
-    _, run_dir = find_model(args.policy)
-    trained = (read_run_file(run_dir) if run_dir else None) or {}
+        if not robotarium:
+            raise _not_a_network(args.policy)
+        if not args.scenario:
+            raise ValueError("--scenario: --policy expert needs a scenario name")
+        trained: dict[str, Any] = {}
+        overrides = parse_overrides(args.overrides)
+        overrides.setdefault("preset", "robotarium")  # a named scenario: refit it
+    else:
+        _, run_dir = find_model(args.policy)
+        trained = (read_run_file(run_dir) if run_dir else None) or {}
+        overrides = parse_overrides(args.overrides) if args.overrides else (
+            trained.get("overrides") or {})
     scenario = args.scenario or trained.get("scenario")
     if not scenario:
         raise ValueError(f"--scenario: {args.policy} has no run.json that names its scenario; "
                          "pass --scenario")
-    overrides = parse_overrides(args.overrides) if args.overrides else (
-        trained.get("overrides") or {})
     config = make_config(resolve_scenario(scenario), overrides)
     summary = FORMATS[args.format](args.policy, config, args.out, algo=args.algo)
-    if not args.quiet:
+    if not args.quiet and robotarium:
+        print(f"wrote {summary['path']} (robotarium: {summary['policy']} on "
+              f"{summary['scenario']}, {summary['m']} robots, {summary['action_mode']} actions, "
+              f"safety {summary['safety']}; run it with python {summary['path']} [--no-figure])")
+    elif not args.quiet:
         norm = "with" if summary.get("normalised") else "without"
         print(f"wrote {summary['path']} ({args.format}: obs ({summary['obs_dim']},) -> action "
               f"({summary['act_dim']},), {norm} observation normalisation)")

@@ -1,16 +1,25 @@
-"""``python -m baselines.export``'s command line without onnx: help, and clear errors for a
-bad --format, a named policy and a missing onnx."""
+"""``python -m baselines.export``'s command line without onnx or rps: help, clear errors for a
+bad --format, a named policy and a missing onnx; the ``--format robotarium`` script of the
+expert (what it imports, how it ends, and, run against a stand-in for ``rps`` that moves the
+robots on exact arcs, the package's own trajectory)."""
 
 from __future__ import annotations
 
+import ast
 import importlib.util
 import os
 import subprocess
 import sys
+import types
 
+import numpy as np
 import pytest
 
 from baselines import export
+from formation_envs import scenarios
+from formation_envs.config import with_overrides
+from formation_envs.dynamics import unicycle_step
+from formation_envs.rollout import simulate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN = os.path.join(ROOT, "results", "triangle", "ppo_plain_s0")
@@ -21,7 +30,7 @@ def test_help_works():
                           capture_output=True, text=True, timeout=300, check=False,
                           env={**os.environ, "PYTHONPATH": ROOT})
     assert proc.returncode == 0, proc.stderr
-    assert "--format {onnx}" in proc.stdout and "--policy" in proc.stdout
+    assert "--format {onnx,robotarium}" in proc.stdout and "--policy" in proc.stdout
 
 
 def test_bad_format_is_a_one_line_error(tmp_path, capsys):
@@ -54,3 +63,90 @@ def test_without_onnx_the_error_names_the_extra(tmp_path, capsys):
     assert export.main(["--policy", RUN, "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "pip install 'formation-envs[robotarium]'" in err and not out.exists()
+
+
+# -- --format robotarium (no rps needed) ---------------------------------------------------
+
+ALLOWED_IMPORTS = {"argparse", "math", "sys", "numpy", "rps"}
+
+
+def _export_expert(tmp_path, scenario="triangle_obstacle", *extra):
+    out = tmp_path / "experiment.py"
+    assert export.main(["--policy", "expert", "--scenario", scenario, "--format", "robotarium",
+                        "--out", str(out), "--quiet", *extra]) == 0
+    return out
+
+
+def test_robotarium_script_is_standalone(tmp_path):
+    text = _export_expert(tmp_path).read_text(encoding="utf-8")
+    compile(text, "experiment.py", "exec")
+    tree = ast.parse(text)
+    imported = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            imported |= {alias.name.split(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            imported.add(node.module.split(".")[0])
+    assert imported <= ALLOWED_IMPORTS and {"numpy", "rps"} <= imported, imported
+    main = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "main")
+    calls = [n.value for n in main.body if isinstance(n, ast.Expr)]
+    assert isinstance(calls[-1], ast.Call) and calls[-1].func.attr == "call_at_scripts_end"
+    assert "show_figure=not args.no_figure" in text and "initial_conditions=" in text
+
+
+class _ExactArcs:
+    """A stand-in for rps's Robotarium that moves the robots on exact arcs."""
+
+    def __init__(self, number_of_robots, show_figure, sim_in_real_time, initial_conditions):
+        assert initial_conditions.shape == (3, number_of_robots)
+        self.poses = np.array(initial_conditions, dtype=np.float64)
+
+    def get_poses(self):
+        return self.poses
+
+    def set_velocities(self, ids, velocities):
+        self.velocities = np.array(velocities)
+
+    def step(self):
+        self.poses = unicycle_step(self.poses.T, self.velocities.T, 0.033).T.copy()
+
+    def call_at_scripts_end(self):
+        print("No errors in your simulation! (stand-in)")
+
+
+@pytest.mark.parametrize("scenario", ["triangle_obstacle", "square_figure_eight"])
+def test_robotarium_script_reproduces_the_package_on_exact_arcs(tmp_path, monkeypatch, capsys,
+                                                                 scenario):
+    """With the plant the package uses, the script's coordination, observation and expert
+    give the package's trajectory (measured: 4e-16 m; rigid and offset formations)."""
+    path = _export_expert(tmp_path, scenario)
+    robotarium = types.ModuleType("rps.robotarium")
+    robotarium.Robotarium = _ExactArcs
+    monkeypatch.setitem(sys.modules, "rps", types.ModuleType("rps"))
+    monkeypatch.setitem(sys.modules, "rps.robotarium", robotarium)
+    spec = importlib.util.spec_from_file_location("exported_experiment", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = tmp_path / "trajectory.npz"
+    assert module.main(["--no-figure", "--trajectory", str(out)]) == 0
+    assert "No errors" in capsys.readouterr().out
+    got = np.load(out)
+    config = with_overrides(scenarios.get(scenario, preset="robotarium"),
+                            init_position_noise=0.0, init_heading_noise=0.0)
+    ours = simulate(config, "expert", seed=0)
+    assert got["poses"].shape == ours.poses.shape
+    np.testing.assert_allclose(got["poses"][..., :2], ours.poses[..., :2], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got["leader_s"], ours.leader_s, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got["controls"], ours.controls[:-1], rtol=0, atol=1e-7)
+
+
+def test_robotarium_refusals(tmp_path, capsys):
+    out = tmp_path / "experiment.py"
+    with pytest.raises(ValueError, match="preset=robotarium"):
+        export.export_robotarium("expert", scenarios.get("triangle"), out)
+    config = scenarios.get("triangle", preset="robotarium")
+    with pytest.raises(ValueError, match="exports 'expert' or an SB3 PPO/A2C MlpPolicy run"):
+        export.export_robotarium("random", config, out)
+    # a run trained without the preset
+    assert export.main(["--policy", RUN, "--format", "robotarium", "--out", str(out)]) == 2
+    assert "preset=robotarium" in capsys.readouterr().err and not out.exists()
