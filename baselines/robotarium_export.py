@@ -611,10 +611,18 @@ def main(argv=None):
                         help="headless, as fast as it can (no figure, not in real time)")
     parser.add_argument("--trajectory", help="save poses, controls, s0, rho to this .npz")
     parser.add_argument("--max-iterations", type=int, default=MAX_CYCLES)
+    parser.add_argument("--random-start", type=int, metavar="SEED",
+                        help="start from rps's own random initial conditions "
+                             "(misc.generate_initial_conditions, numpy seeded with SEED) "
+                             "instead of the task's")
     args, _ = parser.parse_known_args(argv)
+    start = INITIAL_CONDITIONS.copy()
+    if args.random_start is not None:
+        from rps.utilities.misc import generate_initial_conditions
+        np.random.seed(args.random_start)
+        start = generate_initial_conditions(M, spacing=0.3, width=2.5, height=1.5)
     r = Robotarium(number_of_robots=M, show_figure=not args.no_figure,
-                   sim_in_real_time=not args.no_figure,
-                   initial_conditions=INITIAL_CONDITIONS.copy())
+                   sim_in_real_time=not args.no_figure, initial_conditions=start)
     certificate = None
     if BARRIER:
         from rps.utilities.barrier_certificates import (

@@ -12,7 +12,12 @@ with every number taken from the Robotarium's own simulator, ``rps``
   axle :math:`l = 0.105` m) make the feasible set the diamond
   :math:`|v| + (l/2)|\omega| \le 0.2` m/s;
 * the arena :math:`x \in [-1.6, 1.6]`, :math:`y \in [-1, 1]` m as walls;
-* collisions as ``rps`` counts them: centres at most one diameter apart.
+* collisions as ``rps`` counts them: centres at most one diameter apart;
+* the barrier certificate on (``safety="barrier"``, rps's defaults: the arena as its
+  boundary), as Robotarium experiments run; ``safety="none"`` turns it off. From the
+  task's own starts the expert needs no filter; from starts drawn anywhere in the arena
+  (rps's ``generate_initial_conditions``) it can drive two robots into each other, and the
+  certificate prevents that.
 
 The task is refitted by one similarity (:func:`robotarium`): scaled by :math:`k` and
 centred so that the path, the team around it (its formation or its starts, whichever
@@ -197,6 +202,7 @@ def robotarium(config: ScenarioConfig) -> ScenarioConfig:
         base_length=ROBOTARIUM["base_length"],
         robot_radius=0.5 * ROBOTARIUM["robot_diameter"],
         arena=ARENA,
+        safety="barrier",
         obstacle_activation=config.obstacle_activation * k_f,
         obstacle_gain=config.obstacle_gain * k_f**2,
         init_position_noise=noise,

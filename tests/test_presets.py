@@ -49,12 +49,17 @@ def test_the_preset_takes_rps_constants():
     assert (cfg.wheel_radius, cfg.base_length) == (RPS["r"], RPS["l"])
     assert cfg.arena == RPS["arena"]
     assert cfg.wheel_limit == pytest.approx(0.2)
+    # rps's certificate defaults (create_unicycle_barrier_certificate_with_boundary)
+    assert cfg.safety == "barrier"
+    assert (cfg.barrier.gain, cfg.barrier.safety_radius, cfg.barrier.projection_distance,
+            cfg.barrier.magnitude_limit) == (100.0, 0.12, 0.05, 0.2)
 
 
+@pytest.mark.parametrize("safety", ["barrier", "none"])
 @pytest.mark.parametrize("split", ["train", "test"])
 @pytest.mark.parametrize("name", FIXED)
-def test_every_scenario_fits_and_the_expert_finishes_without_violations(name, split):
-    cfg = scenarios.get(name, split=split, preset="robotarium")
+def test_every_scenario_fits_and_the_expert_finishes_without_violations(name, split, safety):
+    cfg = scenarios.get(name, split=split, preset="robotarium", safety=safety)
     x0, x1, y0, y1 = cfg.arena
     path = cfg.path.sample(400)
     assert np.all((path[:, 0] > x0) & (path[:, 0] < x1) & (path[:, 1] > y0) & (path[:, 1] < y1))
@@ -116,8 +121,9 @@ def test_any_action_stays_inside_the_wheel_speed_diamond():
 
 
 def test_arena_walls_penalise_and_can_terminate():
-    cfg = scenarios.get("triangle", preset="robotarium")
-    # drive every robot straight at full speed: someone leaves the arena
+    cfg = scenarios.get("triangle", preset="robotarium", safety="none")
+    # drive every robot straight at full speed: someone leaves the arena (the barrier,
+    # on by default in the preset, would stop them at the wall)
     walled = with_overrides(cfg, terminate_outside_arena=True)
     sim = make_sim(walled, num_envs=1)
     sim.reset(seeds=[0] * 1)

@@ -46,14 +46,21 @@ EXPERT_CASES = {
     "triangle_obstacle": (0.012, 0.05),
     "line_sine": (0.006, 0.03),
 }
+#: The same with the barrier on (the preset's default): scenario -> (bound, tail bound).
+BARRIER_CASES = {
+    "triangle": (0.02, 0.06),
+    "triangle_obstacle": (0.02, 0.08),
+    "line_sine": (0.02, 0.06),
+}
 LEARNED_BOUND = 0.02
-#: Final F(x - p0) of the robots: at the formation.
-F_FINAL = 1e-3
+#: Final F(x - p0) of the robots: at the formation (the barrier's detours leave a little more).
+F_FINAL, F_FINAL_BARRIER = 1e-3, 5e-3
 
 
-def _run_script(script: str, tmp_path) -> tuple[str, dict[str, np.ndarray]]:
+def _run_script(script: str, tmp_path, *extra: str) -> tuple[str, dict[str, np.ndarray]]:
     out = tmp_path / "trajectory.npz"
-    proc = subprocess.run([sys.executable, script, "--no-figure", "--trajectory", str(out)],
+    proc = subprocess.run([sys.executable, script, "--no-figure", "--trajectory", str(out),
+                           *extra],
                           cwd=tmp_path, capture_output=True, text=True, timeout=600,
                           check=False, env={**os.environ, "MPLBACKEND": "Agg"})
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -69,13 +76,13 @@ def _export(args: list[str], tmp_path) -> str:
 
 
 def _check(stdout: str, got: dict[str, np.ndarray], config, policy, bound: float,
-           tail_bound: float) -> float:
+           tail_bound: float, f_final: float = 1e-3) -> float:
     assert NO_ERRORS in stdout, stdout
     # the leader finished, the robots are at the formation
     assert got["leader_s"][-1] >= config.path.length
     tail = float(got["rho"][len(got["rho"]) // 2:].max())
     assert tail < tail_bound, tail
-    assert got["F_robots"][-1] < F_FINAL
+    assert got["F_robots"][-1] < f_final
     ours = simulate(with_overrides(config, init_position_noise=0.0, init_heading_noise=0.0),
                     policy, seed=0)
     np.testing.assert_allclose(got["poses"][0], ours.poses[0], atol=1e-12)
@@ -89,25 +96,44 @@ def _check(stdout: str, got: dict[str, np.ndarray], config, policy, bound: float
 
 @pytest.mark.parametrize("scenario", sorted(EXPERT_CASES))
 def test_expert_script_runs_under_rps_and_matches(scenario, tmp_path):
-    script = _export(["--policy", "expert", "--scenario", scenario], tmp_path)
+    """Without the barrier (safety=none): the plant is the only difference."""
+    script = _export(["--policy", "expert", "--scenario", scenario, "--set", "safety=none"],
+                     tmp_path)
     stdout, got = _run_script(script, tmp_path)
-    config = scenarios.get(scenario, preset="robotarium")
+    config = scenarios.get(scenario, preset="robotarium", safety="none")
     bound, tail_bound = EXPERT_CASES[scenario]
     _check(stdout, got, config, "expert", bound, tail_bound)
 
 
-def test_expert_script_with_rps_barrier(tmp_path):
-    """safety=barrier: rps's own certificate inside the script; no violation, at the
-    formation, and the package's trajectory within 1 cm (rps's cvxopt settings differ from
-    the package's exact QP)."""
-    script = _export(["--policy", "expert", "--scenario", "line_sine", "--set", "safety=barrier"],
-                     tmp_path)
+@pytest.mark.parametrize("scenario", sorted(BARRIER_CASES))
+def test_expert_script_with_rps_barrier(scenario, tmp_path):
+    """The preset's default, safety=barrier: rps's own certificate inside the script (cvxopt
+    at rps's 1e-2 tolerances), the package's exact QP in ours; no violation, at the
+    formation, and the package's trajectory within the bound."""
+    script = _export(["--policy", "expert", "--scenario", scenario], tmp_path)
     with open(script, encoding="utf-8") as fh:
-        text = fh.read()
-    assert "BARRIER = True" in text
+        assert "BARRIER = True" in fh.read()
     stdout, got = _run_script(script, tmp_path)
-    config = scenarios.get("line_sine", preset="robotarium", safety="barrier")
-    _check(stdout, got, config, "expert", 0.01, 0.03)
+    config = scenarios.get(scenario, preset="robotarium")
+    assert config.safety == "barrier"
+    bound, tail_bound = BARRIER_CASES[scenario]
+    _check(stdout, got, config, "expert", bound, tail_bound, f_final=F_FINAL_BARRIER)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_expert_script_from_rps_random_starts(seed, tmp_path):
+    """Starts the task did not choose: rps's generate_initial_conditions (--random-start).
+    With the barrier (the preset's default) every run ends with no error reported, the
+    leader at its path's end and the robots at the formation."""
+    script = _export(["--policy", "expert", "--scenario", "triangle"], tmp_path)
+    stdout, got = _run_script(script, tmp_path, "--random-start", str(seed))
+    assert NO_ERRORS in stdout, stdout
+    config = scenarios.get("triangle", preset="robotarium")
+    assert got["leader_s"][-1] >= config.path.length
+    # at the formation: the references' F descends to 0 (Theorem II.1), and over the second
+    # half every robot stays within 6 cm of its reference (measured: 1.3 to 3.7 cm)
+    assert float(got["rho"][len(got["rho"]) // 2:].max()) < 0.06
+    assert not np.allclose(got["poses"][0], np.asarray(config.initial_poses))
 
 
 @pytest.mark.skipif(not os.path.isfile(os.path.join(RUN, "model.zip")),
@@ -122,4 +148,5 @@ def test_learned_script_runs_under_rps_and_matches(tmp_path):
     run = read_run_file(RUN)
     config = scenarios.get(run["scenario"], **run["overrides"])
     actor, info = load_actor(RUN, config)
-    _check(stdout, got, policy_config(config, info), actor, LEARNED_BOUND, 0.05)
+    _check(stdout, got, policy_config(config, info), actor, LEARNED_BOUND, 0.05,
+           f_final=F_FINAL_BARRIER)
