@@ -5,6 +5,7 @@
 #                                      # each), ~2 hours on 2 cores; SCENARIO/ROW: only those
 #   bash results/regenerate.sh rllib     # the RLlib PPO run (run it with the rllib venv active)
 #   bash results/regenerate.sh compare   # the comparison tables and plots, both splits
+#   bash results/regenerate.sh robotarium  # the run on the Robotarium preset, then its table
 #
 # Every run uses a shipped config (baselines/configs/ppo.yaml, rllib/ppo.yaml) with the
 # default reward and no expert data; the command-line settings are the scenario, the seed,
@@ -63,6 +64,16 @@ case ${1:-} in
     python -m baselines.train --framework rllib --algo ppo --scenario triangle --seed 0 \
         --num-env-runners 0 --max-minutes 5 --no-progress --run-dir "$dir" > "$dir.log" 2>&1
     rm -rf "$dir/checkpoints" "$dir/tb"
+    ;;
+  robotarium)
+    # residual PPO on triangle's Robotarium preset (the barrier off while training), then the
+    # table of the expert and that run, barrier off and on (results/robotarium/table.md)
+    mkdir -p "$OUT/robotarium"
+    # (one_run files it under $OUT/robotarium/; the later --scenario is the one train uses)
+    one_run robotarium triangle_residual 10 0 --scenario triangle --set preset=robotarium \
+        --set action_mode=residual --set safety=none --set init_position_noise=0.02 \
+        --set init_heading_noise=0.5 $PLAIN
+    python results/robotarium_table.py --out "$OUT/robotarium"
     ;;
   compare)
     for split in train test; do
