@@ -21,7 +21,8 @@ def test_a_short_run_from_the_shipped_config_beats_random(tmp_path):
     as widely as the test split's, which takes a few minutes to pay off): the learned
     policy must have closed at least a quarter of the gap from a random policy to the
     expert, on the same 5 episodes. Measured: random -1152 per robot, the expert +98,
-    the learned policy +31 (gSDE config; the plain-Gaussian config reached +147)."""
+    the learned policy +31 (gSDE config; the plain-Gaussian config reached +147). The tail
+    tracking error must close at least half of the gap as well."""
     run = tmp_path / "short"
     assert train.main(["--algo", "ppo", "--scenario", "triangle", "--timesteps", "1000000",
                        "--set", "init_heading_noise=0.1", "--set", "init_position_noise=0.05",
@@ -32,9 +33,11 @@ def test_a_short_run_from_the_shipped_config_beats_random(tmp_path):
     gap = score["expert"] - score["random"]
     assert gap > 0
     assert score[str(run)] > score["random"] + 0.25 * gap, score
-    # the paper's metric too: the tail tracking error lies between random's and the expert's
+    # the paper's metric too: the tail tracking error closes at least half of the gap from
+    # random's to the expert's (measured: random 2.82 m, expert 0.051 m, learned 0.036 m:
+    # already below the expert's on these nominal starts)
     tail = {spec: agg["tail_tracking_error"]["mean"] for spec, agg in aggregate.items()}
-    assert tail["expert"] < tail[str(run)] < tail["random"], tail
+    assert tail[str(run)] < tail["random"] - 0.5 * (tail["random"] - tail["expert"]), tail
 
 
 def _comparison(run):

@@ -110,7 +110,8 @@ def test_collisions_and_unfinished_episodes():
     assert met["obstacle_collisions"] == 2 and met["min_obstacle_clearance"] == -0.02
     assert met["min_robot_separation"] is None
     agg = aggregate([met, met])
-    assert set(agg) == {*METRICS, "finish_rate"} and agg["finish_rate"]["mean"] == 0.0
+    assert set(agg) == {*METRICS, "finish_rate", "contact_share"}
+    assert agg["finish_rate"]["mean"] == 0.0 and agg["contact_share"]["mean"] == 1.0
     assert agg["time_to_finish"]["n"] == 0 and agg["time_to_finish"]["mean"] is None
 
 

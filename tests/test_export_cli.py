@@ -119,7 +119,7 @@ def test_robotarium_script_reproduces_the_package_on_exact_arcs(tmp_path, monkey
                                                                  scenario):
     """With the plant the package uses, the script's coordination, observation and expert
     give the package's trajectory (measured: 4e-16 m; rigid and offset formations)."""
-    path = _export_expert(tmp_path, scenario)
+    path = _export_expert(tmp_path, scenario, "--set", "safety=none")  # no certificate
     robotarium = types.ModuleType("rps.robotarium")
     robotarium.Robotarium = _ExactArcs
     monkeypatch.setitem(sys.modules, "rps", types.ModuleType("rps"))
@@ -131,7 +131,7 @@ def test_robotarium_script_reproduces_the_package_on_exact_arcs(tmp_path, monkey
     assert module.main(["--no-figure", "--trajectory", str(out)]) == 0
     assert "No errors" in capsys.readouterr().out
     got = np.load(out)
-    config = with_overrides(scenarios.get(scenario, preset="robotarium"),
+    config = with_overrides(scenarios.get(scenario, preset="robotarium", safety="none"),
                             init_position_noise=0.0, init_heading_noise=0.0)
     ours = simulate(config, "expert", seed=0)
     assert got["poses"].shape == ours.poses.shape
