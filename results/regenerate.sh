@@ -24,8 +24,14 @@ SEED=1000
 PLAIN="--hp use_sde=false --hp sde_sample_freq=-1 --hp policy_kwargs.log_std_init=-0.5 \
 --hp policy_kwargs.squash_output=false --hp policy_kwargs.ortho_init=true"
 
+# Issue 18's throughput settings (256 scenario copies per batch, 64-step rollouts, 4096
+# minibatches, 4 epochs) on ppo.yaml's gSDE policy: the ppo_fast rows.
+FAST="--n-envs 256 --hp n_steps=64 --hp batch_size=4096 --hp n_epochs=4"
+
 train_jobs() {
   # scenario  row  minutes  [extra arguments]            (longest first, for the job queue)
+  for s in 0 1 2; do echo "triangle_obstacle ppo_fast 12 $FAST"; done
+  for s in 0 1 2; do echo "triangle ppo_fast 12 $FAST"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_plain 15 $PLAIN"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo 10"; done
   # procedural: its training spacings (0.5-0.75 m) leave no room for +-0.25 m starts
@@ -83,12 +89,14 @@ case ${1:-} in
           --episodes "$EPISODES" --seed "$SEED" \
           --group ppo="$OUT/triangle/ppo_s*" --group ppo_plain="$OUT/triangle/ppo_plain_s*" \
           --group residual="$OUT/triangle/residual_s*" \
+          --group ppo_fast="$OUT/triangle/ppo_fast_s*" \
           "${rllib[@]}" --run random --out-dir "$OUT/triangle/compare_$split"
       python -m baselines.compare --scenario triangle_obstacle --split "$split" \
           --episodes "$EPISODES" --seed "$SEED" \
           --group ppo="$OUT/triangle_obstacle/ppo_s*" \
           --group ppo_plain="$OUT/triangle_obstacle/ppo_plain_s*" \
           --group residual="$OUT/triangle_obstacle/residual_s*" \
+          --group ppo_fast="$OUT/triangle_obstacle/ppo_fast_s*" \
           --run random --out-dir "$OUT/triangle_obstacle/compare_$split"
       python -m baselines.compare --scenario procedural --split "$split" \
           --episodes "$EPISODES" --seed "$SEED" \
