@@ -45,9 +45,12 @@ train_jobs() {
 one_run() {  # scenario row minutes seed [extra arguments...]
   local scenario=$1 row=$2 minutes=$3 seed=$4
   local dir="$OUT/$scenario/${row}_s$seed"
+  # the log goes to $OUT/logs/ (beside the run it would match the compare step's globs)
+  local log="$OUT/logs/${scenario}_${row}_s$seed.log"
+  mkdir -p "$OUT/logs"
   if ! python -m baselines.train --algo ppo --scenario "$scenario" --seed "$seed" \
-      --max-minutes "$minutes" --no-progress --run-dir "$dir" "${@:5}" > "$dir.log" 2>&1; then
-    echo "FAILED $dir (see $dir.log)"
+      --max-minutes "$minutes" --no-progress --run-dir "$dir" "${@:5}" > "$log" 2>&1; then
+    echo "FAILED $dir (see $log)"
     return 1
   fi
   rm -rf "$dir/checkpoints" "$dir/tb"
@@ -67,8 +70,10 @@ case ${1:-} in
   rllib)
     dir="$OUT/triangle/rllib_ppo_s0"
     mkdir -p "$OUT/triangle"
+    mkdir -p "$OUT/logs"
     python -m baselines.train --framework rllib --algo ppo --scenario triangle --seed 0 \
-        --num-env-runners 0 --max-minutes 5 --no-progress --run-dir "$dir" > "$dir.log" 2>&1
+        --num-env-runners 0 --max-minutes 5 --no-progress --run-dir "$dir" \
+        > "$OUT/logs/triangle_rllib_ppo_s0.log" 2>&1
     rm -rf "$dir/checkpoints" "$dir/tb"
     ;;
   robotarium)

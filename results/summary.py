@@ -8,7 +8,8 @@ every trained run against the expert on the same episodes:
 * train split: tail tracking error <= 1.2x the expert's, no obstacle collision, minimum
   obstacle clearance >= half the expert's, no robot-robot contact (centre distance
   >= 2 robot radii), control effort <= 3x the expert's;
-* test split: tail tracking error <= 1.5x the expert's, every episode finished.
+* test split: tail tracking error <= 1.5x the expert's, a finish rate at least the
+  expert's, no episode with an obstacle or robot contact (``contact_share`` 0).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ COLUMNS = (
     ("min_obstacle_clearance", "min clearance [m]", "{:.3f}"),
     ("control_effort", "effort", "{:.3f}"),
     ("finish_rate", "finished", "{:.2f}"),
+    ("contact_share", "contact share", "{:.2f}"),
     ("return", "return", "{:.0f}"),
 )
 #: Body radius used for robot-robot contact [m] (ScenarioConfig.robot_radius default).
@@ -75,7 +77,8 @@ def _run_values(col: dict[str, Any], metric: str) -> list[float | None]:
 
 def bounds(docs: dict[str, dict[str, Any]]) -> str:
     rows = ["| run | tail ≤ 1.2× | 0 collisions | clearance ≥ ½× | no contact | effort ≤ 3× "
-            "| test tail ≤ 1.5× | test finished |", "|---|" + "---|" * 7]
+            "| test tail ≤ 1.5× | test finished ≥ expert | test: no contact |",
+            "|---|" + "---|" * 8]
     train, test = docs.get("train"), docs.get("test")
     if train is None or test is None:
         return ""
@@ -90,7 +93,8 @@ def bounds(docs: dict[str, dict[str, Any]]) -> str:
         tcol = next(c for c in test["columns"] if c["label"] == col["label"])
         members = col["members"] or [col["label"]]
         vals = {m: _run_values(col, m) for m, _, _ in (*COLUMNS, ("min_robot_separation", "", ""))}
-        tvals = {m: _run_values(tcol, m) for m in ("tail_tracking_error", "finish_rate")}
+        tvals = {m: _run_values(tcol, m) for m in ("tail_tracking_error", "finish_rate",
+                                                   "contact_share")}
         for k, member in enumerate(members):
             def ok(cond: bool | None) -> str:
                 return "n/a" if cond is None else ("yes" if cond else "**no**")
@@ -113,7 +117,10 @@ def bounds(docs: dict[str, dict[str, Any]]) -> str:
                 ratio(vals["control_effort"][k], expert("train", "control_effort"), 3.0),
                 ratio(tvals["tail_tracking_error"][k], expert("test", "tail_tracking_error"), 1.5),
                 "n/a" if tvals["finish_rate"][k] is None else
-                f"{tvals['finish_rate'][k]:.2f} " + ok(tvals["finish_rate"][k] == 1.0),
+                f"{tvals['finish_rate'][k]:.2f} " + ok(
+                    tvals["finish_rate"][k] >= (expert("test", "finish_rate") or 0.0)),
+                "n/a" if tvals["contact_share"][k] is None else
+                f"{tvals['contact_share'][k]:.2f} " + ok(tvals["contact_share"][k] == 0.0),
             ]) + " |")
     return "\n".join(rows)
 
