@@ -96,6 +96,15 @@ def wheel_saturate(v: float, omega: float, wheel_limit: float, half_base: float)
     return v, omega
 
 
+@kernel(inline=True)
+def saturate_controls(v: float, omega: float, v_max: float, omega_max: float,
+                      wheel_limit: float, half_base: float) -> tuple:
+    """``(v, omega)`` clipped to the box ``|v| <= v_max``, ``|omega| <= omega_max``, then
+    scaled into the wheel-speed diamond (:func:`wheel_saturate`): the one saturation the
+    simulator, :func:`saturate` and the barrier's output go through."""
+    return wheel_saturate(clip(v, v_max), clip(omega, omega_max), wheel_limit, half_base)
+
+
 @kernel
 def _wrap_all(angle: np.ndarray, out: np.ndarray) -> None:
     for k in range(angle.shape[0]):
@@ -106,8 +115,8 @@ def _wrap_all(angle: np.ndarray, out: np.ndarray) -> None:
 def _saturate_all(u: np.ndarray, v_max: float, omega_max: float, wheel_limit: float,
                   half_base: float) -> None:
     for k in range(u.shape[0]):
-        u[k, 0], u[k, 1] = wheel_saturate(clip(u[k, 0], v_max), clip(u[k, 1], omega_max),
-                                          wheel_limit, half_base)
+        u[k, 0], u[k, 1] = saturate_controls(u[k, 0], u[k, 1], v_max, omega_max, wheel_limit,
+                                             half_base)
 
 
 @kernel

@@ -49,7 +49,7 @@ from .coordination import (
     rates,
     reference_kinematics,
 )
-from .dynamics import clip, wheel_saturate, wrap, wrap_angle
+from .dynamics import saturate_controls, wrap, wrap_angle
 from .formations import PYTHON_CALLABLE as PYTHON_FORMATION
 from .formations import RIGID, value_gradient
 from .jit import kernel, uniform
@@ -335,9 +335,8 @@ def _barrier(p: Any, pose: np.ndarray, controls: np.ndarray, ws: Workspace) -> N
     bp[P_OMEGA_LIMIT] = math.pi  # rps's si-to-unicycle map clamps omega to pi
     barrier_kernel(pose, controls, bp, ws.barrier_scratch)
     for i in range(controls.shape[0]):
-        controls[i, 0], controls[i, 1] = wheel_saturate(
-            clip(controls[i, 0], p.v_max), clip(controls[i, 1], p.omega_max), p.wheel_limit,
-            p.half_base)
+        controls[i, 0], controls[i, 1] = saturate_controls(
+            controls[i, 0], controls[i, 1], p.v_max, p.omega_max, p.wheel_limit, p.half_base)
 
 
 @kernel
@@ -365,8 +364,8 @@ def _step_chunk(lo: int, hi: int, tables: Tables, state: SimState, inputs: StepI
             x0[i, 0], x0[i, 1] = xt[b, i, 0], xt[b, i, 1]
             # saturated commanded controls; the applied ones carry the actuation noise
             previous[b, i, 0], previous[b, i, 1] = controls[b, i, 0], controls[b, i, 1]
-            controls[b, i, 0], controls[b, i, 1] = wheel_saturate(
-                clip(inputs.controls[b, i, 0], p.v_max), clip(inputs.controls[b, i, 1], p.omega_max),
+            controls[b, i, 0], controls[b, i, 1] = saturate_controls(
+                inputs.controls[b, i, 0], inputs.controls[b, i, 1], p.v_max, p.omega_max,
                 p.wheel_limit, p.half_base)
         if p.barrier != 0:  # the certificate's controls, saturated again (safety.py)
             _barrier(p, pose[b], controls[b], ws)
@@ -405,17 +404,17 @@ def _step_chunk(lo: int, hi: int, tables: Tables, state: SimState, inputs: StepI
         formation_error = math.sqrt(max(env_d[b, ENV.f_robots], 0.0) * (1.0 / p.formation_unit))
         progress = (arc[b] - arc_before) / (p.c0 * p.dt)
         collided = outside = False
+        walled = math.isfinite(p.arena_x0)  # an arena (its walls are all finite or all not)
         finite = True
         for i in range(m):
             obstacle_gap = robot_d[b, i, ROBOT.clearance] if task.obstacles.shape[0] > 0 else np.nan
             robot_gap = robot_d[b, i, ROBOT.separation] - 2.0 * p.robot_radius if m > 1 else np.nan
             collided = collided or obstacle_gap < 0.0 or robot_gap <= 0.0
-            # the centre's distance to the nearest wall (inf without an arena) joins the
-            # obstacle terms: negative outside the arena
-            wall_gap = min(pose[b, i, 0] - p.arena_x0, p.arena_x1 - pose[b, i, 0],
-                           pose[b, i, 1] - p.arena_y0, p.arena_y1 - pose[b, i, 1])
-            outside = outside or wall_gap < 0.0
-            if math.isfinite(wall_gap):
+            if walled:  # the centre's distance to the nearest wall joins the obstacle
+                # terms: negative outside the arena
+                wall_gap = min(pose[b, i, 0] - p.arena_x0, p.arena_x1 - pose[b, i, 0],
+                               pose[b, i, 1] - p.arena_y0, p.arena_y1 - pose[b, i, 1])
+                outside = outside or wall_gap < 0.0
                 obstacle_gap = wall_gap if math.isnan(obstacle_gap) else min(obstacle_gap,
                                                                              wall_gap)
             terms = robot_terms(task.weights, robot_d[b, i, ROBOT.rho], formation_error, progress,
