@@ -248,12 +248,17 @@ def build_parser() -> ArgumentParser:
                         metavar="KEY=VALUE",
                         help="config override (default: the training run's overrides)")
     parser.add_argument("--algo", help="algorithm of a model without run.json")
+    parser.add_argument("--task-seed", type=int, default=None, metavar="SEED",
+                        help="--format robotarium on procedural: export the task drawn at "
+                             "reset(seed=SEED)")
     parser.add_argument("--quiet", action="store_true", help="print nothing")
     return parser
 
 
 def _main(args: argparse.Namespace) -> int:
     robotarium = args.format == "robotarium"
+    if args.task_seed is not None and not robotarium:
+        raise ValueError("--task-seed: only --format robotarium writes a task")
     if is_named(args.policy):
         if not robotarium:
             raise _not_a_network(args.policy)
@@ -272,7 +277,8 @@ def _main(args: argparse.Namespace) -> int:
         raise ValueError(f"--scenario: {args.policy} has no run.json that names its scenario; "
                          "pass --scenario")
     config = make_config(resolve_scenario(scenario), overrides)
-    summary = FORMATS[args.format](args.policy, config, args.out, algo=args.algo)
+    extra = {"task_seed": args.task_seed} if robotarium else {}
+    summary = FORMATS[args.format](args.policy, config, args.out, algo=args.algo, **extra)
     if not args.quiet and robotarium:
         print(f"wrote {summary['path']} (robotarium: {summary['policy']} on "
               f"{summary['scenario']}, {summary['m']} robots, {summary['action_mode']} actions, "

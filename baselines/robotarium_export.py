@@ -30,6 +30,13 @@ iterations), prints one summary line and calls ``call_at_scripts_end()``. Withou
 arguments it is what the Robotarium runs (figure, real time); ``--no-figure`` runs
 headless as fast as it can; ``--trajectory PATH.npz`` saves what it did.
 
+``procedural`` draws a task at every reset: ``task_seed`` (``--task-seed``) picks the task
+that every view draws at ``reset(seed=task_seed)`` (:attr:`~formation_envs.sim.FormationSim.
+tasks`), and its path is written as the natural cubic spline through
+:data:`~formation_envs.presets.PATH_SAMPLES` of its points, as the preset refits a fixed
+scenario's path (within a fraction of a millimetre of the drawn curve for the preset's
+1.2-2.4 m paths; the leader's parameter becomes the chord length).
+
 What it leaves out: start noise (the preset's nominal starts), measurement and actuation
 noise and the drift (the robots bring their own). ``rps`` integrates with forward Euler
 at 0.033 s where the package follows exact arcs, so the two trajectories differ by
@@ -38,6 +45,7 @@ millimetres (tests/robotarium/test_export_rps.py measures it).
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import math
 import os
@@ -47,10 +55,12 @@ from typing import Any
 import numpy as np
 
 from formation_envs import formations as fm
-from formation_envs import paths
+from formation_envs import paths, presets
 from formation_envs.config import ScenarioConfig
 from formation_envs.expert import ExpertParams
 from formation_envs.observations import ObservationLayout
+from formation_envs.sim import make_sim
+from formation_envs.validation import as_tuple
 
 from .policies import is_named, load_actor, policy_config
 
@@ -257,8 +267,20 @@ def script_text(config: ScenarioConfig, policy_lines: Sequence[str] | None,
     return header + "\n".join(consts) + "\n" + _BODY
 
 
+def drawn_task(config: ScenarioConfig, task_seed: int) -> ScenarioConfig:
+    """The task a ``procedural`` config draws at ``reset(seed=task_seed)`` (in every view),
+    with its path as the spline through :data:`~formation_envs.presets.PATH_SAMPLES` of its
+    points (what the script carries)."""
+    sim = make_sim(config, num_envs=1)
+    sim.reset(seeds=[int(task_seed)])
+    task = sim.tasks[0]
+    spline = paths.WaypointPath(waypoints=as_tuple(task.path.sample(presets.PATH_SAMPLES)))
+    return dataclasses.replace(task, path=spline,
+                               description=f"{task.description} The task of seed {task_seed}.")
+
+
 def export_robotarium(policy: str, config: ScenarioConfig, out: str | os.PathLike[str],
-                      algo: str | None = None) -> dict[str, Any]:
+                      algo: str | None = None, task_seed: int | None = None) -> dict[str, Any]:
     """Write the standalone ``rps`` script of ``policy`` on ``config`` (module docstring).
 
     Args:
@@ -266,6 +288,8 @@ def export_robotarium(policy: str, config: ScenarioConfig, out: str | os.PathLik
         config: The scenario, with ``preset="robotarium"``.
         out: The ``.py`` file to write (replaced atomically).
         algo: Algorithm of a model without ``run.json``.
+        task_seed: ``procedural`` only (and required there): whose drawn task to write
+            (:func:`drawn_task`).
 
     Returns:
         What was written: ``{"path", "policy", "scenario", "m", "obs_dim", "act_dim",
@@ -279,6 +303,13 @@ def export_robotarium(policy: str, config: ScenarioConfig, out: str | os.PathLik
         raise ValueError("config: --format robotarium needs the Robotarium preset "
                          "(use --set preset=robotarium, or scenarios.get(name, "
                          "preset='robotarium'))")
+    if config.procedural is not None:
+        if task_seed is None:
+            raise ValueError("--task-seed: procedural draws a task at every reset; pass the "
+                             "seed whose task to export (an integer >= 0)")
+        config = drawn_task(config, task_seed)
+    elif task_seed is not None:
+        raise ValueError(f"--task-seed: only procedural draws its task; {config.name!r} has one")
     layout = _layout_check(config)
     summary: dict[str, Any] = {"normalised": False, "obs_dim": layout.size, "act_dim": 2}
     if is_named(policy):

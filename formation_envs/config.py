@@ -305,6 +305,15 @@ class ProceduralSpec:
         train: Ranges of the train split (:class:`SplitRanges`).
         test: Ranges of the test split; every range disjoint from the train split's.
         max_tries: Draws per reset before the generator gives up, in [1, 10000].
+        unit: The generator's own length unit [m], in [0.05, 1]: its fixed lengths (a
+            sine's wavelength of 3-6 units, the ±0.1-unit start jitter, the obstacles'
+            distances from the path's end and from each other, the tracks' margin, the
+            start gap's 0.1) are multiples of it. 1 draws the paper-scale tasks; the
+            ``robotarium`` preset draws with 0.6 (:mod:`formation_envs.presets`).
+        arena_margin: Where the config has an ``arena``: every drawn task (the path with
+            the formation's disc around it, the starts after the worst start noise, the
+            obstacles) must fit inside the arena with this much to spare [m], in [0, 1];
+            it is then centred in the arena (a draw that does not fit is rejected).
     """
 
     m: int = 4
@@ -318,10 +327,15 @@ class ProceduralSpec:
     test: SplitRanges = field(default_factory=lambda: SplitRanges(
         spacing=(1.0, 1.2), curvature=(0.55, 0.9), obstacle_radius=(0.32, 0.42)))
     max_tries: int = 100
+    unit: float = 1.0
+    arena_margin: float = 0.15
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "m", val.integer("procedural.m", self.m, low=2))
+        set_(self, "unit", val.real("procedural.unit", self.unit, low=0.05, high=1.0))
+        set_(self, "arena_margin", val.real("procedural.arena_margin", self.arena_margin,
+                                            low=0.0, high=1.0))
         set_(self, "max_obstacles", val.integer("procedural.max_obstacles", self.max_obstacles,
                                                 low=0, high=3))
         set_(self, "path_kinds", _kinds("procedural.path_kinds", self.path_kinds, PATH_KINDS))

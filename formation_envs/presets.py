@@ -35,6 +35,20 @@ activation distance and the reward's length scales by :math:`k`; the obstacle ga
 :data:`LEADER_SPEED`, and velocity-like noise and drift scale with it.
 The episode length keeps the scenario's ratio of time limit to nominal path time, and
 never less than its time limit in seconds.
+
+**procedural.** Its tasks are drawn at every reset, so the preset refits the generator
+(:func:`robotarium_procedural`): every length it draws or uses scales by
+:data:`PROCEDURAL_SCALE` :math:`k = 0.6` (the spacing ranges, which keeps the train split's
+closest spacing at :data:`MIN_SPACING`, and the test split's by
+:data:`PROCEDURAL_TEST_SPACING_SCALE`, 0.5, so that its formations fit; the obstacle radii;
+its own length unit ``procedural.unit``; the curvatures by :math:`1/k`), the path length becomes
+:data:`PROCEDURAL_PATH_LENGTH` (a paper-scale path scaled by 0.6 would not fit the arena
+beside a formation), and the config's ``arena`` makes the generator reject every draw whose
+path with the formation around it, starts and obstacles do not fit the arena with
+``procedural.arena_margin`` (:data:`WALL_MARGIN`) to spare, and centre the others in it. The
+laws and rewards scale by :math:`k` as above, and the time limit keeps the scenario's ratio
+to the longest path's nominal time. The draws are measured by
+``benchmarks/procedural_expert.py --preset robotarium``.
 """
 
 from __future__ import annotations
@@ -49,7 +63,7 @@ import numpy as np
 
 from . import formations as fm
 from . import paths
-from .config import PRESETS, ScenarioConfig
+from .config import PRESETS, ScenarioConfig, SplitRanges
 from .validation import as_tuple
 
 #: The Robotarium's constants, as ``rps`` (``robotarium_abc.RobotariumABC.__init__``) sets them.
@@ -83,6 +97,17 @@ PATH_SAMPLES = 61
 FINE_SAMPLES = 801
 #: A prefix shorter than 1/MIN_PREFIX of the path is refused.
 MIN_PREFIX = 5
+#: The scale :math:`k` of the ``procedural`` generator's lengths under the preset: the train
+#: split's closest spacing, 0.5 m, becomes :data:`MIN_SPACING`.
+PROCEDURAL_SCALE = 0.6
+#: The ``procedural`` path lengths under the preset [m] (the paper-scale 4-7 m scaled by
+#: :data:`PROCEDURAL_SCALE` would leave no room beside the formation).
+PROCEDURAL_PATH_LENGTH = (1.2, 2.4)
+#: The scale of the test split's spacings under the preset: 1.0-1.2 m becomes 0.5-0.6 m
+#: (at :data:`PROCEDURAL_SCALE`, 0.6-0.72 m formations fit the arena in about 1 draw of 190).
+PROCEDURAL_TEST_SPACING_SCALE = 0.5
+#: Draws per reset under the preset (most paths and headings do not fit the arena).
+PROCEDURAL_TRIES = 5000
 
 
 def _closest_pair(points: np.ndarray) -> float:
@@ -130,8 +155,7 @@ def robotarium(config: ScenarioConfig) -> ScenarioConfig:
             that cannot fit the arena.
     """
     if config.procedural is not None:
-        raise ValueError("preset: 'robotarium' is not available for procedural yet (its "
-                         "generator draws paper-scale tasks); use a fixed scenario")
+        return robotarium_procedural(config)
     closest, reach = _formation_geometry(config.formation)
     s = np.linspace(0.0, config.path.length, FINE_SAMPLES)
     p0 = config.path.evaluate(s, order=0)[0]
@@ -176,22 +200,34 @@ def robotarium(config: ScenarioConfig) -> ScenarioConfig:
         near = np.argmin(np.linalg.norm(obstacles[:, None, :2] - p0[None], axis=-1), axis=1)
         obstacles = np.column_stack([k * obstacles[:, :2] + shift, k * obstacles[:, 2]])
         obstacles = obstacles[near < n - 1]
-    k_f = k_p = k
     kept = s[n - 1] / config.path.length  # the share of the path kept
-    noise = _start_noise(config.init_position_noise * k_f, new_starts, obstacles)
+    noise = _start_noise(config.init_position_noise * k, new_starts, obstacles)
+    duration = config.max_cycles * config.dt * (k * _arc_length(keep) / LEADER_SPEED) / (
+        _arc_length(p0) / config.gains.c0)
+    return _robotarium_laws(
+        config, k, duration,
+        path=paths.WaypointPath(waypoints=as_tuple(waypoints)),
+        formation=_scaled_formation(config.formation, k),
+        initial_poses=as_tuple(new_starts),
+        obstacles=as_tuple(obstacles) if len(obstacles) else (),
+        init_position_noise=noise,
+        description=f"{config.description} Refitted to the Robotarium: scaled by {k:.3g}"
+                    + ("." if n == FINE_SAMPLES else f", the first {100 * kept:.0f} % of the path."),
+    )
+
+
+def _robotarium_laws(config: ScenarioConfig, k: float, duration: float,
+                     **task: Any) -> ScenarioConfig:
+    """``config`` with the Robotarium's robots, arena and barrier, its laws and rewards
+    scaled by ``k`` (module docstring), an episode of at least ``duration`` [s] (and of its
+    own time limit in seconds), and the refitted ``task`` fields."""
     g = config.gains
     speed = LEADER_SPEED / g.c0  # velocity-like quantities follow the leader's speed
-    duration = config.max_cycles * config.dt * (k_p * _arc_length(keep) / LEADER_SPEED) / (
-        _arc_length(p0) / g.c0)
     rewards = config.rewards
     return dataclasses.replace(
         config,
-        path=paths.WaypointPath(waypoints=as_tuple(waypoints)),
-        formation=_scaled_formation(config.formation, k_f),
-        initial_poses=as_tuple(new_starts),
-        obstacles=as_tuple(obstacles) if len(obstacles) else (),
-        gains=dataclasses.replace(g, c0=LEADER_SPEED, alpha=g.alpha / k_f,
-                                  alpha0=g.alpha0 / k_f, eps=g.eps * k_f),
+        gains=dataclasses.replace(g, c0=LEADER_SPEED, alpha=g.alpha / k,
+                                  alpha0=g.alpha0 / k, eps=g.eps * k),
         dt=ROBOTARIUM["time_step"],
         max_cycles=math.ceil(max(duration, config.max_cycles * config.dt)
                              / ROBOTARIUM["time_step"]),
@@ -203,17 +239,53 @@ def robotarium(config: ScenarioConfig) -> ScenarioConfig:
         robot_radius=0.5 * ROBOTARIUM["robot_diameter"],
         arena=ARENA,
         safety="barrier",
-        obstacle_activation=config.obstacle_activation * k_f,
-        obstacle_gain=config.obstacle_gain * k_f**2,
-        init_position_noise=noise,
-        noise=dataclasses.replace(config.noise, position=config.noise.position * k_f,
+        obstacle_activation=config.obstacle_activation * k,
+        obstacle_gain=config.obstacle_gain * k**2,
+        noise=dataclasses.replace(config.noise, position=config.noise.position * k,
                                   speed=config.noise.speed * speed),
         disturbance=(config.disturbance[0] * speed, config.disturbance[1] * speed),
-        rewards=dataclasses.replace(rewards, tracking_scale=rewards.tracking_scale * k_f,
-                                    safety_distance=rewards.safety_distance * k_f),
+        rewards=dataclasses.replace(rewards, tracking_scale=rewards.tracking_scale * k,
+                                    safety_distance=rewards.safety_distance * k),
         preset="robotarium",
-        description=f"{config.description} Refitted to the Robotarium: scaled by {k:.3g}"
-                    + ("." if n == FINE_SAMPLES else f", the first {100 * kept:.0f} % of the path."),
+        **task,
+    )
+
+
+def robotarium_procedural(config: ScenarioConfig) -> ScenarioConfig:
+    """The ``procedural`` config ``config`` refitted to the Robotarium (module docstring):
+    its generator's lengths scaled by :data:`PROCEDURAL_SCALE`, its paths
+    :data:`PROCEDURAL_PATH_LENGTH` long, every draw fitted into the arena."""
+    k, spec = PROCEDURAL_SCALE, config.procedural
+
+    def scaled(ranges: SplitRanges, k_spacing: float = k) -> SplitRanges:
+        return SplitRanges(spacing=(k_spacing * ranges.spacing[0], k_spacing * ranges.spacing[1]),
+                           curvature=(ranges.curvature[0] / k, ranges.curvature[1] / k),
+                           obstacle_radius=(k * ranges.obstacle_radius[0],
+                                            k * ranges.obstacle_radius[1]))
+
+    new_spec = dataclasses.replace(
+        spec, unit=spec.unit * k, path_length=PROCEDURAL_PATH_LENGTH, train=scaled(spec.train),
+        test=scaled(spec.test, PROCEDURAL_TEST_SPACING_SCALE), arena_margin=WALL_MARGIN,
+        max_tries=max(spec.max_tries, PROCEDURAL_TRIES))
+    # the time limit keeps the ratio to the longest path's nominal time
+    duration = (config.max_cycles * config.dt * (PROCEDURAL_PATH_LENGTH[1] / LEADER_SPEED)
+                / (spec.path_length[1] / config.gains.c0))
+    starts = np.asarray(config.initial_poses)  # the placeholder task, scaled around the origin
+    length = float(np.mean(PROCEDURAL_PATH_LENGTH))
+    observation = dataclasses.replace(config.observation,
+                                      max_obstacle_radius=new_spec.radius_bound)
+    return _robotarium_laws(
+        config, k, duration,
+        procedural=new_spec,
+        path=paths.StraightPath(length=length, start=(-0.5 * length, 0.0)),
+        formation=_scaled_formation(config.formation, k),
+        initial_poses=as_tuple(np.column_stack([k * starts[:, :2] - [0.5 * length, 0.0],
+                                                starts[:, 2]])),
+        init_position_noise=config.init_position_noise * k,
+        observation=observation,
+        description=f"{config.description} Refitted to the Robotarium: the generator's "
+                    f"lengths scaled by {k:g}, paths {PROCEDURAL_PATH_LENGTH[0]:g}-"
+                    f"{PROCEDURAL_PATH_LENGTH[1]:g} m, every task fitted into the arena.",
     )
 
 

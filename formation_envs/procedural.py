@@ -70,6 +70,16 @@ spread, measurement and actuation noise, a constant drift).
   150 draws each ended in a collision with radii of at most 0.3 m, and 44 % of 50 test
   draws with the test split's radii);
 * the path's measured :math:`\kappa_{max}` lies in the split's range.
+* where the config has an ``arena`` (the ``robotarium`` preset): the task's bounding box
+  (the path's points with the formation's disc around each, the starts after the worst
+  start noise, the obstacles) fits inside the arena with ``arena_margin`` to spare; the
+  accepted task is then moved to the arena's centre.
+
+**Scale.** The generator's own fixed lengths (the sine's 3-6 m wavelengths, the ±0.1 m
+start jitter, the obstacle distances above, ``OBSTACLE_GAP``, ``TRACK_MARGIN``, the
+smallest round curvature) are multiples of ``ProceduralSpec.unit`` (1 m by default), so a
+spec whose ranges and unit are all scaled by ``k`` draws the paper-scale tasks scaled by
+``k`` (the ``robotarium`` preset: :mod:`formation_envs.presets`).
 
 Measured with ``benchmarks/procedural_expert.py`` (seeds 0-499 of each split): the
 expert finishes 500 of 500 draws on both splits (the leader reaches the path's end
@@ -203,9 +213,10 @@ class TaskParams:
 #: rejection's number, the path's end ``L`` (path parameter), the formation's error unit
 #: (:meth:`~formation_envs.formations.Formation.scaled_value`), the leader's start ``(x, y)``
 #: [m], 6 path parameters (kind-specific: :func:`_task_path`), 5 waypoints ``(x, y)`` [m],
-#: then the formation's ``m`` points ``(x, y)`` [m].
+#: the shift that centred the task in the arena ``(x, y)`` [m] (0 without an arena), then
+#: the formation's ``m`` points ``(x, y)`` [m].
 (F_LENGTH, F_CURVATURE, F_ARC_LENGTH, F_SPACING, F_JITTER, F_REASON, F_END, F_UNIT, F_LEADER,
- F_PATH, F_WAYPOINTS, F_POINTS) = (0, 1, 2, 3, 4, 5, 6, 7, 8, 10, 16, 26)
+ F_PATH, F_WAYPOINTS, F_SHIFT, F_POINTS) = (0, 1, 2, 3, 4, 5, 6, 7, 8, 10, 16, 26, 28)
 #: Columns of a draw's int record (``drawn_i[b]``): path kind (index into
 #: :data:`PATH_KINDS`), shape (index into :data:`SHAPE_KINDS`), rejections, obstacles,
 #: waypoints, then where the task sits in its table rows (:func:`~formation_envs.sim.pack`'s
@@ -213,12 +224,14 @@ class TaskParams:
 #: floats and of the formation's ints.
 (I_KIND, I_SHAPE, I_REJECTIONS, I_OBSTACLES, I_WAYPOINTS, I_PATH_CODE, I_PATH_F1, I_FORM_F1,
  I_OBST_F1, I_FORM_I1, DRAWN_INTS) = range(11)
-#: Entries of the draw's float parameters (:func:`draw_parameters`).
+#: Entries of the draw's float parameters (:func:`draw_parameters`): ranges ``(lo, hi)``,
+#: the generator's length unit, whether the task must fit an arena, the arena
+#: ``(x_min, x_max, y_min, y_max)`` and the margin kept from its walls [m].
 (S_LENGTH, S_CURVATURE, S_SPACING, S_RADIUS, S_JITTER, S_ROBOT_RADIUS, S_NOISE, S_ACTIVATION,
- S_STIFFNESS, S_LEADER_RATIO, S_FORMATION_SCALE, SPEC_FLOATS) = (0, 2, 4, 6, 8, 9, 10, 11, 12,
-                                                               13, 14, 15)
+ S_STIFFNESS, S_LEADER_RATIO, S_FORMATION_SCALE, S_UNIT, S_FIT, S_ARENA, S_MARGIN,
+ SPEC_FLOATS) = (0, 2, 4, 6, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 21, 22)
 #: Negative results of :func:`draw_into`: the last draw's rejection rule.
-CURVATURE_RULE, START_GAP_RULE, OBSTACLE_RULE, SPEED_RULE = -1, -2, -3, -4
+CURVATURE_RULE, START_GAP_RULE, OBSTACLE_RULE, SPEED_RULE, ARENA_RULE = -1, -2, -3, -4, -5
 #: Most waypoints of a drawn spline, and the most float parameters of a drawn path.
 MAX_WAYPOINTS = 5
 PATH_FLOATS = MAX_WAYPOINTS + 8 * (MAX_WAYPOINTS - 1)
@@ -396,12 +409,13 @@ def _waypoints(n: int, lateral: np.ndarray, amp: float, scale: float, c: float, 
 
 
 @kernel(inline=True)
-def _draw_path(g: int, kind: int, length: float, kappa: float, pf: np.ndarray, pi: np.ndarray,
-               path: np.ndarray, points: np.ndarray, lateral: np.ndarray, s: np.ndarray,
-               cum: np.ndarray, kappa_s: np.ndarray, positions: np.ndarray,
+def _draw_path(g: int, kind: int, length: float, kappa: float, unit: float, pf: np.ndarray,
+               pi: np.ndarray, path: np.ndarray, points: np.ndarray, lateral: np.ndarray,
+               s: np.ndarray, cum: np.ndarray, kappa_s: np.ndarray, positions: np.ndarray,
                buf: np.ndarray) -> tuple:
     """A path of ``kind`` (index into :data:`PATH_KINDS`) from the origin, ``length`` [m]
-    long, largest curvature ``kappa`` [1/m], drawn from the bit generator ``g``: its kernel
+    long, largest curvature ``kappa`` [1/m], drawn from the bit generator ``g`` (``unit``:
+    the generator's length unit [m], ``ProceduralSpec.unit``): its kernel
     parameters into ``pf``, ``pi``, what builds it (:func:`_task_path`) into ``path (6,)``
     and ``points``. Returns ``(path_at's kind, its parameter floats, its end L, waypoints)``;
     no parameter floats: a spline whose speed vanished (refused)."""
@@ -412,7 +426,7 @@ def _draw_path(g: int, kind: int, length: float, kappa: float, pf: np.ndarray, p
         path[0], path[1] = length, heading
         return paths.STRAIGHT, 4, length, 0
     if kind == _SINE:
-        wavelength = uniform(g, 3.0, 6.0)
+        wavelength = uniform(g, 3.0 * unit, 6.0 * unit)
         k = 2.0 * math.pi / wavelength
         amplitude = (-1.0 if integers(g, 0, 2) == 0 else 1.0) * kappa / c_pow(k, 2.0)
         sine_params(0.0, 0.0, heading, amplitude, wavelength, pf)
@@ -422,7 +436,7 @@ def _draw_path(g: int, kind: int, length: float, kappa: float, pf: np.ndarray, p
         path[0], path[1], path[2], path[3] = amplitude, wavelength, cut, heading
         return paths.SINE, 6, cut, 0
     if kind == _ARC:
-        radius = 1.0 / max(kappa, MIN_ROUND_CURVATURE)
+        radius = 1.0 / max(kappa, MIN_ROUND_CURVATURE / unit)
         clockwise = integers(g, 0, 2) != 0
         start_angle = heading + (math.pi / 2 if clockwise else -math.pi / 2)
         cx, cy = -radius * math.cos(start_angle), -radius * math.sin(start_angle)
@@ -432,7 +446,7 @@ def _draw_path(g: int, kind: int, length: float, kappa: float, pf: np.ndarray, p
         path[4], path[5] = start_angle, 1.0 if clockwise else 0.0
         return paths.CIRCLE, 5, end, 0
     if kind == _LEMNISCATE:
-        size = 1.0 / max(kappa, MIN_ROUND_CURVATURE)
+        size = 1.0 / max(kappa, MIN_ROUND_CURVATURE / unit)
         # one loop of the eight is longer than 4 * size (it spans 2 * size twice)
         turned = heading - math.pi / 4
         probe = lemniscate_params(0.0, 0.0, turned, size, length / (4.0 * size) + 0.5, pf)
@@ -541,6 +555,7 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
     n_s = s.shape[0]
     lo, hi = sf[S_CURVATURE], sf[S_CURVATURE + 1]
     r_robot, noise, activation = sf[S_ROBOT_RADIUS], sf[S_NOISE], sf[S_ACTIVATION]
+    unit = sf[S_UNIT]
     rule, number = 0, 0.0
     for attempt in range(max_tries):
         last = attempt == max_tries - 1
@@ -549,10 +564,10 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
         length = uniform(g, sf[S_LENGTH], sf[S_LENGTH + 1])
         kappa = 0.0 if kind == _STRAIGHT else uniform(g, lo, hi)
         if kind in (_ARC, _LEMNISCATE):
-            kappa = max(kappa, min(MIN_ROUND_CURVATURE, hi))
+            kappa = max(kappa, min(MIN_ROUND_CURVATURE / unit, hi))
         for k in range(6):
             path[k] = 0.0
-        code, n_pf, end, n_way = _draw_path(g, kind, length, kappa, pf, pi, path, points,
+        code, n_pf, end, n_way = _draw_path(g, kind, length, kappa, unit, pf, pi, path, points,
                                             lateral, s, cum, kappa_s, positions, buf)
         # -- formation
         shape = integers(g, 0, shapes.shape[0])
@@ -571,8 +586,8 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
         grow = uniform(g, 1.1, 1.3)
         for i in range(m):
             px, py = _rotate(grow * pts[i, 0], grow * pts[i, 1], c, sn)
-            xy[i, 0] = px + x0 + uniform(g, -0.1, 0.1)
-            xy[i, 1] = py + y0 + uniform(g, -0.1, 0.1)
+            xy[i, 0] = px + x0 + uniform(g, -0.1 * unit, 0.1 * unit)
+            xy[i, 1] = py + y0 + uniform(g, -0.1 * unit, 0.1 * unit)
             slots[i, 0], slots[i, 1] = _rotate(pts[i, 0], pts[i, 1], c, sn)
         for i in range(m):
             phi[i] = heading0 + uniform(g, -0.4, 0.4)
@@ -590,7 +605,7 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
                 ex, ey = xy[i, 0] - xy[k, 0], xy[i, 1] - xy[k, 1]
                 gap = min(gap, ex * ex + ey * ey)
         gap = math.sqrt(gap)  # sqrt rounds monotonically: the root of the least square
-        crowded = gap < 2.0 * r_robot + 2.0 * noise + 0.1
+        crowded = gap < 2.0 * r_robot + 2.0 * noise + 0.1 * unit
         if crowded and not last:
             continue
         measured, slowest, n_done = 0.0, 0.0, 0
@@ -608,9 +623,23 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
             rule, number = START_GAP_RULE, gap
             continue
         if not _place_obstacles(g, code, pf, pi, end, s, cum, positions, xy, slots,
-                                radii[:n_obs], r_robot, noise, activation, placed, tracks, buf):
+                                radii[:n_obs], r_robot, noise, activation, unit, placed, tracks,
+                                buf):
             rule, number = OBSTACLE_RULE, 0.0
             continue
+        shift_x, shift_y = 0.0, 0.0
+        if sf[S_FIT] != 0.0:
+            excess, shift_x, shift_y = _arena_fit(positions, slots, xy, placed[:n_obs], r_robot,
+                                                  noise, sf[S_ARENA:S_ARENA + 4], sf[S_MARGIN])
+            if excess > 0.0:
+                rule, number = ARENA_RULE, excess
+                continue
+            end = _shift_path(kind, path, points, n_way, shift_x, shift_y, pf, pi, end)
+            x0, y0 = x0 + shift_x, y0 + shift_y
+            for i in range(m):
+                xy[i, 0], xy[i, 1] = xy[i, 0] + shift_x, xy[i, 1] + shift_y
+            for j in range(n_obs):
+                placed[j, 0], placed[j, 1] = placed[j, 0] + shift_x, placed[j, 1] + shift_y
         unit, form_f1, obst_f1, form_i1 = _write_task(n_pf, pf, pi, pts, sf, n_obs, placed,
                                                       weights, tab_f[b], tab_i[b], d, w, dl,
                                                       wl, terms)
@@ -618,6 +647,7 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
         row[F_END], row[F_UNIT], row[F_LEADER], row[F_LEADER + 1] = end, unit, x0, y0
         row[F_LENGTH], row[F_CURVATURE], row[F_ARC_LENGTH] = length, measured, cum[n_s - 1]
         row[F_SPACING], row[F_JITTER], row[F_REASON] = spacing, jitter, 0.0
+        row[F_SHIFT], row[F_SHIFT + 1] = shift_x, shift_y
         for k in range(6):
             row[F_PATH + k] = path[k]
         for k in range(MAX_WAYPOINTS):
@@ -643,7 +673,7 @@ def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: flo
                      s: np.ndarray, cum: np.ndarray, positions: np.ndarray, start: np.ndarray,
                      slots: np.ndarray,
                      radii: np.ndarray, r_robot: float, noise: float, activation: float,
-                     out: np.ndarray, tracks: np.ndarray, buf: np.ndarray) -> bool:
+                     unit: float, out: np.ndarray, tracks: np.ndarray, buf: np.ndarray) -> bool:
     """Obstacles placed by the rules of the module docstring into ``out (n, 3)``; ``False``
     where one found no place in :data:`OBSTACLE_TRIES` tries.
 
@@ -651,6 +681,7 @@ def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: flo
         s, cum, positions: The path's :func:`_geometry`.
         start: ``(m, 2)`` the robots' start positions [m].
         slots: ``(m, 2)`` the formation's points around the leader, as it starts [m].
+        unit: The generator's length unit [m] (its fixed distances are multiples of it).
         tracks: Scratch ``(5 ceil(n / 8) m + 5 m, 2)`` for the reference tracks.
     """
     n_s, m = s.shape[0], slots.shape[0]
@@ -666,7 +697,7 @@ def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: flo
         width = radius_f + r + activation
         found = False
         for _ in range(OBSTACLE_TRIES):
-            at = _interp(uniform(g, 0.0, max(total - 1.0, 0.0)), cum, s)
+            at = _interp(uniform(g, 0.0, max(total - 1.0 * unit, 0.0)), cum, s)
             qx, qy, dqx, dqy = path_at(code, pf, pi, at, buf)[:4]
             h = _py_hypot(dqx, dqy)
             offset = uniform(g, -width, width)
@@ -680,18 +711,18 @@ def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: flo
             if math.sqrt(near) - r < reach:
                 continue
             dx, dy = ex - cx, ey - cy
-            if math.sqrt(dx * dx + dy * dy) - r < radius_f + r_robot + 0.3:
+            if math.sqrt(dx * dx + dy * dy) - r < radius_f + r_robot + 0.3 * unit:
                 continue
             if n_tracks == 0:  # the robots' reference tracks, once needed
                 n_tracks = _tracks(positions, slots, tracks[5 * m:], tracks[:5 * m])
             if _near_track(tracks[5 * m:5 * m + n_tracks], 5 * m, at / s[n_s - 1] * (n_s - 1) / 8,
-                           cx, cy, r, r_robot + TRACK_MARGIN):
+                           cx, cy, r, r_robot + TRACK_MARGIN * unit):
                 continue
             gap = math.inf
             for k in range(j):
                 dx, dy = out[k, 0] - cx, out[k, 1] - cy
                 gap = min(gap, (math.sqrt(dx * dx + dy * dy) - out[k, 2]) - r)
-            if gap < OBSTACLE_GAP:
+            if gap < OBSTACLE_GAP * unit:
                 continue
             out[j, 0], out[j, 1], out[j, 2] = cx, cy, r
             found = True
@@ -699,6 +730,65 @@ def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: flo
         if not found:
             return False
     return True
+
+
+@kernel(inline=True)
+def _arena_fit(positions: np.ndarray, slots: np.ndarray, start: np.ndarray, obstacles: np.ndarray,
+               r_robot: float, noise: float, arena: np.ndarray, margin: float) -> tuple:
+    """How a drawn task fits the arena ``(x_min, x_max, y_min, y_max)`` [m] with ``margin``
+    [m] to spare: ``(excess, shift x, shift y)``, the largest amount by which its bounding box
+    is wider or taller than the room [m] (``<= 0``: it fits) and the shift that centres the
+    box in the arena [m]. The box holds the path's points (``positions``) with the formation's
+    disc around each (the largest slot distance ``|slots|`` + ``r_robot``: any turn of the
+    formation), the starts ``(m, 2)`` with ``r_robot + noise`` around them (``noise``: the
+    worst start displacement) and the obstacles ``(n, 3)`` with their radii."""
+    reach = 0.0
+    for i in range(slots.shape[0]):
+        reach = max(reach, math.sqrt(slots[i, 0] * slots[i, 0] + slots[i, 1] * slots[i, 1]))
+    reach += r_robot
+    lo_x, hi_x, lo_y, hi_y = math.inf, -math.inf, math.inf, -math.inf
+    for k in range(positions.shape[0]):
+        px, py = positions[k, 0], positions[k, 1]
+        lo_x, hi_x = min(lo_x, px - reach), max(hi_x, px + reach)
+        lo_y, hi_y = min(lo_y, py - reach), max(hi_y, py + reach)
+    body = r_robot + noise
+    for i in range(start.shape[0]):
+        px, py = start[i, 0], start[i, 1]
+        lo_x, hi_x = min(lo_x, px - body), max(hi_x, px + body)
+        lo_y, hi_y = min(lo_y, py - body), max(hi_y, py + body)
+    for j in range(obstacles.shape[0]):
+        px, py, r = obstacles[j, 0], obstacles[j, 1], obstacles[j, 2]
+        lo_x, hi_x = min(lo_x, px - r), max(hi_x, px + r)
+        lo_y, hi_y = min(lo_y, py - r), max(hi_y, py + r)
+    excess = max((hi_x - lo_x) - (arena[1] - arena[0] - 2.0 * margin),
+                 (hi_y - lo_y) - (arena[3] - arena[2] - 2.0 * margin))
+    return (excess, 0.5 * (arena[0] + arena[1]) - 0.5 * (lo_x + hi_x),
+            0.5 * (arena[2] + arena[3]) - 0.5 * (lo_y + hi_y))
+
+
+@kernel(inline=True)
+def _shift_path(kind: int, path: np.ndarray, points: np.ndarray, n_way: int, dx: float,
+                dy: float, pf: np.ndarray, pi: np.ndarray, end: float) -> float:
+    """The drawn path of ``kind`` (index into :data:`PATH_KINDS`) moved by ``(dx, dy)`` [m]:
+    its kernel parameters ``pf`` rebuilt by the functions its class uses (so the table row
+    is the class's :attr:`~formation_envs.paths.Path.kernel_args`), its record ``path``
+    (:func:`_task_path`) and waypoints moved; returns its end ``L`` (a spline's chords are
+    recomputed from the moved points)."""
+    if kind == _STRAIGHT:
+        placed_params(dx, dy, path[1], pf)
+    elif kind == _SINE:
+        sine_params(dx, dy, path[3], path[0], path[1], pf)
+    elif kind == _ARC:
+        path[1], path[2] = path[1] + dx, path[2] + dy
+        circle_params(path[1], path[2], path[0], path[3], path[4], path[5] != 0.0, pf)
+    elif kind == _LEMNISCATE:
+        lemniscate_params(dx, dy, path[2], path[0], path[1], pf)
+    else:
+        for k in range(n_way):
+            points[k, 0], points[k, 1] = points[k, 0] + dx, points[k, 1] + dy
+        spline_params(points[:n_way], pf)
+        return pf[n_way - 1]
+    return end
 
 
 @kernel(inline=True)
@@ -859,6 +949,10 @@ def draw_parameters(template: ScenarioConfig) -> tuple[np.ndarray, np.ndarray, n
     sf[S_ACTIVATION] = template.obstacle_activation
     sf[S_STIFFNESS], sf[S_LEADER_RATIO] = TARGET_STIFFNESS, LEADER_RATIO
     sf[S_FORMATION_SCALE] = template.rewards.formation_scale
+    sf[S_UNIT] = spec.unit
+    if template.arena is not None:
+        sf[S_FIT], sf[S_MARGIN] = 1.0, spec.arena_margin
+        sf[S_ARENA:S_ARENA + 4] = template.arena
     return (sf, np.array(kinds, dtype=np.int64),
             np.array([fm.SHAPE_CODES[s] for s in spec.shapes], dtype=np.int64))
 
@@ -875,6 +969,8 @@ def rejection_error(template: ScenarioConfig, rule: int, number: float) -> Value
                         f"{2.0 * template.robot_radius + 2.0 * noise + 0.1:.3g} m)",
         OBSTACLE_RULE: "no room for the obstacles",
         SPEED_RULE: f"path: a waypoint spline's speed {number:.3g} <= {MIN_PATH_SPEED:g}",
+        ARENA_RULE: f"the task is {number:.3g} m too wide or tall for the arena "
+                    f"{template.arena} less procedural.arena_margin = {spec.arena_margin:g} m",
     }[rule]
     return ValueError(
         f"procedural: no task passed the rejection rules in {spec.max_tries} draws (last: "
@@ -885,15 +981,17 @@ def rejection_error(template: ScenarioConfig, rule: int, number: float) -> Value
 def _task_path(drawn_f: np.ndarray, drawn_i: np.ndarray) -> paths.Path:
     """The drawn path, built by its class from the draw's record."""
     kind, p = PATH_KINDS[int(drawn_i[I_KIND])], [float(v) for v in drawn_f[F_PATH:F_PATH + 6]]
+    start = (float(drawn_f[F_SHIFT]), float(drawn_f[F_SHIFT + 1]))
     if kind == "straight":
-        return paths.StraightPath(length=p[0], heading=p[1])
+        return paths.StraightPath(length=p[0], heading=p[1], start=start)
     if kind == "sine":
-        return paths.SinePath(amplitude=p[0], wavelength=p[1], length=p[2], heading=p[3])
+        return paths.SinePath(amplitude=p[0], wavelength=p[1], length=p[2], heading=p[3],
+                              start=start)
     if kind == "arc":
         return paths.CirclePath(radius=p[0], center=(p[1], p[2]), laps=p[3], start_angle=p[4],
                                 clockwise=bool(p[5]))
     if kind == "lemniscate":
-        return paths.LemniscatePath(size=p[0], laps=p[1], heading=p[2])
+        return paths.LemniscatePath(size=p[0], laps=p[1], heading=p[2], start=start)
     n = int(drawn_i[I_WAYPOINTS])
     points = drawn_f[F_WAYPOINTS:F_WAYPOINTS + 2 * n].reshape(n, 2)
     return paths.WaypointPath(waypoints=val.as_tuple(points))

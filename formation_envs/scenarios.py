@@ -273,7 +273,8 @@ def get(name: str, /, *, split: str = "train", preset: str | None = None,
             docstring); user overrides apply on top of either.
         preset: ``None``, or a platform preset that refits the split's task
             (``"robotarium"``: :mod:`formation_envs.presets`); user overrides apply on top,
-            in the preset's units.
+            in the preset's units (``procedural``'s generator spec, ``procedural={...}``,
+            is refitted with the scenario).
         **overrides: Config fields (nested groups as dicts).
 
     Raises:
@@ -283,9 +284,14 @@ def get(name: str, /, *, split: str = "train", preset: str | None = None,
     entry = _entry(name)
     choice("split", split, list(SPLITS))
     if entry.custom is not None:
-        if preset is not None:
-            presets.apply(entry.custom(split=split), preset)  # refuses with the reason
-        return entry.custom(split=split, **overrides)
+        if preset is None:
+            return entry.custom(split=split, **overrides)
+        # the generator's spec (procedural=...) is part of the scenario the preset refits;
+        # the other overrides apply on top, in the preset's units (checked by the getter)
+        spec = {"procedural": overrides.pop("procedural")} if "procedural" in overrides else {}
+        entry.custom(split=split, **spec, **overrides)
+        config = presets.apply(entry.custom(split=split, **spec), preset)
+        return with_overrides(config, **overrides) if overrides else config
     assert entry.build is not None
     config = entry.build(max_cycles=entry.max_cycles)
     if split != config.split:

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from baselines import export
+from baselines.robotarium_export import drawn_task
 from formation_envs import scenarios
 from formation_envs.config import with_overrides
 from formation_envs.dynamics import unicycle_step
@@ -114,12 +115,14 @@ class _ExactArcs:
         print("No errors in your simulation! (stand-in)")
 
 
-@pytest.mark.parametrize("scenario", ["triangle_obstacle", "square_figure_eight"])
+@pytest.mark.parametrize("scenario", ["triangle_obstacle", "square_figure_eight", "procedural"])
 def test_robotarium_script_reproduces_the_package_on_exact_arcs(tmp_path, monkeypatch, capsys,
                                                                  scenario):
     """With the plant the package uses, the script's coordination, observation and expert
-    give the package's trajectory (measured: 4e-16 m; rigid and offset formations)."""
-    path = _export_expert(tmp_path, scenario, "--set", "safety=none")  # no certificate
+    give the package's trajectory (measured: 4e-16 m; rigid and offset formations; for
+    procedural, the task of seed 4 with its path as the exported spline)."""
+    extra = ("--task-seed", "4") if scenario == "procedural" else ()
+    path = _export_expert(tmp_path, scenario, "--set", "safety=none", *extra)  # no certificate
     robotarium = types.ModuleType("rps.robotarium")
     robotarium.Robotarium = _ExactArcs
     monkeypatch.setitem(sys.modules, "rps", types.ModuleType("rps"))
@@ -131,8 +134,11 @@ def test_robotarium_script_reproduces_the_package_on_exact_arcs(tmp_path, monkey
     assert module.main(["--no-figure", "--trajectory", str(out)]) == 0
     assert "No errors" in capsys.readouterr().out
     got = np.load(out)
-    config = with_overrides(scenarios.get(scenario, preset="robotarium", safety="none"),
-                            init_position_noise=0.0, init_heading_noise=0.0)
+    config = scenarios.get(scenario, preset="robotarium", safety="none")
+    if scenario == "procedural":
+        config = drawn_task(config, 4)
+        assert config.procedural is None and "seed 4" in config.description
+    config = with_overrides(config, init_position_noise=0.0, init_heading_noise=0.0)
     ours = simulate(config, "expert", seed=0)
     assert got["poses"].shape == ours.poses.shape
     np.testing.assert_allclose(got["poses"][..., :2], ours.poses[..., :2], rtol=0, atol=1e-9)
@@ -142,6 +148,14 @@ def test_robotarium_script_reproduces_the_package_on_exact_arcs(tmp_path, monkey
 
 def test_robotarium_refusals(tmp_path, capsys):
     out = tmp_path / "experiment.py"
+    # procedural draws its task: the seed is required there, refused elsewhere
+    for args, message in ((["--scenario", "procedural"], "--task-seed: procedural draws"),
+                          (["--scenario", "triangle", "--task-seed", "1"], "only procedural"),
+                          (["--scenario", "procedural", "--task-seed", "1", "--format", "onnx"],
+                           "only --format robotarium")):
+        fmt = [] if "onnx" in args else ["--format", "robotarium"]
+        assert export.main(["--policy", "expert", *args, *fmt, "--out", str(out)]) == 2
+        assert message in capsys.readouterr().err and not out.exists()
     with pytest.raises(ValueError, match="preset=robotarium"):
         export.export_robotarium("expert", scenarios.get("triangle"), out)
     config = scenarios.get("triangle", preset="robotarium")

@@ -74,11 +74,11 @@ def test_every_scenario_fits_and_the_expert_finishes_without_violations(name, sp
         assert met["min_robot_separation"] > RPS["diameter"]
 
 
-def test_unknown_presets_and_procedural_are_refused():
+def test_unknown_presets_are_refused():
     with pytest.raises(ValueError, match="known: robotarium"):
         scenarios.get("triangle", preset="turtlebot")
-    with pytest.raises(ValueError, match="procedural"):
-        scenarios.get("procedural", preset="robotarium")
+    with pytest.raises(ValueError, match="known: robotarium"):
+        scenarios.get("procedural", preset="turtlebot")
     with pytest.raises(ValueError, match="preset"):
         with_overrides(scenarios.get("triangle"), preset="robotarium")
     with pytest.raises(ValueError, match="known: robotarium"):
@@ -179,3 +179,130 @@ def test_the_barrier_keeps_a_head_on_pair_apart():
         gaps[safety] = gap
     assert gaps["none"] < RPS["diameter"]  # without it they collide
     assert gaps["barrier"] > RPS["diameter"]
+
+
+# -- procedural under the preset: every draw fits the arena ----------------------------------
+
+
+def _inside(points: np.ndarray, arena, margin: float) -> bool:
+    x0, x1, y0, y1 = arena
+    return bool(np.all((points[:, 0] >= x0 + margin) & (points[:, 0] <= x1 - margin)
+                       & (points[:, 1] >= y0 + margin) & (points[:, 1] <= y1 - margin)))
+
+
+@pytest.mark.parametrize("split", ["train", "test"])
+def test_procedural_draws_fit_the_arena(split):
+    """Every drawn task, rebuilt through the public classes (``sim.tasks``), lies in the
+    arena with the preset's margin: the path's samples with the formation's disc around
+    them, the starts after the worst noise, the obstacles; and the table rows are the
+    rebuilt task's (a batch-1 simulator of it runs as env b does)."""
+    cfg = scenarios.get("procedural", split=split, preset="robotarium")
+    assert cfg.preset == "robotarium" and cfg.dt == RPS["dt"] and cfg.arena == RPS["arena"]
+    assert cfg.procedural.unit == pytest.approx(presets.PROCEDURAL_SCALE)
+    margin = cfg.procedural.arena_margin
+    sim = make_sim(cfg, num_envs=6)
+    sim.reset(seeds=list(range(6)))
+    tol = 1e-9
+    for b, task in enumerate(sim.tasks):
+        assert task.arena == RPS["arena"] and task.procedural is None
+        slots = np.asarray(task.formation.leader_distances).max() + task.robot_radius
+        path = task.path.sample(2049)
+        for sx, sy in ((1, 0), (-1, 0), (0, 1), (0, -1)):  # the disc's extreme points
+            assert _inside(path + slots * np.array([sx, sy]), cfg.arena, margin - tol - 0.01)
+        starts = np.asarray(task.initial_poses)[:, :2]
+        worst = task.robot_radius + math.sqrt(2.0) * task.init_position_noise
+        for sx, sy in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
+            assert _inside(starts + worst * np.array([sx, sy]), cfg.arena, margin - tol)
+        obs = np.asarray(task.obstacles).reshape(-1, 3)
+        for sx, sy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            assert _inside(obs[:, :2] + obs[:, 2:] * np.array([sx, sy]), cfg.arena,
+                           margin - tol)
+    # the rebuilt task runs exactly as its env (the rows are the classes' kernel arguments;
+    # no start noise, which each simulator would draw from its own generator's state)
+    quiet = scenarios.get("procedural", preset="robotarium", init_position_noise=0.0,
+                          init_heading_noise=0.0)
+    sim = make_sim(quiet, num_envs=3)
+    sim.reset(seeds=[7, 8, 9])
+    one = make_sim(sim.tasks[2], num_envs=1)
+    one.reset(seeds=[0])
+    np.testing.assert_array_equal(one.pose[0], sim.pose[2])
+    u = np.tile([0.1, 0.3], (3, cfg.m, 1))
+    for _ in range(20):
+        sim.step(u)
+        one.step(u[2:3])
+    np.testing.assert_allclose(one.pose[0], sim.pose[2], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(one.s0[0], sim.s0[2], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("split", ["train", "test"])
+def test_procedural_expert_finishes_without_violations(split):
+    """The expert finishes seeded draws of both splits with no rps violation (the preset's
+    barrier on); benchmarks/procedural_expert.py --preset robotarium runs more."""
+    cfg = scenarios.get("procedural", split=split, preset="robotarium")
+    for seed in (0, 1, 2):
+        traj = simulate(cfg, seed=seed)
+        met = episode_metrics(traj.arrays(), traj.config, traj.terminated_at)
+        assert met["time_to_finish"] is not None, f"{split}/{seed}: did not finish"
+        assert (met["boundary_violations"], met["collision_violations"],
+                met["actuator_violations"]) == (0, 0, 0), f"{split}/{seed}: {met}"
+        assert np.abs(_wheels(traj.controls[:-1])).max() <= RPS["v"] / RPS["r"]
+
+
+def test_procedural_spec_unit_scales_the_draw():
+    """Oracle: a spec whose every length is scaled by k (its ranges, its unit, and the
+    config's robot radius, start noise and obstacle activation) draws the paper-scale
+    task of the same seed scaled by k, and its formation's weights by 1/k^2 (so grad F
+    scales like the positions). Without an arena nothing is moved."""
+    k = 0.6
+    base = scenarios.get("procedural")
+    spec = base.procedural
+
+    def scaled(r):
+        return {"spacing": (k * r.spacing[0], k * r.spacing[1]),
+                "curvature": (r.curvature[0] / k, r.curvature[1] / k),
+                "obstacle_radius": (k * r.obstacle_radius[0], k * r.obstacle_radius[1])}
+
+    small = scenarios.get(
+        "procedural", procedural={"unit": k, "path_length": (k * spec.path_length[0],
+                                                             k * spec.path_length[1]),
+                                  "train": scaled(spec.train), "test": scaled(spec.test)},
+        robot_radius=k * base.robot_radius, init_position_noise=k * base.init_position_noise,
+        obstacle_activation=k * base.obstacle_activation,
+        observation={"max_obstacle_radius": k * spec.radius_bound})
+    from formation_envs.procedural import draw_task
+
+    same = 0
+    for seed in range(12):
+        a, pa = draw_task(base, np.random.default_rng(seed))
+        b, pb = draw_task(small, np.random.default_rng(seed))
+        if (pa.rejections, pa.path_kind, pa.shape) != (pb.rejections, pb.path_kind, pb.shape):
+            continue  # a decision at a rounding edge (rare)
+        same += 1
+        s = np.linspace(0.0, 1.0, 50)
+        np.testing.assert_allclose(b.path.evaluate(s * b.path.length, order=0)[0],
+                                   k * a.path.evaluate(s * a.path.length, order=0)[0],
+                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(b.initial_poses)[:, :2],
+                                   k * np.asarray(a.initial_poses)[:, :2], atol=1e-9)
+        np.testing.assert_allclose(np.asarray(b.obstacles).reshape(-1, 3),
+                                   k * np.asarray(a.obstacles).reshape(-1, 3), atol=1e-9)
+        np.testing.assert_allclose(b.formation.distances, k * np.asarray(a.formation.distances),
+                                   atol=1e-9)
+        np.testing.assert_allclose(b.formation.weights,
+                                   np.asarray(a.formation.weights) / k**2, rtol=1e-9)
+    assert same >= 10
+
+
+def test_procedural_preset_refits_the_spec_and_applies_overrides_on_top():
+    cfg = scenarios.get("procedural", preset="robotarium", procedural={"m": 3},
+                        max_cycles=500)
+    assert cfg.m == 3 and cfg.max_cycles == 500
+    assert cfg.procedural.train.spacing == pytest.approx((0.3, 0.45))
+    assert cfg.procedural.path_length == presets.PROCEDURAL_PATH_LENGTH
+    with pytest.raises(ValueError, match="formation"):
+        scenarios.get("procedural", preset="robotarium", formation=scenarios.get("triangle")
+                      .formation)
+    # the same preset through a view's preset= argument
+    par = parallel_env(scenarios.get("procedural"), preset="robotarium")
+    assert par.config.procedural.unit == pytest.approx(presets.PROCEDURAL_SCALE)
+    par.close()
