@@ -57,6 +57,7 @@ import numpy as np
 from formation_envs import formations as fm
 from formation_envs import paths, presets
 from formation_envs.config import ScenarioConfig
+from formation_envs.dynamics import wrap_angle
 from formation_envs.expert import ExpertParams
 from formation_envs.observations import ObservationLayout
 from formation_envs.sim import make_sim
@@ -275,7 +276,9 @@ def drawn_task(config: ScenarioConfig, task_seed: int) -> ScenarioConfig:
     sim.reset(seeds=[int(task_seed)])
     task = sim.tasks[0]
     spline = paths.WaypointPath(waypoints=as_tuple(task.path.sample(presets.PATH_SAMPLES)))
-    return dataclasses.replace(task, path=spline,
+    starts = np.asarray(task.initial_poses, dtype=np.float64)
+    starts[:, 2] = wrap_angle(starts[:, 2])  # the generator's headings, as the reset wraps them
+    return dataclasses.replace(task, path=spline, initial_poses=as_tuple(starts),
                                description=f"{task.description} The task of seed {task_seed}.")
 
 

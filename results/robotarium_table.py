@@ -5,7 +5,8 @@ violations as rps counts them (formation_envs.metrics).
 
     python results/robotarium_table.py [--episodes 10] [--out results/robotarium]
 
-The expert runs on every fixed scenario; a learned run on its own scenario. Writes
+The expert runs on every scenario (``procedural``: a fresh task per episode, drawn by the
+preset's refitted generator); a learned run on its own scenario. Writes
 ``table.json`` (every row's aggregate, the settings, the wall time) and ``table.md`` (the
 table the README quotes). Seeds are 1000 + episode, as in results/regenerate.sh.
 """
@@ -28,7 +29,7 @@ ROOT = os.path.dirname(os.path.abspath(__file__))
 
 
 def _rows(episodes: int) -> list[dict]:
-    jobs = [("expert", name) for name in scenarios.names() if name != "procedural"]
+    jobs = [("expert", name) for name in scenarios.names()]
     for run_json in sorted(glob.glob(os.path.join(ROOT, "robotarium", "*", "run.json"))):
         run = os.path.dirname(run_json)
         jobs.append((os.path.relpath(run, os.path.dirname(ROOT)),

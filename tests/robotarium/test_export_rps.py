@@ -33,6 +33,7 @@ pytest.importorskip("rps")
 pytest.importorskip("cvxopt")
 
 from baselines import export
+from baselines.robotarium_export import drawn_task
 from formation_envs import scenarios
 from formation_envs.config import with_overrides
 from formation_envs.rollout import simulate
@@ -52,6 +53,13 @@ BARRIER_CASES = {
     "triangle_obstacle": (0.02, 0.08),
     "line_sine": (0.02, 0.06),
 }
+#: procedural under the preset, barrier on: (split, --task-seed) -> (bound, tail bound).
+#: Measured: train split, task seeds 0-16, 0.8 to 4.4 mm (seed 11 the largest), tail 0.009 to
+#: 0.013 m; test split (curvature up to 1.5 1/m), seeds 0-7, 1.0 to 2.4 cm
+#: (seed 0 the largest; 2.3 cm with safety=none too: the plant, not the barrier). Seed 5 of
+#: the train split starts with a heading past pi (the export wraps it).
+PROCEDURAL_CASES = {("train", 5): (0.01, 0.03), ("train", 11): (0.01, 0.03),
+                    ("test", 0): (0.05, 0.03)}
 LEARNED_BOUND = 0.02
 #: Final F(x - p0) of the robots: at the formation (the barrier leaves more: triangle_obstacle
 #: measured 0.013, its robots still within 5 cm of their references over the second half).
@@ -118,6 +126,20 @@ def test_expert_script_with_rps_barrier(scenario, tmp_path):
     config = scenarios.get(scenario, preset="robotarium")
     assert config.safety == "barrier"
     bound, tail_bound = BARRIER_CASES[scenario]
+    _check(stdout, got, config, "expert", bound, tail_bound, f_final=F_FINAL_BARRIER)
+
+
+@pytest.mark.parametrize(("split", "task_seed"), sorted(PROCEDURAL_CASES))
+def test_procedural_task_script_under_rps(split, task_seed, tmp_path):
+    """procedural's preset: the task a seed draws (the refitted generator, inside the arena)
+    exported with --task-seed, rps's barrier in the script; no error reported, at the
+    formation, and the package's trajectory on the same drawn task within the bound."""
+    script = _export(["--policy", "expert", "--scenario", "procedural", "--set",
+                      f"split={split}", "--task-seed", str(task_seed)], tmp_path)
+    stdout, got = _run_script(script, tmp_path)
+    config = drawn_task(scenarios.get("procedural", preset="robotarium", split=split),
+                        task_seed)
+    bound, tail_bound = PROCEDURAL_CASES[split, task_seed]
     _check(stdout, got, config, "expert", bound, tail_bound, f_final=F_FINAL_BARRIER)
 
 
