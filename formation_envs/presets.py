@@ -47,8 +47,11 @@ beside a formation), and the config's ``arena`` makes the generator reject every
 path with the formation around it, starts and obstacles do not fit the arena with
 ``procedural.arena_margin`` (:data:`WALL_MARGIN`) to spare, and centre the others in it. The
 laws and rewards scale by :math:`k` as above, and the time limit keeps the scenario's ratio
-to the longest path's nominal time. The draws are measured by
-``benchmarks/procedural_expert.py --preset robotarium``.
+to the longest path's nominal time. Measured with ``benchmarks/procedural_expert.py
+--preset robotarium`` (seeds 0-499 of each split, m = 4, the barrier on): the expert
+finishes every draw with no violation as rps counts them; the smallest obstacle clearance
+is 0.082 m (train) / 0.073 m (test), the smallest gap between robot bodies 0.127 m /
+0.228 m; a reset rejects 8 (train) / 159 (test) draws on average (at most 45 / 1203).
 """
 
 from __future__ import annotations

@@ -77,9 +77,11 @@ spread, measurement and actuation noise, a constant drift).
 
 **Scale.** The generator's own fixed lengths (the sine's 3-6 m wavelengths, the ±0.1 m
 start jitter, the obstacle distances above, ``OBSTACLE_GAP``, ``TRACK_MARGIN``, the
-smallest round curvature) are multiples of ``ProceduralSpec.unit`` (1 m by default), so a
-spec whose ranges and unit are all scaled by ``k`` draws the paper-scale tasks scaled by
-``k`` (the ``robotarium`` preset: :mod:`formation_envs.presets`).
+smallest round curvature) are multiples of ``ProceduralSpec.unit`` (1 m by default): a
+spec whose length ranges and unit are scaled by ``k`` (curvatures by ``1/k``), in a config
+whose robot radius and start noise scale too, draws the same tasks scaled by ``k``
+(tests/test_presets.py). The ``robotarium`` preset builds on this
+(:mod:`formation_envs.presets`).
 
 Measured with ``benchmarks/procedural_expert.py`` (seeds 0-499 of each split): the
 expert finishes 500 of 500 draws on both splits (the leader reaches the path's end

@@ -203,7 +203,7 @@ def test_procedural_draws_fit_the_arena(split):
     sim = make_sim(cfg, num_envs=6)
     sim.reset(seeds=list(range(6)))
     tol = 1e-9
-    for b, task in enumerate(sim.tasks):
+    for task in sim.tasks:
         assert task.arena == RPS["arena"] and task.procedural is None
         slots = np.asarray(task.formation.leader_distances).max() + task.robot_radius
         path = task.path.sample(2049)
