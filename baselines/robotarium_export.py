@@ -130,11 +130,16 @@ def _formation_constants(formation: fm.Formation) -> list[str]:
 
 def _layout_check(config: ScenarioConfig) -> ObservationLayout:
     """The config's observation layout, checked against the order the script writes."""
+    if config.observation.neighbor_mask:
+        raise ValueError("observation.neighbor_mask: --format robotarium does not write the "
+                         "neighbour mask's padded slots yet; export a policy trained with "
+                         "observation.neighbor_mask = False")
     layout = ObservationLayout.from_config(config)
     n_nb, n_ob = config.n_neighbors, config.n_observed_obstacles
     expect = [("ref_pos", 2), ("ref_vel", 2), ("ref_acc", 2), ("leader_pos", 2),
               ("neighbors", 2 * n_nb), ("obstacles", 2 * n_ob), ("obstacle_radius", n_ob),
-              ("obstacle_present", n_ob), ("last_action", 2), ("progress", 1)]
+              ("obstacle_present", n_ob), ("neighbor_present", 0), ("last_action", 2),
+              ("progress", 1)]
     at = 0
     for name, size in expect:
         sl = layout[name]

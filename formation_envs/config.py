@@ -181,8 +181,12 @@ class ObservationConfig:
     """What each robot observes (see :mod:`formation_envs.observations` for the layout).
 
     Attributes:
-        n_neighbors: Number of nearest other robots observed; ``None`` = all
-            (``m - 1``, capped at 8). Must be ``<= m - 1``.
+        n_neighbors: Number of neighbour slots; ``None`` = all other robots (``m - 1``,
+            capped at 8). At most ``m - 1`` unless ``neighbor_mask`` pads the empty ones.
+        neighbor_mask: Add the ``neighbor_present`` slots (1 for a real neighbour, 0 for
+            an empty slot) and allow ``n_neighbors > m - 1``, the empty slots zero: one
+            layout for every team size (a policy trained with ``n_neighbors = 8`` runs
+            every scenario from 2 to 9 robots).
         n_obstacles: Number of nearest obstacles observed (padded with empty
             slots when fewer exist); ``None`` = all obstacles of the scenario.
         position_clip: Relative positions are clipped to ``±position_clip`` [m].
@@ -196,6 +200,7 @@ class ObservationConfig:
     """
 
     n_neighbors: int | None = None
+    neighbor_mask: bool = False
     n_obstacles: int | None = None
     position_clip: float = 20.0
     velocity_clip: float = 20.0
@@ -205,7 +210,9 @@ class ObservationConfig:
 
     def __post_init__(self) -> None:
         if self.n_neighbors is not None:
-            val.integer("observation.n_neighbors", self.n_neighbors, low=0)
+            val.integer("observation.n_neighbors", self.n_neighbors, low=0, high=64)
+        object.__setattr__(self, "neighbor_mask",
+                           val.boolean("observation.neighbor_mask", self.neighbor_mask))
         if self.n_obstacles is not None:
             val.integer("observation.n_obstacles", self.n_obstacles, low=0, high=64)
         for name in ("position_clip", "velocity_clip", "acceleration_clip"):
@@ -623,8 +630,9 @@ class ScenarioConfig:
                 f"{self.dt:g}); lower gamma or dt, or set a finite v_max"
             )
         nn = self.observation.n_neighbors
-        if nn is not None and nn > m - 1:
-            raise ValueError(f"observation.n_neighbors: must be in [0, m - 1 = {m - 1}], got {nn}")
+        if nn is not None and nn > m - 1 and not self.observation.neighbor_mask:
+            raise ValueError(f"observation.n_neighbors: must be in [0, m - 1 = {m - 1}], got "
+                             f"{nn} (observation.neighbor_mask = True pads the empty slots)")
         self._check_start_clear(poses)
         self._check_start_inside(poses)
 
@@ -683,6 +691,11 @@ class ScenarioConfig:
         """Observed neighbours per robot."""
         nn = self.observation.n_neighbors
         return min(self.m - 1, 8) if nn is None else nn
+
+    @property
+    def n_neighbor_flags(self) -> int:
+        """``neighbor_present`` slots per robot observation (0 without the mask)."""
+        return self.n_neighbors if self.observation.neighbor_mask else 0
 
     @property
     def n_observed_obstacles(self) -> int:

@@ -14,6 +14,7 @@ slice                 shape         meaning                                     
 ``obstacles``         (n_ob, 2)     obstacle centres relative to the robot (see below)      m
 ``obstacle_radius``   (n_ob,)       their radii (0 in empty slots)                          m
 ``obstacle_present``  (n_ob,)       1 for a real obstacle, 0 for an empty slot              1
+``neighbor_present``  (n_nb,) or 0  1 for a real neighbour, 0 for an empty slot (the mask)  1
 ``last_action``       (2,)          the controls commanded for the last step, (v, ω)        m/s, rad/s
 ``progress``          (1,)          leader's path parameter over the path's end, s0 / L     1
 ====================  ============  ======================================================  ==========
@@ -21,7 +22,10 @@ slice                 shape         meaning                                     
 *Neighbours*: when every other robot is observed (``n_nb = m - 1``, the
 default up to m = 9) they come in ring order ``i+1, i+2, ... (mod m)``, which
 is continuous in time and tells robots apart; with fewer slots they are the
-``n_nb`` nearest, nearest first. *Obstacles*: when every obstacle fits in the
+``n_nb`` nearest, nearest first. With ``observation.neighbor_mask`` there may be more
+slots than other robots (``n_nb > m - 1``): the ``m - 1`` come in ring order, the rest are
+zero, and ``neighbor_present`` says which are real (without the mask the slice is empty,
+size 0). *Obstacles*: when every obstacle fits in the
 slots they keep the scenario's order (empty slots last, all zeros); otherwise
 the ``n_ob`` nearest by clearance, nearest first.
 
@@ -81,6 +85,7 @@ class ObservationLayout:
     def from_config(cls, config: ScenarioConfig) -> ObservationLayout:
         oc = config.observation
         n_nb, n_ob = config.n_neighbors, config.n_observed_obstacles
+        n_flags = config.n_neighbor_flags
         v_bound = config.v_max if math.isfinite(config.v_max) else oc.velocity_clip
         w_bound = config.omega_max if math.isfinite(config.omega_max) else oc.velocity_clip
         r_bound = (max([r for _, _, r in config.obstacles], default=0.0)
@@ -95,6 +100,7 @@ class ObservationLayout:
             ("obstacles", (n_ob, 2), -pc, pc),
             ("obstacle_radius", (n_ob,), 0.0, r_bound),
             ("obstacle_present", (n_ob,), 0.0, 1.0),
+            ("neighbor_present", (n_flags,), 0.0, 1.0),
             ("last_action", (2,), np.array([-v_bound, -w_bound]), np.array([v_bound, w_bound])),
             ("progress", (1,), 0.0, 1.0),
         )
@@ -262,10 +268,13 @@ def observe_robot(p, obstacles: np.ndarray, xy: np.ndarray, i: int, c: float, s:
     _put_vector(out, b, i, p.o_acc, acc_x, acc_y, c, s, p.acceleration_clip)
     _put_vector(out, b, i, p.o_lead, p0x - xy[i, 0], p0y - xy[i, 1], c, s, pc)
     m, n_nb = xy.shape[0], p.n_nb
-    if n_nb == m - 1:  # every other robot, ring order
-        for k in range(n_nb):
+    if n_nb >= m - 1:  # every other robot, ring order; then the empty slots (the mask's)
+        for k in range(m - 1):
             dx, dy, _ = neighbor(xy, i, k)
             _put_vector(out, b, i, p.o_nb + 2 * k, dx, dy, c, s, pc)
+        for k in range(m - 1, n_nb):
+            out[b, i, p.o_nb + 2 * k] = 0.0
+            out[b, i, p.o_nb + 2 * k + 1] = 0.0
     elif n_nb > 0:  # the n_nb nearest, nearest first (ties: ring order)
         for k in range(m - 1):
             keys[k] = neighbor(xy, i, k)[2]
@@ -294,6 +303,8 @@ def observe_robot(p, obstacles: np.ndarray, xy: np.ndarray, i: int, c: float, s:
                 out[b, i, p.o_ob + 2 * k + 1] = 0.0
                 out[b, i, p.o_rad + k] = 0.0
                 out[b, i, p.o_pres + k] = 0.0
+    for k in range(p.n_flags):
+        out[b, i, p.o_nbp + k] = 1.0 if k < m - 1 else 0.0
     out[b, i, p.o_act] = max(min(v, p.v_bound), -p.v_bound)
     out[b, i, p.o_act + 1] = max(min(omega, p.omega_bound), -p.omega_bound)
     out[b, i, p.o_prog] = min(s0 * (1.0 / p.length), 1.0)

@@ -93,7 +93,7 @@ MODEL = np.dtype([
     ("position_clip", "f8"), ("velocity_clip", "f8"), ("acceleration_clip", "f8"),
     ("v_bound", "f8"), ("omega_bound", "f8"),
     # sizes and switches
-    ("m", "i8"), ("substeps", "i8"), ("n_nb", "i8"), ("n_ob", "i8"),
+    ("m", "i8"), ("substeps", "i8"), ("n_nb", "i8"), ("n_ob", "i8"), ("n_flags", "i8"),
     ("terminate_on_collision", "i8"), ("terminate_outside_arena", "i8"), ("barrier", "i8"),
     # where the path, formation, obstacles and reward weights sit in the packed tables
     ("path_kind", "i8"), ("path_f0", "i8"), ("path_f1", "i8"), ("path_i0", "i8"),
@@ -102,7 +102,8 @@ MODEL = np.dtype([
     ("reward_f0", "i8"),
     # observation layout offsets (ObservationLayout.slices)
     ("o_ref", "i8"), ("o_vel", "i8"), ("o_acc", "i8"), ("o_lead", "i8"), ("o_nb", "i8"),
-    ("o_ob", "i8"), ("o_rad", "i8"), ("o_pres", "i8"), ("o_act", "i8"), ("o_prog", "i8"),
+    ("o_ob", "i8"), ("o_rad", "i8"), ("o_pres", "i8"), ("o_nbp", "i8"), ("o_act", "i8"),
+    ("o_prog", "i8"),
 ])
 
 def _offsets(name: str, fields: tuple[tuple[str, int], ...]) -> tuple[Any, int]:
@@ -200,7 +201,7 @@ def pack(config: ScenarioConfig, layout: ObservationLayout,
         "v_bound": layout.high[sl["last_action"].start],
         "omega_bound": layout.high[sl["last_action"].start + 1],
         "m": config.m, "substeps": config.substeps, "n_nb": config.n_neighbors,
-        "n_ob": config.n_observed_obstacles,
+        "n_ob": config.n_observed_obstacles, "n_flags": config.n_neighbor_flags,
         "terminate_on_collision": int(config.terminate_on_collision),
         "terminate_outside_arena": int(config.terminate_outside_arena),
         "barrier": int(config.safety == "barrier"), "barrier_gain": config.barrier.gain,
@@ -215,7 +216,8 @@ def pack(config: ScenarioConfig, layout: ObservationLayout,
         "o_ref": sl["ref_pos"].start, "o_vel": sl["ref_vel"].start, "o_acc": sl["ref_acc"].start,
         "o_lead": sl["leader_pos"].start, "o_nb": sl["neighbors"].start,
         "o_ob": sl["obstacles"].start, "o_rad": sl["obstacle_radius"].start,
-        "o_pres": sl["obstacle_present"].start, "o_act": sl["last_action"].start,
+        "o_pres": sl["obstacle_present"].start, "o_nbp": sl["neighbor_present"].start,
+        "o_act": sl["last_action"].start,
         "o_prog": sl["progress"].start,
     }
     for name, value in values.items():

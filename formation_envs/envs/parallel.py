@@ -55,6 +55,7 @@ class FormationParallelEnv(SimView, ParallelEnv):
     ``obstacles``         (n_ob, 2)     obstacle centres, relative                m
     ``obstacle_radius``   (n_ob,)       their radii (0: empty slot)               m
     ``obstacle_present``  (n_ob,)       1: real obstacle, 0: empty slot           1
+    ``neighbor_present``  (n_nb,) or 0  1: real neighbour (with the mask)         1
     ``last_action``       (2,)          last applied (v, omega)                   m/s, rad/s
     ``progress``          (1,)          leader's path parameter s0 / L            1
     ====================  ============  ========================================  ===========
