@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from formation_envs.actors import ExpertPolicy, ModelPolicy, RandomPolicy, ZeroPolicy
-from formation_envs.config import ScenarioConfig
+from formation_envs.config import ScenarioConfig, with_overrides
 
 from .algos import BC_MODEL_ALGO, algo_class, check_algo
 from .runs import MODEL_FILE, RLLIB_MODEL_DIR, RUN_FILE, framework_of_run, read_run_file
@@ -93,6 +93,10 @@ class PolicyInfo:
             ``action_mode`` override; ``"direct"`` by default), applied when it is
             evaluated (:func:`policy_config`).
         residual_scale: Its ``residual_scale`` (``action_mode="residual"`` only).
+        observation: Its observation slots (the run's ``observation`` overrides among
+            :data:`OBSERVATION_INTERFACE`; ``None`` without them), applied when it is
+            evaluated (:func:`policy_config`): a model trained with padded slots keeps
+            them on another scenario.
     """
 
     spec: str
@@ -104,6 +108,7 @@ class PolicyInfo:
     framework: str | None = None
     action_mode: str = "direct"
     residual_scale: float | None = None
+    observation: dict[str, Any] | None = None
 
     @property
     def label(self) -> str:
@@ -127,22 +132,47 @@ class PolicyInfo:
         if self.action_mode != "direct":
             out["action_mode"] = self.action_mode
             out["residual_scale"] = self.residual_scale
+        if self.observation:
+            out["observation"] = dict(self.observation)
         return out
 
 
-def action_interface(run: dict[str, Any] | None) -> dict[str, Any]:
-    """A run's action interface as :class:`PolicyInfo` fields: its ``action_mode`` and
-    ``residual_scale`` overrides (``"direct"`` / ``None`` without them or ``run.json``)."""
+#: The observation settings that fix a model's input layout (slot counts and the mask).
+OBSERVATION_INTERFACE: tuple[str, ...] = ("n_neighbors", "neighbor_mask", "n_obstacles")
+
+
+def policy_interface(run: dict[str, Any] | None) -> dict[str, Any]:
+    """A run's interface as :class:`PolicyInfo` fields: its ``action_mode`` and
+    ``residual_scale`` overrides (``"direct"`` / ``None`` without them or ``run.json``) and
+    its observation slots (:data:`OBSERVATION_INTERFACE`)."""
     overrides = (run or {}).get("overrides") or {}
     mode = overrides.get("action_mode", "direct")
+    observation = {k: v for k, v in (overrides.get("observation") or {}).items()
+                   if k in OBSERVATION_INTERFACE}
     return {"action_mode": mode,
-            "residual_scale": None if mode == "direct" else overrides.get("residual_scale")}
+            "residual_scale": None if mode == "direct" else overrides.get("residual_scale"),
+            "observation": observation or None}
+
+
+def _with_observation(config: ScenarioConfig, observation: dict[str, Any] | None
+                      ) -> ScenarioConfig:
+    """``config`` with the observation slots ``observation`` (unchanged without them)."""
+    if not observation or all(getattr(config.observation, k) == v
+                              for k, v in observation.items()):
+        return config
+    try:
+        return with_overrides(config, observation=observation)
+    except ValueError as exc:
+        raise ValueError(f"model: it observes with {observation}, which scenario "
+                         f"{config.name!r} cannot give: {exc}") from exc
 
 
 def policy_config(config: ScenarioConfig, info: PolicyInfo) -> ScenarioConfig:
-    """``config`` with the action interface of the policy ``info`` describes: a model
-    trained with ``action_mode="residual"`` keeps reading its actions as residuals when
-    it is evaluated on another config of the same scenario (the task is unchanged)."""
+    """``config`` with the interface of the policy ``info`` describes: a model trained with
+    ``action_mode="residual"`` keeps reading its actions as residuals when it is evaluated
+    on another config of the same scenario (the task is unchanged), and a model trained
+    with other observation slots (padded ones, say) keeps them."""
+    config = _with_observation(config, info.observation)
     changes: dict[str, Any] = {"action_mode": info.action_mode}
     if info.residual_scale is not None:
         changes["residual_scale"] = float(info.residual_scale)
@@ -440,9 +470,11 @@ def load_rllib_actor(spec: str, module_dir: str, run_dir: str | None, config: Sc
     run_algo = str((run or {}).get("algo") or "ppo").lower()
     if algo is not None and str(algo).lower() != run_algo:
         raise ValueError(f"algo: {algo!r} given, but the RLlib model {module_dir} is {run_algo!r}")
+    interface = policy_interface(run)
+    config = _with_observation(config, interface["observation"])
     predictor = load_rllib_predictor(module_dir, config, run)
     info = PolicyInfo(spec=spec, kind="model", algo=run_algo, model_path=module_dir,
-                      run_dir=run_dir, framework="rllib", **action_interface(run))
+                      run_dir=run_dir, framework="rllib", **interface)
     actor = ModelPolicy(predictor, None, deterministic=deterministic,
                        obs_dtype=predictor.observation_space.dtype)
     return actor, info
@@ -471,6 +503,8 @@ def load_sb3_actor(spec: str, model_path: str, run_dir: str | None, config: Scen
         raise ValueError(f"model: cannot tell the algorithm of {model_path} (no {RUN_FILE} "
                          "beside it); pass --algo")
     algo = check_algo(algo)
+    interface = policy_interface(run)
+    config = _with_observation(config, interface["observation"])
     model = load_model(model_path, BC_MODEL_ALGO if algo == "bc" else algo, config)
     vn_path = find_statistics(model_path)
     vn = None
@@ -481,7 +515,7 @@ def load_sb3_actor(spec: str, model_path: str, run_dir: str | None, config: Scen
         vn.norm_reward = False  # evaluation reads the environment's own rewards
     dtype = getattr(model.observation_space, "dtype", np.float32)
     info = PolicyInfo(spec=spec, kind="model", algo=algo, model_path=model_path,
-                      vecnormalize_path=vn_path, run_dir=run_dir, **action_interface(run))
+                      vecnormalize_path=vn_path, run_dir=run_dir, **interface)
     return ModelPolicy(model, vn, deterministic=deterministic, obs_dtype=dtype), info
 
 

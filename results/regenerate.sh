@@ -6,9 +6,10 @@
 #   bash results/regenerate.sh rllib     # the RLlib PPO run (run it with the rllib venv active)
 #   bash results/regenerate.sh compare   # the comparison tables and plots, both splits
 #   bash results/regenerate.sh robotarium  # the run on the Robotarium preset, then its table
+#   bash results/regenerate.sh generalist  # the generalist tables: every scenario, both splits
 #
-# Every run uses a shipped config (baselines/configs/ppo.yaml, rllib/ppo.yaml) with the
-# default reward and no expert data; the command-line settings are the scenario, the seed,
+# Every run uses a shipped config (baselines/configs/ppo.yaml, rllib/ppo.yaml) with no
+# expert data and the default reward (the generalist rows: tracking_scale 1.0); the command-line settings are the scenario, the seed,
 # the wall-time budget, action_mode=residual for the residual rows, and $PLAIN for the rows
 # trained with ppo.yaml's earlier plain-Gaussian hyperparameters.
 # Runs write into $OUT (default results/); checkpoints/ and tb/ are deleted afterwards.
@@ -28,8 +29,15 @@ PLAIN="--hp use_sde=false --hp sde_sample_freq=-1 --hp policy_kwargs.log_std_ini
 # minibatches, 4 epochs) on ppo.yaml's gSDE policy: the ppo_fast rows.
 FAST="--n-envs 256 --hp n_steps=64 --hp batch_size=4096 --hp n_epochs=4"
 
+# The generalist rows: one layout for every team size (8 neighbour slots with the mask, 3
+# obstacle slots) and the tracking term's scale at 1 m (issue 18, item 6), on procedural.
+GENERALIST="--set init_position_noise=0.05 --set rewards.tracking_scale=1.0 \
+--set observation.n_neighbors=8 --set observation.neighbor_mask=true \
+--set observation.n_obstacles=3"
+
 train_jobs() {
   # scenario  row  minutes  [extra arguments]            (longest first, for the job queue)
+  for s in 0 1 2; do echo "procedural generalist 25 $GENERALIST $PLAIN"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_fast 12 $FAST"; done
   for s in 0 1 2; do echo "triangle ppo_fast 12 $FAST"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_plain 15 $PLAIN"; done
@@ -86,6 +94,12 @@ case ${1:-} in
         --set init_heading_noise=0.5 $PLAIN
     python results/robotarium_table.py --out "$OUT/robotarium"
     ;;
+  generalist)
+    # every generalist run zero-shot on every scenario, beside the expert (same layout)
+    for split in train test; do
+      python results/generalist_table.py --split "$split" --out "$OUT/procedural"
+    done
+    ;;
   compare)
     for split in train test; do
       rllib=()
@@ -106,11 +120,12 @@ case ${1:-} in
       python -m baselines.compare --scenario procedural --split "$split" \
           --episodes "$EPISODES" --seed "$SEED" \
           --group ppo_plain="$OUT/procedural/ppo_plain_s*" \
+          --group generalist="$OUT/procedural/generalist_s*" \
           --run random --out-dir "$OUT/procedural/compare_$split"
     done
     ;;
   *)
-    echo "usage: bash results/regenerate.sh train|rllib|compare" >&2
+    echo "usage: bash results/regenerate.sh train|rllib|compare|robotarium|generalist" >&2
     exit 2
     ;;
 esac

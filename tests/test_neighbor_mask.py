@@ -125,3 +125,36 @@ def test_under_measurement_noise_the_empty_slots_stay_empty():
         np.testing.assert_array_equal(got["neighbor_present"],
                                       np.broadcast_to([1.0] * 2 + [0.0] * 6, (4, 3, 8)))
         sim.step(policy.controls(sim.observe()))
+
+
+def test_a_padded_run_keeps_its_layout_on_other_team_sizes(tmp_path):
+    """A model trained with padded slots is evaluated with them on any scenario (the run's
+    observation overrides are part of its interface, like its action mode): on a 4-robot
+    scenario it gives the same episodes as an evaluation with the slots given explicitly,
+    and it runs on 3 and 9 robots."""
+    pytest.importorskip("stable_baselines3")
+    from baselines import train
+    from baselines.evaluate import evaluate
+
+    run = tmp_path / "padded"
+    slots = ["--set", "observation.n_neighbors=8", "--set", "observation.neighbor_mask=true",
+             "--set", "observation.n_obstacles=3"]
+    assert train.main(["--algo", "ppo", "--scenario", "line_sine", "--hp", "n_steps=32",
+                       "--hp", "batch_size=64", "--n-envs", "1", "--timesteps", "128",
+                       "--run-dir", str(run), "--set", "max_cycles=20", *slots,
+                       "--eval-episodes", "0", "--no-progress"]) == 0
+    _, plain, info = evaluate("line_sine", str(run), episodes=2, seed=3,
+                              overrides={"max_cycles": 20})
+    assert info.observation == {"n_neighbors": 8, "neighbor_mask": True, "n_obstacles": 3}
+    assert plain["policy"]["observation"] == info.observation
+    _, explicit, _ = evaluate("line_sine", str(run), episodes=2, seed=3,
+                              overrides={"max_cycles": 20, "observation": info.observation})
+    assert plain["per_episode"] == explicit["per_episode"]
+    for name in ("triangle", "grid_nine"):
+        _, result, _ = evaluate(name, str(run), episodes=1, seed=0, overrides={"max_cycles": 20})
+        assert result["aggregate"]["steps"]["mean"] == 20
+    # a model whose slots the scenario cannot give is refused with the reason
+    from baselines.policies import PolicyInfo, policy_config
+    with pytest.raises(ValueError, match="observes with"):
+        policy_config(scenarios.get("triangle"),
+                      PolicyInfo(spec="x", kind="model", observation={"n_neighbors": 5}))
