@@ -968,7 +968,7 @@ def rejection_error(template: ScenarioConfig, rule: int, number: float) -> Value
     reason = {
         CURVATURE_RULE: f"path curvature {number:.3g} outside {ranges.curvature}",
         START_GAP_RULE: f"robots start {number:.3g} m apart (< "
-                        f"{2.0 * template.robot_radius + 2.0 * noise + 0.1:.3g} m)",
+                        f"{2.0 * template.robot_radius + 2.0 * noise + 0.1 * spec.unit:.3g} m)",
         OBSTACLE_RULE: "no room for the obstacles",
         SPEED_RULE: f"path: a waypoint spline's speed {number:.3g} <= {MIN_PATH_SPEED:g}",
         ARENA_RULE: f"the task is {number:.3g} m too wide or tall for the arena "

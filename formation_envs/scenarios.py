@@ -287,7 +287,8 @@ def get(name: str, /, *, split: str = "train", preset: str | None = None,
         if preset is None:
             return entry.custom(split=split, **overrides)
         # the generator's spec (procedural=...) is part of the scenario the preset refits;
-        # the other overrides apply on top, in the preset's units (checked by the getter)
+        # the other overrides apply on top, in the preset's units; the getter sees them
+        # first for its own refusals (a drawn field such as formation= is refused there)
         spec = {"procedural": overrides.pop("procedural")} if "procedural" in overrides else {}
         entry.custom(split=split, **spec, **overrides)
         config = presets.apply(entry.custom(split=split, **spec), preset)
