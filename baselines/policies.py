@@ -34,10 +34,18 @@ from typing import Any
 import numpy as np
 
 from formation_envs.actors import ExpertPolicy, ModelPolicy, RandomPolicy, ZeroPolicy
+from formation_envs.atomic import load_npz, save_npz_atomic
 from formation_envs.config import ScenarioConfig, with_overrides
 
 from .algos import BC_MODEL_ALGO, algo_class, check_algo
-from .runs import MODEL_FILE, RLLIB_MODEL_DIR, RUN_FILE, framework_of_run, read_run_file
+from .runs import (
+    MODEL_FILE,
+    RLLIB_FILTER_FILE,
+    RLLIB_MODEL_DIR,
+    RUN_FILE,
+    framework_of_run,
+    read_run_file,
+)
 from .vecnormalize import find_statistics, load_vecnormalize
 
 #: The policies a spec names (no file): ``name -> factory(config) -> actor``.
@@ -330,6 +338,122 @@ def find_rllib_model(path: str) -> tuple[str, str | None] | None:
     return None
 
 
+#: The ``format`` tag of an RLlib observation filter file (:data:`RLLIB_FILTER_FILE`).
+RLLIB_FILTER_FORMAT = "formation-envs/rllib-observation-filter/1"
+#: Where an Algorithm checkpoint keeps its ``MeanStdFilter`` connector's state (a pickle).
+FILTER_STATE_PATH = os.path.join("env_runner", "env_to_module_connector", "MeanStdFilter",
+                                 "state.pkl")
+
+
+@dataclass(frozen=True)
+class ObservationFilter:
+    """RLlib's ``MeanStdFilter`` connector with its statistics frozen, one row per robot.
+
+    Robot ``i``'s observation ``x`` reaches its module as
+    ``clip((x - mean_i) / (std_i + epsilon), -clip, clip)`` (the connector's arithmetic:
+    ``std`` in float32, the result in the observation's dtype). Stored in a run's
+    ``model/observation_filter.npz`` (runs no code when read); an Algorithm checkpoint
+    holds the same statistics as RLlib's pickled connector state.
+
+    Attributes:
+        agents: Agent id of each row (``robot_0 ... robot_{m-1}``).
+        mean: ``(m, D)`` running means, float64 [observation units].
+        std: ``(m, D)`` running standard deviations, float32 [observation units].
+        clip: The output bound (``None``: no clip).
+        epsilon: Added to ``std`` (RLlib's ``SMALL_NUMBER``).
+    """
+
+    agents: tuple[str, ...]
+    mean: np.ndarray
+    std: np.ndarray
+    clip: float | None
+    epsilon: float = 1e-6
+
+    def apply(self, grid: np.ndarray) -> np.ndarray:
+        """``(N, m, D)`` observations of ``N`` scenario copies, filtered (same dtype)."""
+        out = (grid - self.mean) / (self.std + self.epsilon)
+        if self.clip:
+            out = np.clip(out, -self.clip, self.clip)
+        return out.astype(grid.dtype)
+
+    @classmethod
+    def from_connector_state(cls, state: Mapping[str, Any]) -> ObservationFilter:
+        """From a ``MeanStdFilter`` connector's ``get_state()`` (``agent -> stats``).
+
+        Raises:
+            ValueError: a state this class cannot represent (no centring or scaling, a
+                nested observation space).
+        """
+        from ray.rllib.utils.filter import RunningStat
+        from ray.rllib.utils.numpy import SMALL_NUMBER
+
+        agents = sorted(state, key=lambda a: int(str(a).rsplit("_", 1)[-1]))
+        means, stds, clips = [], [], set()
+        for agent in agents:
+            entry = state[agent]
+            if not (entry["de_mean_to_zero"] and entry["de_std_to_one"]) \
+                    or len(entry["running_stats"]) != 1:
+                raise ValueError(f"observation filter: {agent}: only a flat MeanStdFilter that "
+                                 "centres and scales is supported")
+            stat = RunningStat.from_state(entry["running_stats"][0])
+            means.append(np.asarray(stat.mean, dtype=np.float64))
+            stds.append(np.asarray(stat.std, dtype=np.float32))
+            clips.add(entry["clip_by_value"])
+        clip = clips.pop() if len(clips) == 1 else None
+        return cls(tuple(str(a) for a in agents), np.stack(means), np.stack(stds),
+                   None if clip is None else float(clip), float(SMALL_NUMBER))
+
+    def save(self, path: str) -> None:
+        """Write the ``.npz`` (atomically)."""
+        save_npz_atomic(path, {"agents": np.array(self.agents), "mean": self.mean,
+                               "std": self.std, "clip": np.array(self.clip or 0.0),
+                               "epsilon": np.array(self.epsilon)}, RLLIB_FILTER_FORMAT)
+
+    @classmethod
+    def load(cls, path: str) -> ObservationFilter:
+        """Read an ``.npz`` written by :meth:`save`.
+
+        Raises:
+            ValueError: a missing, corrupt or foreign file, or inconsistent arrays.
+        """
+        arrays = load_npz(path, RLLIB_FILTER_FORMAT, "observation filter")
+        try:
+            agents = tuple(str(a) for a in arrays["agents"])
+            mean, std = np.asarray(arrays["mean"], np.float64), np.asarray(arrays["std"])
+            clip, eps = float(arrays["clip"]), float(arrays["epsilon"])
+        except KeyError as exc:
+            raise ValueError(f"observation filter file {path!r}: no {exc.args[0]!r} entry") \
+                from exc
+        if mean.ndim != 2 or mean.shape != std.shape or mean.shape[0] != len(agents):
+            raise ValueError(f"observation filter file {path!r}: mean {mean.shape} and std "
+                             f"{std.shape} do not fit {len(agents)} agents")
+        return cls(agents, mean, std.astype(np.float32), clip or None, eps)
+
+
+def observation_filter_of(module_dir: str) -> ObservationFilter | None:
+    """The observation filter an RLlib model was trained behind, if any: ``module_dir``'s
+    :data:`RLLIB_FILTER_FILE`, or for the modules of an Algorithm checkpoint its
+    connector state (RLlib's pickle: load only checkpoints you trust)."""
+    own = os.path.join(module_dir, RLLIB_FILTER_FILE)
+    if os.path.isfile(own):
+        return ObservationFilter.load(own)
+    root = os.path.normpath(module_dir)
+    suffix = os.path.normpath(ALGORITHM_MODULE_PATH)
+    if root.endswith(os.sep + suffix):
+        state_file = os.path.join(root[: -len(suffix)], FILTER_STATE_PATH)
+        if os.path.isfile(state_file):
+            import pickle
+
+            try:
+                with open(state_file, "rb") as fh:
+                    state = pickle.load(fh)
+            except Exception as exc:  # any unpickling error means "unusable file"
+                raise ValueError(f"observation filter: cannot load {state_file} "
+                                 f"({type(exc).__name__}: {exc})") from exc
+            return ObservationFilter.from_connector_state(state)
+    return None
+
+
 class RLlibPredictor:
     """RLlib RLModules with SB3's ``predict`` over per-robot observation rows.
 
@@ -343,10 +467,13 @@ class RLlibPredictor:
         observation_space: The per-robot observation space (its dtype is what
             the modules see).
         action_space: The per-robot action space.
+        observation_filter: The filter the modules were trained behind (``None``: the
+            observations reach them as they are).
     """
 
     def __init__(self, modules: Mapping[str, Any], policy_of: Sequence[str],
-                 observation_space: Any, action_space: Any) -> None:
+                 observation_space: Any, action_space: Any,
+                 observation_filter: ObservationFilter | None = None) -> None:
         missing = sorted(set(policy_of) - set(modules))
         if missing:
             raise ValueError(f"model: no module {missing[0]!r} (modules: {', '.join(modules)})")
@@ -354,6 +481,11 @@ class RLlibPredictor:
         self.policy_of = list(policy_of)
         self.observation_space = observation_space
         self.action_space = action_space
+        if observation_filter is not None and len(observation_filter.agents) != len(policy_of):
+            raise ValueError(f"model: its observation filter serves "
+                             f"{len(observation_filter.agents)} robots, the scenario has "
+                             f"{len(policy_of)}")
+        self.observation_filter = observation_filter
 
     @property
     def m(self) -> int:
@@ -386,12 +518,17 @@ class RLlibPredictor:
         obs = np.asarray(observation, dtype=self.observation_space.dtype)
         if obs.ndim == 1:
             obs = obs[None]
-        if len(set(self.policy_of)) == 1:
+        if self.observation_filter is None and len(set(self.policy_of)) == 1:
             return self._act(self.modules[self.policy_of[0]], obs, deterministic), None
         if obs.shape[0] % self.m:
             raise ValueError(f"observation: {obs.shape[0]} rows is not a multiple of the "
-                             f"{self.m} robots the per-robot policies serve")
+                             f"{self.m} robots the model serves")
         grid = obs.reshape(-1, self.m, obs.shape[-1])
+        if self.observation_filter is not None:
+            grid = self.observation_filter.apply(grid)
+            if len(set(self.policy_of)) == 1:
+                flat = grid.reshape(-1, obs.shape[-1])
+                return self._act(self.modules[self.policy_of[0]], flat, deterministic), None
         out = np.empty((*grid.shape[:2], 2), dtype=np.float32)
         for i, pid in enumerate(self.policy_of):
             out[:, i] = self._act(self.modules[pid], grid[:, i], deterministic)
@@ -455,7 +592,13 @@ def load_rllib_predictor(module_dir: str, config: ScenarioConfig,
         if getattr(modules[pid].action_space, "shape", None) != (2,):
             raise ValueError(f"model: {module_dir} acts in {modules[pid].action_space}, "
                              "expected 2 per robot")
-    return RLlibPredictor(modules, policy_of, first.observation_space, first.action_space)
+    observation_filter = observation_filter_of(module_dir)
+    if observation_filter is not None and observation_filter.mean.shape[1] != size:
+        raise ValueError(f"model: the observation filter of {module_dir} has "
+                         f"{observation_filter.mean.shape[1]} entries per robot, the scenario "
+                         f"gives {size}")
+    return RLlibPredictor(modules, policy_of, first.observation_space, first.action_space,
+                          observation_filter)
 
 
 def load_rllib_actor(spec: str, module_dir: str, run_dir: str | None, config: ScenarioConfig,

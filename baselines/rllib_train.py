@@ -63,9 +63,11 @@ from .policies import (
     agent_ids,
     import_ray,
     is_algorithm_checkpoint,
+    observation_filter_of,
 )
 from .runs import (
     CURVE_FILE,
+    RLLIB_FILTER_FILE,
     RLLIB_MODEL_DIR,
     TB_DIR,
     LearningCurve,
@@ -199,7 +201,7 @@ def ppo_config(cfg: Mapping[str, Any], num_env_runners: int, seed: int, verbose:
         .framework("torch")
         .env_runners(num_env_runners=num_env_runners,
                      num_envs_per_env_runner=cfg["num_envs_per_env_runner"],
-                     num_cpus_per_env_runner=1)
+                     num_cpus_per_env_runner=1, **_observation_filter(cfg))
         .learners(num_learners=0)
         .multi_agent(policies=set(modules),
                      policy_mapping_fn=_shared_policy if modules == [SHARED_POLICY]
@@ -212,6 +214,17 @@ def ppo_config(cfg: Mapping[str, Any], num_env_runners: int, seed: int, verbose:
     except (TypeError, ValueError) as exc:
         raise ValueError(f"hyperparams: {' '.join(str(exc).split())}") from exc
     return config
+
+
+def _observation_filter(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    if not cfg.get("obs_filter"):
+        return {}
+    from ray.rllib.connectors.env_to_module.mean_std_filter import MeanStdFilter
+
+    def connector(env: Any = None, spaces: Any = None, device: Any = None) -> Any:
+        return MeanStdFilter(multi_agent=True, clip_by_value=10.0)
+
+    return {"env_to_module_connector": connector}
 
 
 @contextlib.contextmanager
@@ -295,10 +308,15 @@ def verify_checkpoint(path: str) -> None:
 
 def save_model(checkpoint: str, path: str) -> None:
     """Copy the modules of an Algorithm checkpoint into ``path`` (the run's ``model/``),
-    atomically."""
+    atomically, with the observation filter's statistics as an ``.npz`` when the run
+    trained behind one (``obs_filter: true``)."""
+    modules = os.path.join(checkpoint, ALGORITHM_MODULE_PATH)
+    observation_filter = observation_filter_of(modules)
     with atomic_dir(path) as tmp:
         os.rmdir(tmp)
-        shutil.copytree(os.path.join(checkpoint, ALGORITHM_MODULE_PATH), tmp)
+        shutil.copytree(modules, tmp)
+        if observation_filter is not None:
+            observation_filter.save(os.path.join(tmp, RLLIB_FILTER_FILE))
 
 
 # -- metrics -----------------------------------------------------------------------------------

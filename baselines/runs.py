@@ -59,6 +59,8 @@ MODEL_FILE = "model.zip"
 VECNORMALIZE_FILE = "vecnormalize.npz"
 #: The final RLlib modules (a MultiRLModule checkpoint).
 RLLIB_MODEL_DIR = "model"
+#: The observation filter of an RLlib model (inside its ``model/``; an ``.npz``).
+RLLIB_FILTER_FILE = "observation_filter.npz"
 #: Frameworks a run may be trained with; ``run.json`` without ``framework`` is SB3.
 FRAMEWORKS = ("sb3", "rllib")
 

@@ -49,7 +49,7 @@ from .runs import (
     write_csv_atomic,
 )
 from .runs import list_checkpoints as _list
-from .training_config import dump
+from .training_config import dump, team_configs
 from .vecnormalize import find_statistics, load_vecnormalize, save_vecnormalize, statistics_path
 
 #: The replay buffer of an off-policy model (one file, overwritten at each checkpoint).
@@ -243,7 +243,9 @@ class LearningCurveCallback(BaseCallback):
 
 
 def make_envs(cfg: Mapping[str, Any], seed: int, vecnormalize_path: str | None = None):
-    """The training VecEnv: ``FormationSB3VecEnv`` -> ``VecMonitor`` -> ``VecNormalize``.
+    """The training VecEnv: ``FormationSB3VecEnv`` -> ``VecMonitor`` -> ``VecNormalize``
+    (with ``team_sizes``, one ``FormationSB3VecEnv`` per size in a
+    :class:`~baselines.team_mix.TeamMixVecEnv`).
 
     Args:
         cfg: The run's config.
@@ -258,8 +260,15 @@ def make_envs(cfg: Mapping[str, Any], seed: int, vecnormalize_path: str | None =
 
     from formation_envs.envs.sb3 import FormationSB3VecEnv
 
-    config = make_config(cfg["scenario"], cfg["env"])
-    venv = VecMonitor(FormationSB3VecEnv(config, num_envs=cfg["n_envs"], seed=seed))
+    from .team_mix import TeamMixVecEnv
+
+    configs = team_configs(cfg)
+    if len(configs) == 1:
+        rows = FormationSB3VecEnv(configs[0], num_envs=cfg["n_envs"], seed=seed)
+    else:  # one VecEnv per team size, their rows end to end (row r seeded with seed + r)
+        rows = TeamMixVecEnv([FormationSB3VecEnv(c, num_envs=cfg["n_envs"]) for c in configs])
+        rows.seed(seed)
+    venv = VecMonitor(rows)
     if vecnormalize_path is not None:
         vn = load_vecnormalize(vecnormalize_path, venv, training=True)
         return vn, vn
@@ -311,7 +320,7 @@ def _create(run: Run, cfg: Mapping[str, Any], init_from_expert: bool, verbose: i
 
     algo = cfg["algo"]
     config = make_config(cfg["scenario"], cfg["env"])
-    n_rows = cfg["n_envs"] * config.m
+    n_rows = cfg["n_envs"] * sum(c.m for c in team_configs(cfg))
     run.create(dump(cfg))
     info = run.start_info(cfg, config.name, json_safe(cfg["env"]),
                           model_algo=BC_MODEL_ALGO if algo == "bc" else algo,

@@ -36,6 +36,7 @@ from typing import Any
 
 import yaml
 
+from formation_envs.config import ScenarioConfig
 from formation_envs.sim import make_sim
 from formation_envs.validation import boolean, integer
 
@@ -106,6 +107,7 @@ SCHEMAS: dict[str, Schema] = {
                           "clip_reward": 10.0},
             checkpoint={"every": 100_000, "keep": 3, "replay_buffer": False},
             bc={},
+            team_sizes=[],
         ),
         sections={
             "vecnormalize": ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon"),
@@ -122,12 +124,13 @@ SCHEMAS: dict[str, Schema] = {
     "rllib": Schema(
         defaults=_common(
             algo="ppo", timesteps=100_000, num_env_runners=2, num_envs_per_env_runner=1,
-            policies="shared", reward_scale=1.0, model={},
+            policies="shared", reward_scale=1.0, model={}, obs_filter=False,
         ),
         sections={"checkpoint": ("every", "keep"), "log": ("every",),
                   "eval": ("episodes", "seed")},
         integers={**_COMMON_INTEGERS, "num_env_runners": 0, "num_envs_per_env_runner": 1},
         positives=("reward_scale",),
+        booleans=("obs_filter",),
         choices={"policies": POLICY_MODES},
     ),
 }
@@ -267,7 +270,44 @@ def validate(raw: Mapping[str, Any], source: str = "config",
         if _get(cfg, key) not in options:
             raise ValueError(f"{key}: expected one of {', '.join(options)}, "
                              f"got {_get(cfg, key)!r}")
+    if "team_sizes" in cfg:
+        cfg["team_sizes"] = check_team_sizes(cfg["team_sizes"])
     return cfg
+
+
+def check_team_sizes(value: Any) -> list[int]:
+    """``team_sizes``: a list of distinct robot counts >= 2 (empty: the scenario's own team).
+
+    Raises:
+        ValueError: not a list, or an entry that is not an integer >= 2 or repeats.
+    """
+    if value is None:
+        return []
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"team_sizes: expected a list of robot counts (e.g. [3, 4, 5, 8, 9]), "
+                         f"got {value!r}")
+    sizes = [integer("team_sizes[]", m, low=2, high=64) for m in value]
+    if len(set(sizes)) != len(sizes):
+        raise ValueError(f"team_sizes: each size once, got {list(value)!r}")
+    return sizes
+
+
+def team_configs(cfg: Mapping[str, Any]) -> list[ScenarioConfig]:
+    """The scenario configs a run trains on: the scenario with its ``env`` overrides, or
+    with ``team_sizes`` one per size (``procedural.m`` set to it).
+
+    Raises:
+        ValueError: a bad override, or ``team_sizes`` for a scenario with a fixed team.
+    """
+    base = make_config(cfg["scenario"], cfg["env"])
+    sizes = cfg.get("team_sizes") or []
+    if not sizes:
+        return [base]
+    if base.procedural is None:
+        raise ValueError(f"team_sizes: only a generated scenario (procedural) can change its "
+                         f"team size; {cfg['scenario']!r} has one team of {base.m} robots")
+    return [make_config(cfg["scenario"], merge_overrides(cfg["env"], {"procedural": {"m": m}}))
+            for m in sizes]
 
 
 def load_config(path: str, framework: str | None = None) -> dict[str, Any]:
@@ -365,11 +405,12 @@ def check_scenario(cfg: Mapping[str, Any], source: str) -> None:
     Raises:
         ValueError: a bad override, or (procedural) no task passes the rejection rules.
     """
-    config = make_config(cfg["scenario"], cfg["env"])
-    if config.procedural is None:
+    configs = team_configs(cfg)
+    if configs[0].procedural is None:
         return
     try:
-        make_sim(config, num_envs=1, seed=cfg.get("seed")).reset()
+        for config in configs:
+            make_sim(config, num_envs=1, seed=cfg.get("seed")).reset()
     except ValueError as exc:
         shown = ", ".join(f"{k}={v!r}" for k, v in cfg["env"].items()) or "none"
         raise ValueError(

@@ -13,7 +13,7 @@ learning happens while timing. Needs the rllib extra (``pip install
 Usage::
 
     python benchmarks/bench_rllib.py [--runners 1 2] [--steps 4000] [--reps 3]
-        [--scenario triangle] [--envs-per-runner 1] [--json out.json]
+        [--scenario triangle] [--envs-per-runner 1 32] [--no-obs-filter] [--json out.json]
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 
-def bench(scenario: str, runners: int, steps: int, reps: int, envs_per_runner: int = 1) -> dict:
+def bench(scenario: str, runners: int, steps: int, reps: int, envs_per_runner: int = 1,
+          obs_filter: bool = True) -> dict:
     """Median env-steps/s of ``runners`` env runners sampling ``steps`` env steps each."""
     from baselines import rllib_train as rt
     from baselines.overrides import make_config
@@ -37,6 +38,7 @@ def bench(scenario: str, runners: int, steps: int, reps: int, envs_per_runner: i
     cfg = rt.load_config(rt.config_path("ppo"))
     cfg["scenario"] = scenario
     cfg["num_envs_per_env_runner"] = envs_per_runner
+    cfg["obs_filter"] = obs_filter
     m = make_config(scenario, cfg["env"]).m
     algo = rt.ppo_config(cfg, runners, seed=0).build_algo()
     try:
@@ -61,7 +63,8 @@ def bench(scenario: str, runners: int, steps: int, reps: int, envs_per_runner: i
         algo.stop()
     rate = statistics.median(rates)
     return {"scenario": scenario, "m": m, "env_runners": runners,
-            "envs_per_env_runner": envs_per_runner, "steps_per_runner": steps,
+            "envs_per_env_runner": envs_per_runner, "obs_filter": obs_filter,
+            "steps_per_runner": steps,
             "reps": reps, "env_steps_per_s": rate, "robot_steps_per_s": rate * m,
             "all_reps": rates}
 
@@ -72,8 +75,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=4000, help="env steps per runner per rep")
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--scenario", default="triangle")
-    parser.add_argument("--envs-per-runner", type=int, default=1,
+    parser.add_argument("--envs-per-runner", type=int, nargs="+", default=[32],
                         help="num_envs_per_env_runner (sub-envs each runner steps together)")
+    parser.add_argument("--no-obs-filter", action="store_true",
+                        help="without the MeanStdFilter connector (the shipped config has it)")
     parser.add_argument("--json", help="also write the figures here")
     args = parser.parse_args(argv)
 
@@ -86,17 +91,17 @@ def main(argv: list[str] | None = None) -> int:
              logging_level=logging.ERROR)
     logging.getLogger("ray.rllib").setLevel(logging.ERROR)
     try:
-        rows = [bench(args.scenario, n, args.steps, args.reps, args.envs_per_runner)
-                for n in args.runners]
+        rows = [bench(args.scenario, n, args.steps, args.reps, k, not args.no_obs_filter)
+                for k in args.envs_per_runner for n in args.runners]
     finally:
         ray.shutdown()
-    print(f"RLlib {ray.__version__} sampling, {args.scenario}, {args.envs_per_runner} env(s) "
-          f"per runner, {args.steps} env steps per runner, median of {args.reps} "
-          f"(cpu_count {os.cpu_count()})")
-    print(f"{'env runners':>11s} {'env-steps/s':>12s} {'robot-steps/s':>14s}")
+    print(f"RLlib {ray.__version__} sampling, {args.scenario}, observation filter "
+          f"{'off' if args.no_obs_filter else 'on'}, {args.steps} env steps per runner, "
+          f"median of {args.reps} (cpu_count {os.cpu_count()})")
+    print(f"{'env runners':>11s} {'envs/runner':>11s} {'env-steps/s':>12s} {'robot-steps/s':>14s}")
     for row in rows:
-        print(f"{row['env_runners']:>11d} {row['env_steps_per_s']:>12.0f} "
-              f"{row['robot_steps_per_s']:>14.0f}")
+        print(f"{row['env_runners']:>11d} {row['envs_per_env_runner']:>11d} "
+              f"{row['env_steps_per_s']:>12.0f} {row['robot_steps_per_s']:>14.0f}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"ray": ray.__version__, "python": platform.python_version(),

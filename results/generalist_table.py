@@ -1,15 +1,17 @@
-"""One policy on every scenario: the runs of results/procedural/generalist_s* (trained on
-freshly drawn ``procedural`` tasks) evaluated zero-shot on every scenario's split, beside
-the expert on the same episodes (issue 18, item 3).
+"""One policy on every scenario: the runs of results/procedural/<row>_s* (trained on
+freshly drawn ``procedural`` tasks; ``--row generalist``, the default, or
+``generalist_mix``, trained on every team size from 3 to 9) evaluated zero-shot on every
+scenario's split, beside the expert on the same episodes (issue 18, item 3).
 
-    python results/generalist_table.py [--episodes 20] [--split test] [--out results/procedural]
+    python results/generalist_table.py [--row generalist] [--episodes 20] [--split test]
+        [--out results/procedural]
 
 Every policy, the expert included, runs with the observation layout the runs were trained
 with (``observation.n_neighbors = 8`` with ``neighbor_mask``, ``n_obstacles = 3``: one
 vector for 2 to 9 robots and 0 to 3 obstacles; the expert reads only its own slots, so the
 padding does not change it). Seeds are 1000 + episode, as in results/regenerate.sh. Writes
-``generalist_<split>.json`` (every cell's aggregate, the settings, the wall time) and
-``generalist_<split>.md`` (the table results/README.md quotes).
+``<row>_<split>.json`` (every cell's aggregate, the settings, the wall time) and
+``<row>_<split>.md`` (the table results/README.md quotes).
 """
 
 from __future__ import annotations
@@ -43,11 +45,12 @@ def _cell(name: str, policy: str, episodes: int, split: str,
             "wall_s": time.perf_counter() - start}
 
 
-def rows(episodes: int, split: str) -> tuple[list[str], list[dict[str, Any]]]:
+def rows(episodes: int, split: str, row: str = "generalist"
+         ) -> tuple[list[str], list[dict[str, Any]]]:
     runs = sorted(os.path.dirname(p) for p in
-                  glob.glob(os.path.join(ROOT, "procedural", "generalist_s*", "run.json")))
+                  glob.glob(os.path.join(ROOT, "procedural", f"{row}_s*", "run.json")))
     if not runs:
-        raise SystemExit("no results/procedural/generalist_s*/run.json: train them first")
+        raise SystemExit(f"no results/procedural/{row}_s*/run.json: train them first")
     observation = read_run_file(runs[0])["overrides"]["observation"]
     labels = [os.path.relpath(r, os.path.dirname(ROOT)) for r in runs]
     out = []
@@ -83,20 +86,21 @@ def markdown(labels: list[str], table: list[dict[str, Any]]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--row", default="generalist", help="runs procedural/<row>_s*")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--split", choices=("train", "test"), default="test")
     parser.add_argument("--out", default=os.path.join(ROOT, "procedural"))
     args = parser.parse_args()
     start = time.perf_counter()
-    labels, table = rows(args.episodes, args.split)
+    labels, table = rows(args.episodes, args.split, args.row)
     doc = {"split": args.split, "seeds": [SEED, SEED + args.episodes - 1], "runs": labels,
            "wall_s": time.perf_counter() - start, "rows": table}
     os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, f"generalist_{args.split}.json"), "w",
+    with open(os.path.join(args.out, f"{args.row}_{args.split}.json"), "w",
               encoding="utf-8") as fh:
         json.dump(doc, fh, indent=1)
     text = markdown(labels, table)
-    with open(os.path.join(args.out, f"generalist_{args.split}.md"), "w", encoding="utf-8") as fh:
+    with open(os.path.join(args.out, f"{args.row}_{args.split}.md"), "w", encoding="utf-8") as fh:
         fh.write(text)
     print(text)
 

@@ -35,8 +35,13 @@ GENERALIST="--set init_position_noise=0.05 --set rewards.tracking_scale=1.0 \
 --set observation.n_neighbors=8 --set observation.neighbor_mask=true \
 --set observation.n_obstacles=3"
 
+# The generalist over every team size: the same, with one VecEnv per size from 3 to 9 robots
+# (3 scenario copies each, 126 rows) in one batch.
+MIX="-o team_sizes=[3,4,5,6,7,8,9] --n-envs 3"
+
 train_jobs() {
   # scenario  row  minutes  [extra arguments]            (longest first, for the job queue)
+  for s in 0 1 2; do echo "procedural generalist_mix 35 $GENERALIST $MIX $PLAIN"; done
   for s in 0 1 2; do echo "procedural generalist 25 $GENERALIST $PLAIN"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_fast 12 $FAST"; done
   for s in 0 1 2; do echo "triangle ppo_fast 12 $FAST"; done
@@ -80,7 +85,7 @@ case ${1:-} in
     mkdir -p "$OUT/triangle"
     mkdir -p "$OUT/logs"
     python -m baselines.train --framework rllib --algo ppo --scenario triangle --seed 0 \
-        --num-env-runners 0 --max-minutes 5 --no-progress --run-dir "$dir" \
+        --num-env-runners 2 --max-minutes 30 --no-progress --run-dir "$dir" \
         > "$OUT/logs/triangle_rllib_ppo_s0.log" 2>&1
     rm -rf "$dir/checkpoints" "$dir/tb"
     ;;
@@ -96,8 +101,10 @@ case ${1:-} in
     ;;
   generalist)
     # every generalist run zero-shot on every scenario, beside the expert (same layout)
-    for split in train test; do
-      python results/generalist_table.py --split "$split" --out "$OUT/procedural"
+    for row in generalist generalist_mix; do
+      for split in train test; do
+        python results/generalist_table.py --row "$row" --split "$split" --out "$OUT/procedural"
+      done
     done
     ;;
   compare)
@@ -121,6 +128,7 @@ case ${1:-} in
           --episodes "$EPISODES" --seed "$SEED" \
           --group ppo_plain="$OUT/procedural/ppo_plain_s*" \
           --group generalist="$OUT/procedural/generalist_s*" \
+          --group generalist_mix="$OUT/procedural/generalist_mix_s*" \
           --run random --out-dir "$OUT/procedural/compare_$split"
     done
     ;;

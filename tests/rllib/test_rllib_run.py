@@ -1,7 +1,8 @@
 """``python -m baselines.train --framework rllib`` on a tiny budget with 2 env runners on a local
 ``ray.init(num_cpus=2)``: a short run, its checkpoints, a resume that continues the iteration
 count, evaluation through baselines.evaluate (checked against RLlib's own module API stepping
-the PettingZoo env), per-robot policies, the time limit, and bad input."""
+the PettingZoo env, behind RLlib's own observation filter), per-robot policies, the time limit,
+and bad input."""
 
 from __future__ import annotations
 
@@ -17,14 +18,14 @@ pytest.importorskip("ray.rllib")
 
 import formation_envs
 from baselines import compare, evaluate, train
-from baselines.policies import ALGORITHM_MODULE_PATH
+from baselines.policies import ALGORITHM_MODULE_PATH, FILTER_STATE_PATH
 from baselines.rllib_train import list_checkpoints
 
 #: 2 iterations of 300 env steps: 1800 robot-steps on the 3-robot triangle.
 STEPS_PER_ITER = 300 * 3
 TINY = ["--hp", "train_batch_size_per_learner=300", "--hp", "minibatch_size=300",
         "--hp", "num_epochs=1", "-o", "model={fcnet_hiddens: [16]}", "--set", "max_cycles=50",
-        "--no-progress"]
+        "-o", "num_envs_per_env_runner=1", "--no-progress"]
 
 
 def _train(run_dir, *extra):
@@ -52,14 +53,36 @@ def trained(ray_local, tmp_path_factory):
     return run
 
 
-def _module_returns(module_dir, seeds, max_cycles=50):
+def _ray_filters(checkpoint):
+    """``agent -> filter``: RLlib's own ``MeanStdFilter`` objects rebuilt from an Algorithm
+    checkpoint's connector state (RLlib's arithmetic, not baselines')."""
+    import pickle
+
+    import tree
+    from ray.rllib.utils.filter import MeanStdFilter, RunningStat
+
+    with open(os.path.join(checkpoint, FILTER_STATE_PATH), "rb") as fh:
+        state = pickle.load(fh)
+    filters = {}
+    for agent, entry in state.items():
+        f = MeanStdFilter(entry["shape"], demean=entry["de_mean_to_zero"],
+                          destd=entry["de_std_to_one"], clip=entry["clip_by_value"])
+        f.running_stats = tree.unflatten_as(
+            f.shape, [RunningStat.from_state(s) for s in entry["running_stats"]])
+        filters[agent] = f
+    return filters
+
+
+def _module_returns(module_dir, seeds, max_cycles=50, checkpoint=None):
     """Per-episode returns of RLlib's own inference API (``RLModule.from_checkpoint``,
     ``forward_inference``, the deterministic action distribution) stepping the PettingZoo
-    ParallelEnv: an evaluation loop independent of baselines.rollout."""
+    ParallelEnv, each observation through the checkpoint's ``MeanStdFilter``: an evaluation
+    loop independent of baselines.rollout and of baselines' filter."""
     import torch
     from ray.rllib.core.rl_module.rl_module import RLModule
 
     multi = RLModule.from_checkpoint(str(module_dir))
+    filters = _ray_filters(checkpoint) if checkpoint else {}
     out = []
     for seed in seeds:
         env = formation_envs.parallel_env("triangle", max_cycles=max_cycles)
@@ -68,6 +91,8 @@ def _module_returns(module_dir, seeds, max_cycles=50):
         while env.agents:
             actions = {}
             for agent, o in obs.items():
+                if filters:
+                    o = filters[agent](o, update=False)
                 module = multi["shared"] if "shared" in multi else multi[agent]
                 with torch.no_grad():
                     logits = module.forward_inference(
@@ -108,11 +133,15 @@ def test_evaluate_runs_the_module_on_the_expert_seeds(trained, tmp_path):
                           "--set", "max_cycles=50", "--out", str(out), "--quiet"]) == 0
     res = json.loads(out.read_text())
     assert res["policy"]["framework"] == "rllib" and res["seeds"] == [5, 6]
-    expected = _module_returns(trained / "model", [5, 6])
+    # the final model is the last checkpoint's: its filter is RLlib's state of that checkpoint
+    last = list_checkpoints(str(trained / "checkpoints"))[-1][1]
+    expected = _module_returns(trained / "model", [5, 6], checkpoint=last)
     got = [ep["return"] for ep in res["per_episode"]]
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
-    # a checkpoint folder evaluates to the same numbers as model/ (the last one is the final model)
-    last = list_checkpoints(str(trained / "checkpoints"))[-1][1]
+    # without the filter the module acts differently: the statistics matter to this check
+    unfiltered = _module_returns(trained / "model", [5, 6])
+    assert not np.allclose(unfiltered, expected, rtol=1e-5, atol=1e-6)
+    # a checkpoint folder evaluates to the same numbers as model/
     assert evaluate.main(["--policy", last, "--episodes", "2", "--seed", "5",
                           "--set", "max_cycles=50", "--out", str(out), "--quiet"]) == 0
     again = json.loads(out.read_text())
@@ -158,7 +187,24 @@ def test_per_robot_policies_and_time_limit(ray_local, tmp_path):
     assert info["num_env_runners"] == 0  # sampled in the learner's process
     assert sorted(os.listdir(run / "model")) == sorted(
         ["class_and_ctor_args.pkl", "metadata.json", "module_state.pkl",
-         "robot_0", "robot_1", "robot_2"])
+         "observation_filter.npz", "robot_0", "robot_1", "robot_2"])
+    out = tmp_path / "eval.json"
+    assert evaluate.main(["--policy", str(run), "--episodes", "1", "--set", "max_cycles=50",
+                          "--out", str(out), "--quiet"]) == 0
+    got = json.loads(out.read_text())["per_episode"][0]["return"]
+    last = list_checkpoints(str(run / "checkpoints"))[-1][1]
+    np.testing.assert_allclose(got, _module_returns(run / "model", [0], checkpoint=last)[0],
+                               rtol=1e-5, atol=1e-6)
+
+
+def test_run_without_observation_filter(ray_local, tmp_path):
+    """``obs_filter: false``: no filter file, and the modules see the raw observations."""
+    run = tmp_path / "raw"
+    assert _train(run, "-o", "obs_filter=false", "--timesteps", str(STEPS_PER_ITER),
+                  "--eval-episodes", "0", "--num-env-runners", "0") == 0
+    assert "observation_filter.npz" not in os.listdir(run / "model")
+    last = list_checkpoints(str(run / "checkpoints"))[-1][1]
+    assert not os.path.exists(os.path.join(last, FILTER_STATE_PATH))
     out = tmp_path / "eval.json"
     assert evaluate.main(["--policy", str(run), "--episodes", "1", "--set", "max_cycles=50",
                           "--out", str(out), "--quiet"]) == 0

@@ -12,12 +12,16 @@ timesteps: 3000000
 seed: 0
 torch_threads: 1
 num_env_runners: 2          # sampling processes (0: sample in the learner's process)
-num_envs_per_env_runner: 1
+num_envs_per_env_runner: 32   # sub-envs per runner, stepped as one vector (RLlib's sync vector env)
 policies: shared            # shared | per_robot
 # Rewards are multiplied by this while training (RLlib has no reward normalisation like
 # SB3's VecNormalize; per-robot returns are in the hundreds). Curves and TensorBoard
 # report unscaled returns; evaluation uses the environment's own rewards.
 reward_scale: 0.1
+# Observations pass RLlib's MeanStdFilter connector (running mean/std per robot, clipped to
+# +-10, like SB3's VecNormalize); without it the v1 row's return hardly moved in 0.75 M
+# robot-steps. The final statistics are saved as model/observation_filter.npz.
+obs_filter: true
 hyperparams:                # keywords of ray.rllib PPOConfig.training
   train_batch_size_per_learner: 4096   # env steps per iteration (x m robot-steps)
   minibatch_size: 1024                 # module steps (robot-steps) per SGD minibatch
