@@ -47,8 +47,13 @@ def _cell(name: str, policy: str, episodes: int, split: str,
 
 def rows(episodes: int, split: str, row: str = "generalist"
          ) -> tuple[list[str], list[dict[str, Any]]]:
-    runs = sorted(os.path.dirname(p) for p in
-                  glob.glob(os.path.join(ROOT, "procedural", f"{row}_s*", "run.json")))
+    runs = []
+    for path in sorted(glob.glob(os.path.join(ROOT, "procedural", f"{row}_s*", "run.json"))):
+        status = read_run_file(os.path.dirname(path)).get("status")
+        if status in ("finished", "time_limit"):
+            runs.append(os.path.dirname(path))
+        else:  # still training (or stopped without a final model)
+            print(f"skipped {os.path.dirname(path)}: status {status!r}", flush=True)
     if not runs:
         raise SystemExit(f"no results/procedural/{row}_s*/run.json: train them first")
     observation = read_run_file(runs[0])["overrides"]["observation"]
