@@ -15,11 +15,13 @@ the fixed scenarios have one team each); each size gets ``n_envs`` scenario copi
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from formation_envs.envs.sb3 import row_indices
 
 
 def _same_box(a: Any, b: Any) -> bool:
@@ -114,20 +116,8 @@ class TeamMixVecEnv(VecEnv):
     def _route(self, indices: VecEnvIndices) -> list[tuple[int, int]]:
         """``(part, row in that part)`` of each index, in order (``IndexError`` if out of
         range)."""
-        n = self.num_envs
-        if indices is None:
-            rows: Iterable[Any] = range(n)
-        elif isinstance(indices, (int, np.integer)):
-            rows = [indices]
-        else:
-            rows = indices
         out = []
-        for r in rows:
-            if isinstance(r, bool) or not isinstance(r, (int, np.integer)):
-                raise TypeError(f"indices: expected ints, got {r!r}")
-            if not -n <= r < n:
-                raise IndexError(f"indices: row {int(r)} out of range for {n} rows")
-            row = int(r) % n
+        for row in row_indices(indices, self.num_envs):
             k = int(np.searchsorted(self.offsets, row, side="right")) - 1
             out.append((k, row - int(self.offsets[k])))
         return out

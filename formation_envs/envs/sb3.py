@@ -33,6 +33,27 @@ ROW_CONSTANTS = ("config", "layout", "render_mode", "observation_space", "action
                  "metadata", "spec")
 
 
+def row_indices(indices: VecEnvIndices, n: int) -> list[int]:
+    """SB3's ``indices`` (``None``, an int or an iterable of ints; negative ones count from
+    the end) as row numbers in ``[0, n)``.
+
+    Raises:
+        TypeError: an index that is not an int.
+        IndexError: an index out of range.
+    """
+    if indices is None:
+        return list(range(n))
+    items: Iterable[Any] = [indices] if isinstance(indices, (int, np.integer)) else indices
+    rows = []
+    for r in items:
+        if isinstance(r, bool) or not isinstance(r, (int, np.integer)):
+            raise TypeError(f"indices: expected ints, got {r!r}")
+        if not -n <= r < n:
+            raise IndexError(f"indices: row {int(r)} out of range for {n} rows")
+        rows.append(int(r) % n)
+    return rows
+
+
 def _same_options(a: dict[str, Any], b: dict[str, Any]) -> bool:
     """Whether two reset-option dicts are equal (array values compared element-wise)."""
     if a.keys() != b.keys():
@@ -243,19 +264,7 @@ class FormationSB3VecEnv(SimView, VecEnv):
     # -- per-index access ------------------------------------------------------------------
 
     def _rows(self, indices: VecEnvIndices) -> list[int]:
-        """SB3's indices as row numbers in ``[0, num_envs)`` (``IndexError`` if out of range)."""
-        n = self.num_envs
-        if indices is None:
-            return list(range(n))
-        items: Iterable[Any] = [indices] if isinstance(indices, (int, np.integer)) else indices
-        rows = []
-        for r in items:
-            if isinstance(r, bool) or not isinstance(r, (int, np.integer)):
-                raise TypeError(f"indices: expected ints, got {r!r}")
-            if not -n <= r < n:
-                raise IndexError(f"indices: row {int(r)} out of range for {n} rows")
-            rows.append(int(r) % n)
-        return rows
+        return row_indices(indices, self.num_envs)
 
     def _copies(self, rows: Sequence[int]) -> list[int]:
         """The copies holding ``rows``, each once, in order of first appearance."""
