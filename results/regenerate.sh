@@ -49,6 +49,9 @@ train_jobs() {
   for s in 0 1 2; do echo "triangle_obstacle ppo 10"; done
   # procedural: its training spacings (0.5-0.75 m) leave no room for +-0.25 m starts
   for s in 0 1 2; do echo "procedural ppo_plain 8 --set init_position_noise=0.05 $PLAIN"; done
+  for s in 0 1 2; do
+    echo "procedural residual 15 --set init_position_noise=0.05 --set action_mode=residual $PLAIN"
+  done
   for s in 0 1 2; do echo "triangle ppo_plain 8 $PLAIN"; done
   for s in 0 1 2; do echo "triangle ppo 8"; done
   for s in 0 1 2; do echo "triangle_obstacle residual 8 --set action_mode=residual $PLAIN"; done
@@ -129,6 +132,7 @@ case ${1:-} in
           --group ppo_plain="$OUT/procedural/ppo_plain_s*" \
           --group generalist="$OUT/procedural/generalist_s*" \
           --group generalist_mix="$OUT/procedural/generalist_mix_s*" \
+          --group residual="$OUT/procedural/residual_s*" \
           --run random --out-dir "$OUT/procedural/compare_$split"
     done
     ;;
