@@ -48,6 +48,8 @@ def cell(col: dict[str, Any], metric: str, fmt: str) -> str:
     if col["kind"] == "group":
         if m.get("iqm") is None:
             return "n/a"
+        if m.get("iqm_ci95_low") is None:  # a group of one run has no interval over runs
+            return fmt.format(m["iqm"])
         return (f"{fmt.format(m['iqm'])} [{fmt.format(m['iqm_ci95_low'])}, "
                 f"{fmt.format(m['iqm_ci95_high'])}]")
     if m.get("mean") is None:
@@ -62,7 +64,9 @@ def table(docs: dict[str, dict[str, Any]]) -> str:
     for label in labels:
         for split, doc in docs.items():
             col = next(c for c in doc["columns"] if c["label"] == label)
-            name = label if col["kind"] == "policy" else f"{label} ({len(col['members'])} seeds, IQM)"
+            n = len(col["members"])
+            name = label if col["kind"] == "policy" else \
+                f"{label} ({n} seed{'s' if n > 1 else ''}, IQM)"
             rows.append(f"| {name} | {split} | " + " | ".join(
                 cell(col, m, f) for m, _, f in COLUMNS) + " |")
     return "\n".join(rows)
