@@ -19,8 +19,8 @@ policies: shared            # shared | per_robot
 # report unscaled returns; evaluation uses the environment's own rewards.
 reward_scale: 0.1
 # Observations pass RLlib's MeanStdFilter connector (running mean/std per robot, clipped to
-# +-10, like SB3's VecNormalize); without it the v1 row's return hardly moved in 0.75 M
-# robot-steps. The final statistics are saved as model/observation_filter.npz.
+# +-10, like SB3's VecNormalize); without it the return hardly moved in 0.75 M robot-steps
+# (docs/scale.md). The final statistics are saved as model/observation_filter.npz.
 obs_filter: true
 hyperparams:                # keywords of ray.rllib PPOConfig.training
   train_batch_size_per_learner: 4096   # env steps per iteration (x m robot-steps)
