@@ -518,7 +518,8 @@ class RLlibPredictor:
         obs = np.asarray(observation, dtype=self.observation_space.dtype)
         if obs.ndim == 1:
             obs = obs[None]
-        if self.observation_filter is None and len(set(self.policy_of)) == 1:
+        shared = len(set(self.policy_of)) == 1
+        if self.observation_filter is None and shared:  # any number of rows
             return self._act(self.modules[self.policy_of[0]], obs, deterministic), None
         if obs.shape[0] % self.m:
             raise ValueError(f"observation: {obs.shape[0]} rows is not a multiple of the "
@@ -526,9 +527,9 @@ class RLlibPredictor:
         grid = obs.reshape(-1, self.m, obs.shape[-1])
         if self.observation_filter is not None:
             grid = self.observation_filter.apply(grid)
-            if len(set(self.policy_of)) == 1:
-                flat = grid.reshape(-1, obs.shape[-1])
-                return self._act(self.modules[self.policy_of[0]], flat, deterministic), None
+        if shared:
+            flat = grid.reshape(-1, obs.shape[-1])
+            return self._act(self.modules[self.policy_of[0]], flat, deterministic), None
         out = np.empty((*grid.shape[:2], 2), dtype=np.float32)
         for i, pid in enumerate(self.policy_of):
             out[:, i] = self._act(self.modules[pid], grid[:, i], deterministic)

@@ -320,13 +320,13 @@ def _create(run: Run, cfg: Mapping[str, Any], init_from_expert: bool, verbose: i
 
     algo = cfg["algo"]
     config = make_config(cfg["scenario"], cfg["env"])
-    n_rows = cfg["n_envs"] * sum(c.m for c in team_configs(cfg))
+    env, vn = make_envs(cfg, cfg["seed"])
+    n_rows = env.num_envs  # robot rows: n_envs copies of every team size
     run.create(dump(cfg))
     info = run.start_info(cfg, config.name, json_safe(cfg["env"]),
                           model_algo=BC_MODEL_ALGO if algo == "bc" else algo,
                           n_envs=cfg["n_envs"], rows=n_rows,
                           init_from_expert=bool(init_from_expert or algo == "bc"))
-    env, vn = make_envs(cfg, cfg["seed"])
     model = algo_class(algo)("MlpPolicy", env, seed=cfg["seed"], device="cpu", verbose=verbose,
                              tensorboard_log=run.file(TB_DIR), **model_kwargs(cfg, n_rows))
     if info["init_from_expert"]:
