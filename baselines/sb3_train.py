@@ -244,8 +244,8 @@ class LearningCurveCallback(BaseCallback):
 
 def make_envs(cfg: Mapping[str, Any], seed: int, vecnormalize_path: str | None = None):
     """The training VecEnv: ``FormationSB3VecEnv`` -> ``VecMonitor`` -> ``VecNormalize``
-    (with ``team_sizes``, one ``FormationSB3VecEnv`` per size in a
-    :class:`~baselines.team_mix.TeamMixVecEnv`).
+    (with ``team_sizes`` or ``env_variants``, one ``FormationSB3VecEnv`` per size or
+    variant in a :class:`~baselines.team_mix.TeamMixVecEnv`).
 
     Args:
         cfg: The run's config.
@@ -265,8 +265,10 @@ def make_envs(cfg: Mapping[str, Any], seed: int, vecnormalize_path: str | None =
     configs = team_configs(cfg)
     if len(configs) == 1:
         rows = FormationSB3VecEnv(configs[0], num_envs=cfg["n_envs"], seed=seed)
-    else:  # one VecEnv per team size, their rows end to end (row r seeded with seed + r)
-        rows = TeamMixVecEnv([FormationSB3VecEnv(c, num_envs=cfg["n_envs"]) for c in configs])
+    else:  # one VecEnv per team size or variant, their rows end to end (row r: seed + r)
+        label = "env_variants" if cfg.get("env_variants") else "team_sizes"
+        rows = TeamMixVecEnv([FormationSB3VecEnv(c, num_envs=cfg["n_envs"]) for c in configs],
+                             label=label)
         rows.seed(seed)
     venv = VecMonitor(rows)
     if vecnormalize_path is not None:

@@ -10,7 +10,9 @@ Nothing is copied between the parts: each keeps its own state, and every call is
 the part that holds the row.
 
 A training config asks for it with ``team_sizes: [3, 4, 5, 8, 9]`` (``procedural`` only:
-the fixed scenarios have one team each); each size gets ``n_envs`` scenario copies.
+the fixed scenarios have one team each); each size gets ``n_envs`` scenario copies. The
+same mix serves ``env_variants`` (one part per variant of a scenario's config, e.g. its
+obstacle moved about), where every part has the same team and layout.
 """
 
 from __future__ import annotations
@@ -43,24 +45,26 @@ class TeamMixVecEnv(VecEnv):
     Args:
         parts: The VecEnvs; every one must have the same observation and action space
             (the message says how to get one layout for every team size).
+        label: The config key the parts come from (``team_sizes`` or ``env_variants``),
+            named in the errors.
 
     Raises:
         ValueError: no parts, or parts with different spaces.
     """
 
-    def __init__(self, parts: Sequence[VecEnv]) -> None:
+    def __init__(self, parts: Sequence[VecEnv], label: str = "team_sizes") -> None:
         if not parts:
-            raise ValueError("team_sizes: expected at least one VecEnv")
+            raise ValueError(f"{label}: expected at least one VecEnv")
         first = parts[0]
         for k, part in enumerate(parts[1:], start=1):
             if not _same_box(part.observation_space, first.observation_space):
                 raise ValueError(
-                    f"team_sizes: part {k} observes {part.observation_space.shape}, part 0 "
+                    f"{label}: part {k} observes {part.observation_space.shape}, part 0 "
                     f"{first.observation_space.shape}; teams of different sizes need one "
                     "layout: set observation.neighbor_mask=true, observation.n_neighbors and "
                     "observation.n_obstacles")
             if not _same_box(part.action_space, first.action_space):
-                raise ValueError(f"team_sizes: part {k} acts in {part.action_space}, part 0 "
+                raise ValueError(f"{label}: part {k} acts in {part.action_space}, part 0 "
                                  f"in {first.action_space}")
         self.parts = list(parts)
         self.offsets = np.cumsum([0] + [p.num_envs for p in self.parts])

@@ -108,6 +108,7 @@ SCHEMAS: dict[str, Schema] = {
             checkpoint={"every": 100_000, "keep": 3, "replay_buffer": False},
             bc={},
             team_sizes=[],
+            env_variants=[],
         ),
         sections={
             "vecnormalize": ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon"),
@@ -272,6 +273,11 @@ def validate(raw: Mapping[str, Any], source: str = "config",
                              f"got {_get(cfg, key)!r}")
     if "team_sizes" in cfg:
         cfg["team_sizes"] = check_team_sizes(cfg["team_sizes"])
+    if "env_variants" in cfg:
+        cfg["env_variants"] = check_env_variants(cfg["env_variants"])
+        if cfg["env_variants"] and cfg.get("team_sizes"):
+            raise ValueError("env_variants: give either team_sizes or env_variants, not both "
+                             f"(team_sizes = {cfg['team_sizes']!r})")
     return cfg
 
 
@@ -292,14 +298,42 @@ def check_team_sizes(value: Any) -> list[int]:
     return sizes
 
 
-def team_configs(cfg: Mapping[str, Any]) -> list[ScenarioConfig]:
-    """The scenario configs a run trains on: the scenario with its ``env`` overrides, or
-    with ``team_sizes`` one per size (``procedural.m`` set to it).
+def check_env_variants(value: Any) -> list[dict[str, Any]]:
+    """``env_variants``: a list of non-empty override mappings (empty list: no variants).
 
     Raises:
-        ValueError: a bad override, or ``team_sizes`` for a scenario with a fixed team.
+        ValueError: not a list, or an entry that is not a non-empty mapping.
+    """
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"env_variants: expected a list of override mappings (e.g. "
+                         f"[{{obstacles: [[1.0, 0.1, 0.2]]}}, ...]), got {value!r}")
+    for i, variant in enumerate(value):
+        if not isinstance(variant, Mapping) or not variant:
+            raise ValueError(f"env_variants[{i}]: expected a non-empty mapping of scenario "
+                             f"overrides, got {variant!r}")
+    return [copy.deepcopy(dict(v)) for v in value]
+
+
+def team_configs(cfg: Mapping[str, Any]) -> list[ScenarioConfig]:
+    """The scenario configs a run trains on: the scenario with its ``env`` overrides; with
+    ``team_sizes`` one per size (``procedural.m`` set to it); with ``env_variants`` one per
+    variant (its overrides merged over ``env``), e.g. obstacles moved about so that a
+    policy has to react to where the obstacle is rather than learn one place by heart.
+
+    Raises:
+        ValueError: a bad override (a variant's names its index), or ``team_sizes`` for a
+            scenario with a fixed team.
     """
     base = make_config(cfg["scenario"], cfg["env"])
+    variants = cfg.get("env_variants") or []
+    if variants:
+        configs = []
+        for i, variant in enumerate(variants):
+            try:
+                configs.append(make_config(cfg["scenario"], merge_overrides(cfg["env"], variant)))
+            except ValueError as e:
+                raise ValueError(f"env_variants[{i}]: {e}") from e
+        return configs
     sizes = cfg.get("team_sizes") or []
     if not sizes:
         return [base]

@@ -98,3 +98,58 @@ def test_team_sizes_config():
     fixed = validate({"version": 1, "algo": "ppo", "scenario": "triangle", "team_sizes": [3, 4]})
     with pytest.raises(ValueError, match="team_sizes: only a generated scenario"):
         team_configs(fixed)
+
+
+# -- env_variants: one scenario, its config varied (the obstacle moved) ------------------------
+
+#: The obstacle of triangle_obstacle moved off the path, either side (nominal: (1, 0, 0.2)).
+MOVED = [{"obstacles": [[1.0, 0.25, 0.2]]}, {"obstacles": [[1.2, -0.25, 0.2]]}]
+SHORT = {"max_cycles": 30}
+
+
+def _variant_cfg(**extra):
+    return validate({"version": 1, "algo": "ppo", "scenario": "triangle_obstacle", "env": SHORT,
+                     "env_variants": MOVED, "n_envs": COPIES, **extra})
+
+
+def test_env_variants_rows_equal_each_variant_stepped_alone():
+    cfg = _variant_cfg()
+    configs = team_configs(cfg)
+    assert [c.obstacles for c in configs] == [((1.0, 0.25, 0.2),), ((1.2, -0.25, 0.2),)]
+    assert all(c.max_cycles == 30 for c in configs)  # env's overrides under each variant's
+    env, _ = make_envs({**cfg, "vecnormalize": {}}, seed=11)
+    alone = [FormationSB3VecEnv(make_config("triangle_obstacle", {**SHORT, **v}),
+                                num_envs=COPIES) for v in MOVED]
+    obs = env.reset()
+    offset, expected = 0, []
+    for part in alone:
+        part.seed(11 + offset)
+        expected.append(part.reset())
+        offset += part.num_envs
+    np.testing.assert_array_equal(obs, np.concatenate(expected))
+    rng = np.random.default_rng(1)
+    cut = np.cumsum([0] + [p.num_envs for p in alone])
+    for _ in range(35):  # past max_cycles: each copy truncates and resets
+        actions = rng.uniform(-1, 1, (env.num_envs, 2)).astype(np.float32)
+        obs, rewards, dones, _ = env.step(actions)
+        for k, part in enumerate(alone):
+            o, r, d, _ = part.step(actions[cut[k]:cut[k + 1]])
+            np.testing.assert_array_equal(obs[cut[k]:cut[k + 1]], o)
+            np.testing.assert_array_equal(rewards[cut[k]:cut[k + 1]], r)
+            np.testing.assert_array_equal(dones[cut[k]:cut[k + 1]], d)
+    # the moved obstacle is what the robots observe: the variants' first observations differ
+    assert not np.array_equal(expected[0], expected[1])
+    env.close()
+
+
+def test_env_variants_config_errors_name_the_entry():
+    for bad, match in (("x", "a list of override mappings"), ([{}], r"env_variants\[0\]"),
+                       ([{"max_cycles": 10}, 3], r"env_variants\[1\]")):
+        with pytest.raises(ValueError, match=match):
+            _variant_cfg(env_variants=bad)
+    with pytest.raises(ValueError, match="not both"):
+        validate({"version": 1, "algo": "ppo", "scenario": "procedural", "team_sizes": [3, 4],
+                  "env_variants": MOVED})
+    off_arena = _variant_cfg(env_variants=[{"obstacles": [[1.0, 0.0, -0.2]]}])
+    with pytest.raises(ValueError, match=r"env_variants\[0\]: .*obstacles"):
+        team_configs(off_arena)
