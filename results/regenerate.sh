@@ -41,6 +41,7 @@ MIX="-o team_sizes=[3,4,5,6,7,8,9] --n-envs 3"
 
 train_jobs() {
   # scenario  row  minutes  [extra arguments]            (longest first, for the job queue)
+  for s in 0 1 2; do echo "triangle ppo15 15"; done
   for s in 0 1 2; do echo "procedural generalist_mix 35 $GENERALIST $MIX $PLAIN"; done
   for s in 0 1 2; do echo "procedural generalist 25 $GENERALIST $PLAIN"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_fast 12 $FAST"; done
@@ -119,6 +120,7 @@ case ${1:-} in
           --group ppo="$OUT/triangle/ppo_s*" --group ppo_plain="$OUT/triangle/ppo_plain_s*" \
           --group residual="$OUT/triangle/residual_s*" \
           --group ppo_fast="$OUT/triangle/ppo_fast_s*" \
+          --group ppo15="$OUT/triangle/ppo15_s*" \
           "${rllib[@]}" --run random --out-dir "$OUT/triangle/compare_$split"
       python -m baselines.compare --scenario triangle_obstacle --split "$split" \
           --episodes "$EPISODES" --seed "$SEED" \
