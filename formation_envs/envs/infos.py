@@ -7,7 +7,6 @@ Per robot: ``rho``, ``clearance`` (with obstacles), ``separation`` (m > 1) and o
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Mapping
 from typing import Any
 
@@ -88,61 +87,83 @@ def agent_info(arrays: Mapping[str, Any], b: int, i: int) -> dict[str, float | i
 
 @kernel
 def _agent_rows(b: int, robot_d: np.ndarray, env_d: np.ndarray, s0: np.ndarray,
-                path_length: np.ndarray, invalid: np.ndarray, refinements: np.ndarray,
-                terms: np.ndarray, with_clearance: bool, with_separation: bool,
-                out: np.ndarray) -> None:
-    """Every robot's info values of env ``b`` into ``out (m, K)``, in :func:`agent_info`'s
-    key order (the counters as floats; ``terms (N_TERMS + 1, B, m)`` or empty: zeros)."""
-    for i in range(out.shape[0]):
+                path_length: np.ndarray, terms: np.ndarray, with_clearance: bool,
+                with_separation: bool, robot_out: np.ndarray, env_out: np.ndarray) -> None:
+    """Env ``b``'s info values: each robot's into ``robot_out (m, K)`` (``rho``, then
+    ``clearance`` and ``separation`` where present, then the reward terms; ``terms
+    (N_TERMS + 1, B, m)`` or empty: zeros) and the shared :data:`ENV_INFO_KEYS` into
+    ``env_out (4,)``."""
+    env_out[0], env_out[1] = env_d[b, ENV.f_refs], env_d[b, ENV.f_robots]
+    env_out[2], env_out[3] = s0[b], min(s0[b] / path_length[b], 1.0)
+    for i in range(robot_out.shape[0]):
         k = 0
-        out[i, k] = robot_d[b, i, ROBOT.rho]
+        robot_out[i, k] = robot_d[b, i, ROBOT.rho]
         k += 1
         if with_clearance:
-            out[i, k] = min(robot_d[b, i, ROBOT.clearance], NO_OBSTACLE_CLEARANCE)
+            robot_out[i, k] = min(robot_d[b, i, ROBOT.clearance], NO_OBSTACLE_CLEARANCE)
             k += 1
         if with_separation:
-            out[i, k] = robot_d[b, i, ROBOT.separation]
+            robot_out[i, k] = robot_d[b, i, ROBOT.separation]
             k += 1
-        out[i, k], out[i, k + 1] = env_d[b, ENV.f_refs], env_d[b, ENV.f_robots]
-        out[i, k + 2], out[i, k + 3] = s0[b], min(s0[b] / path_length[b], 1.0)
-        out[i, k + 4], out[i, k + 5] = invalid[b], refinements[b]
-        k += 6
         for t in range(N_TERMS):
-            out[i, k + t] = terms[t, b, i] if terms.shape[0] > 0 else 0.0
+            robot_out[i, k + t] = terms[t, b, i] if terms.shape[0] > 0 else 0.0
+
+
+class AgentInfoReader:
+    """Every robot's :func:`agent_info` of env ``b``, read straight from the simulator by
+    one compiled call and two ``tolist()`` (what the ParallelEnv's step uses; equal to
+    ``agent_info(info_arrays(sim, result), b, i)`` key by key, types included).
+
+    What stays fixed for a simulator (the keys, whether there are obstacle and neighbour
+    entries, the buffers) is worked out once, here, not at every step. Each step fills one
+    dict with the entries every robot shares and copies it per robot (copying a dict and
+    updating existing keys costs about half of building it from its keys: no rehash, no
+    resize).
+    """
+
+    def __init__(self, sim: FormationSim, b: int = 0) -> None:
+        self._sim, self._b = sim, int(b)
+        self._with_clearance, self._with_separation = sim.obstacles.shape[-2] > 0, sim.m > 1
+        agent_keys = tuple(k for k, on in zip(AGENT_INFO_KEYS, (True, self._with_clearance,
+                                                                self._with_separation),
+                                              strict=True) if on)
+        reward_keys = tuple(map(reward_info_key, REWARD_TERMS))
+        #: Every info's keys, in order.
+        self.keys: tuple[str, ...] = (*agent_keys, *ENV_INFO_KEYS, *COUNTER_KEYS, *reward_keys)
+        self._robot_keys = (*agent_keys, *reward_keys)
+        self._template: dict[str, float | int] = dict.fromkeys(self.keys, 0.0)
+        self._robot_rows = np.empty((sim.m, len(self._robot_keys)))
+        self._env_row = np.empty(len(ENV_INFO_KEYS))
+        # after a reset: no refinements, and an empty table of reward terms (they read as 0)
+        self._no_refinements = np.zeros(sim.num_envs, dtype=np.int64)
+        self._no_terms = np.zeros((0, 1, 1), dtype=sim.dtype)
+
+    def __call__(self, result: StepResult | None) -> list[dict[str, float | int]]:
+        """The info dicts of env ``b``'s robots after ``result`` (``None``: after a reset)."""
+        sim, b = self._sim, self._b
+        if result is None:
+            refinements, table = self._no_refinements, self._no_terms
+        else:
+            refinements, table = result.refinements, result.table
+        _agent_rows(b, sim.robot_fields, sim.env_fields, sim.s0, sim.path_length, table,
+                    self._with_clearance, self._with_separation, self._robot_rows,
+                    self._env_row)
+        shared = self._template.copy()
+        shared.update(zip(ENV_INFO_KEYS, self._env_row.tolist(), strict=True))
+        shared["invalid_actions"] = int(sim.invalid_actions[b])
+        shared["refinements"] = int(refinements[b])
+        keys, out = self._robot_keys, []
+        for row in self._robot_rows.tolist():
+            info = shared.copy()
+            info.update(zip(keys, row, strict=True))
+            out.append(info)
+        return out
 
 
 def agent_infos(sim: FormationSim, result: StepResult | None, b: int = 0
-                     ) -> list[dict[str, float | int]]:
-    """:func:`agent_info` of every robot of env ``b``, read straight from the simulator by
-    one compiled call and one ``tolist()`` (what the ParallelEnv's step uses; equal to
-    ``agent_info(info_arrays(sim, result), b, i)`` key by key, types included)."""
-    with_clearance, with_separation = sim.obstacles.shape[-2] > 0, sim.m > 1
-    agent_keys = tuple(k for k, on in zip(AGENT_INFO_KEYS, (True, with_clearance,
-                                                            with_separation), strict=True) if on)
-    keys = _agent_info_keys(agent_keys, REWARD_TERMS)
-    rows = np.empty((sim.m, len(keys)))
-    if result is None:  # after a reset: no refinements, reward terms 0
-        refinements, table = np.zeros(sim.num_envs, dtype=np.int64), _NO_TERMS[sim.dtype.char]
-    else:
-        refinements, table = result.refinements, result.table
-    _agent_rows(b, sim.robot_fields, sim.env_fields, sim.s0, sim.path_length,
-                sim.invalid_actions, refinements, table, with_clearance, with_separation, rows)
-    counters = int(sim.invalid_actions[b]), int(refinements[b])
-    out = []
-    for row in rows.tolist():
-        info = dict(zip(keys, row, strict=True))
-        info["invalid_actions"], info["refinements"] = counters
-        out.append(info)
-    return out
-
-
-#: No step yet (after a reset): an empty table of reward terms (they read as 0).
-_NO_TERMS = {np.dtype(d).char: np.zeros((0, 1, 1), dtype=d) for d in ("float64", "float32")}
-
-
-@functools.lru_cache(maxsize=64)
-def _agent_info_keys(agent_keys: tuple[str, ...], terms: tuple[str, ...]) -> tuple[str, ...]:
-    return (*agent_keys, *ENV_INFO_KEYS, *COUNTER_KEYS, *map(reward_info_key, terms))
+                ) -> list[dict[str, float | int]]:
+    """:class:`AgentInfoReader` of ``sim`` and env ``b`` applied once to ``result``."""
+    return AgentInfoReader(sim, b)(result)
 
 
 def joint_info(arrays: Mapping[str, Any], b: int) -> dict[str, Any]:

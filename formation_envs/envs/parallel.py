@@ -9,7 +9,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
 from ..config import ScenarioConfig
-from .infos import agent_infos
+from .infos import AgentInfoReader
 from .spaces import action_box, decode_actions, global_state, observation_box, state_box
 from .view import RENDER_FPS, RENDER_MODES, SimView, agent_names
 
@@ -152,6 +152,7 @@ class FormationParallelEnv(SimView, ParallelEnv):
         self.observation_spaces = {a: observation_box(self.layout, dtype) for a in self.possible_agents}
         self.action_spaces = {a: action_box() for a in self.possible_agents}
         self.state_space = state_box(self.config, dtype)
+        self._read_infos = AgentInfoReader(self.sim, 0)
 
     # -- PettingZoo API --------------------------------------------------------------------
 
@@ -236,7 +237,7 @@ class FormationParallelEnv(SimView, ParallelEnv):
         return dict(zip(self.possible_agents, obs, strict=True))
 
     def _infos(self, result) -> dict[str, dict]:
-        return dict(zip(self.possible_agents, agent_infos(self.sim, result, 0), strict=True))
+        return dict(zip(self.possible_agents, self._read_infos(result), strict=True))
 
     def __str__(self) -> str:
         return f"FormationParallelEnv<{self.config.name}>"
