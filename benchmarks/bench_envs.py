@@ -229,6 +229,21 @@ def import_only() -> float:
     return time.perf_counter() - t0 + IMPORT_NUMPY_S
 
 
+def numba_floor() -> float:
+    """Seconds the same imports take plus what numba does once per process before it can run
+    any cached kernel: it initialises its CPU target (type and lowering registries), and that
+    imports scipy's BLAS bindings (numba's BLAS probe). No package whose kernels are cached
+    numba code starts faster than this."""
+    t0 = time.perf_counter()
+    import gymnasium  # noqa: F401
+    import numba  # noqa: F401
+    import pettingzoo  # noqa: F401
+    from numba.core.registry import cpu_target
+
+    cpu_target.target_context.refresh()
+    return time.perf_counter() - t0 + IMPORT_NUMPY_S
+
+
 def versions() -> str:
     """JSON of this interpreter's python and package versions (``None``: not installed),
     with the MPE2 formation scenario it would run (or why none)."""
@@ -251,7 +266,7 @@ def versions() -> str:
 
 MEASUREMENTS = {"parallel": bench_parallel, "mpe2": bench_mpe2, "vmas": bench_vmas,
                 "core": bench_core, "reset": bench_reset, "vector": bench_vector,
-                "start": start_up, "import": import_only,
+                "start": start_up, "import": import_only, "numba_floor": numba_floor,
                 "versions": versions}
 
 
@@ -356,6 +371,7 @@ def main() -> None:
         rows.append(("VMAS navigation, CPU (peer)", 4096, threads, vmas[threads]))
     warm = _run(me, "start", reps=max(r, 3))
     imports = _run(me, "import", reps=max(r, 3))
+    floor = _run(me, "numba_floor", reps=max(r, 3))
     cold = None
     if args.cold:
         with tempfile.TemporaryDirectory() as cache:
@@ -414,6 +430,10 @@ def main() -> None:
     if warm and imports:
         print(f"  warm start / import numpy+numba+gymnasium+pettingzoo ({imports:.2f} s): "
               f"{warm / imports:.2f}x (target <= 2x): {verdict(warm / imports <= 2.0)}")
+        if floor:
+            print(f"    of which numba's own start (CPU target + scipy BLAS probe, before any "
+                  f"cached kernel runs): {floor - imports:.2f} s, so the floor is "
+                  f"{floor / imports:.2f}x; formation_envs' own share {warm - floor:.2f} s")
     if cold and imports:
         print(f"  cold start / that import: {cold / imports:.1f}x (target <= 20x): "
               f"{verdict(cold / imports <= 20.0)}")
@@ -422,6 +442,7 @@ def main() -> None:
             json.dump({"versions": vers, "rows": [{"what": n, "B": b, "threads": t, "env_steps_per_s": e}
                                 for n, b, t, e in rows],
                        "warm_start_s": warm, "cold_start_s": cold, "import_only_s": imports,
+                       "numba_floor_s": floor,
                        "procedural_reset_1024_s": reset_s,
                        "load_before": os.getloadavg()[0]}, fh, indent=2)
 
