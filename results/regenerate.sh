@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Regenerate results/: every training run, then the comparisons (see results/README.md).
 #
-#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the runs, two at a time (one core
-#                                      # each), ~2 hours on 2 cores; SCENARIO/ROW: only those
+#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the 39 runs, two at a time (one core
+#                                      # each), ~4.5 hours on 2 cores; SCENARIO/ROW: only those
 #   bash results/regenerate.sh rllib     # the RLlib PPO run (run it with the rllib venv active)
 #   bash results/regenerate.sh compare   # the comparison tables and plots, both splits
 #   bash results/regenerate.sh robotarium  # the run on the Robotarium preset, then its table
