@@ -230,18 +230,16 @@ def import_only() -> float:
 
 
 def numba_floor() -> float:
-    """Seconds the same imports take plus what numba does once per process before it can run
+    """Seconds of :func:`import_only` plus what numba does once per process before it can run
     any cached kernel: it initialises its CPU target (type and lowering registries), and that
     imports scipy's BLAS bindings (numba's BLAS probe). No package whose kernels are cached
     numba code starts faster than this."""
-    t0 = time.perf_counter()
-    import gymnasium  # noqa: F401
-    import numba  # noqa: F401
-    import pettingzoo  # noqa: F401
+    imports = import_only()
     from numba.core.registry import cpu_target
 
+    t0 = time.perf_counter()
     cpu_target.target_context.refresh()
-    return time.perf_counter() - t0 + IMPORT_NUMPY_S
+    return imports + time.perf_counter() - t0
 
 
 def versions() -> str:
