@@ -478,6 +478,12 @@ class ScenarioConfig:
         init_position_noise: Each start position is perturbed uniformly in
             ``±init_position_noise`` per axis at reset [m].
         init_heading_noise: Each start heading is perturbed uniformly in ``±init_heading_noise`` [rad].
+        obstacle_jitter: Each obstacle's centre is shifted uniformly in ``±obstacle_jitter``
+            per axis at every reset, drawn per env after its start noise [m] (0, default: the
+            obstacles stay where ``obstacles`` puts them). A training distribution that moves
+            the obstacles about, so a policy cannot learn where to swerve by heart; the envs
+            of one batch then hold different obstacles (rows of the simulator's tables). No
+            effect without obstacles; fixed scenarios only (``procedural`` draws its own).
         max_cycles: Episode truncation length [steps].
         terminate_on_collision: End the episode when any robot collides.
         arena: ``(x_min, x_max, y_min, y_max)`` walls [m], or ``None`` (an open plane). A
@@ -540,6 +546,7 @@ class ScenarioConfig:
     robot_radius: float = 0.05
     init_position_noise: float = 0.0
     init_heading_noise: float = 0.0
+    obstacle_jitter: float = 0.0
     max_cycles: int = 1000
     terminate_on_collision: bool = False
     arena: tuple[float, float, float, float] | None = None
@@ -591,6 +598,8 @@ class ScenarioConfig:
                                                           self.init_position_noise))
         set_(self, "init_heading_noise", val.real("init_heading_noise", self.init_heading_noise,
                                                   low=0.0, high=math.pi))
+        set_(self, "obstacle_jitter", val.real("obstacle_jitter", self.obstacle_jitter,
+                                               low=0.0, high=10.0))
         set_(self, "max_cycles", val.integer("max_cycles", self.max_cycles, low=1))
         set_(self, "terminate_on_collision", val.boolean("terminate_on_collision",
                                                          self.terminate_on_collision))
@@ -621,6 +630,9 @@ class ScenarioConfig:
         if self.procedural is not None and not isinstance(self.procedural, ProceduralSpec):
             raise ValueError("procedural: expected a formation_envs.procedural.ProceduralSpec "
                              "or None")
+        if self.procedural is not None and self.obstacle_jitter > 0:
+            raise ValueError(f"obstacle_jitter: must be 0 for a procedural scenario (it draws "
+                             f"its own obstacles), got {self.obstacle_jitter:g}")
         if not isinstance(self.description, str):
             raise ValueError("description: expected a string")
         if math.isinf(self.v_max) and self.gains.gamma * self.dt >= 2.0:
@@ -651,17 +663,21 @@ class ScenarioConfig:
                              f"leaves the arena {self.arena}")
 
     def _check_start_clear(self, poses: np.ndarray) -> None:
-        """Obstacles must not cover any start pose, even after the worst start noise."""
+        """Obstacles must not cover any start pose, even after the worst start noise and
+        obstacle jitter."""
         if not self.obstacles:
             return
         obs = np.asarray(self.obstacles)
-        margin = self.robot_radius + math.sqrt(2.0) * self.init_position_noise
+        margin = self.robot_radius + math.sqrt(2.0) * (self.init_position_noise
+                                                       + self.obstacle_jitter)
         d = np.linalg.norm(poses[:, None, :2] - obs[None, :, :2], axis=-1) - obs[None, :, 2]
         if np.any(d <= margin):
             i, k = np.unravel_index(int(np.argmin(d - margin)), d.shape)
+            reach = ("(init_position_noise + obstacle_jitter)" if self.obstacle_jitter > 0
+                     else "init_position_noise")
             raise ValueError(
                 f"obstacles[{k}]: covers the start of robot {i} (clearance {d[i, k]:.3g} m must "
-                f"exceed robot_radius + sqrt(2) * init_position_noise = {margin:.3g} m)"
+                f"exceed robot_radius + sqrt(2) * {reach} = {margin:.3g} m)"
             )
 
     # -- derived quantities ------------------------------------------------------------------

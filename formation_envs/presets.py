@@ -204,7 +204,8 @@ def robotarium(config: ScenarioConfig) -> ScenarioConfig:
         obstacles = np.column_stack([k * obstacles[:, :2] + shift, k * obstacles[:, 2]])
         obstacles = obstacles[near < n - 1]
     kept = s[n - 1] / config.path.length  # the share of the path kept
-    noise = _start_noise(config.init_position_noise * k, new_starts, obstacles)
+    noise = _start_noise(config.init_position_noise * k, new_starts, obstacles,
+                         config.obstacle_jitter * k)
     duration = config.max_cycles * config.dt * (k * _arc_length(keep) / LEADER_SPEED) / (
         _arc_length(p0) / config.gains.c0)
     return _robotarium_laws(
@@ -214,6 +215,7 @@ def robotarium(config: ScenarioConfig) -> ScenarioConfig:
         initial_poses=as_tuple(new_starts),
         obstacles=as_tuple(obstacles) if len(obstacles) else (),
         init_position_noise=noise,
+        obstacle_jitter=config.obstacle_jitter * k,
         description=f"{config.description} Refitted to the Robotarium: scaled by {k:.3g}"
                     + ("." if n == FINE_SAMPLES else f", the first {100 * kept:.0f} % of the path."),
     )
@@ -292,17 +294,18 @@ def robotarium_procedural(config: ScenarioConfig) -> ScenarioConfig:
     )
 
 
-def _start_noise(noise: float, starts: np.ndarray, obstacles: np.ndarray) -> float:
+def _start_noise(noise: float, starts: np.ndarray, obstacles: np.ndarray,
+                 jitter: float = 0.0) -> float:
     """The start noise [m] at the formation's scale, capped so that no draw starts a robot
     within :data:`START_GAP` of a collision (centres one diameter apart, as ``rps``
-    counts), of an obstacle, or of a wall."""
+    counts), of an obstacle (moved by up to ``jitter`` [m] per axis), or of a wall."""
     diameter = ROBOTARIUM["robot_diameter"]
     caps = [noise]
     if len(starts) > 1:  # two starts move towards each other by at most 2 sqrt(2) noise
         caps.append((_closest_pair(starts[:, :2]) - diameter - START_GAP) / (2.0 * math.sqrt(2.0)))
     if len(obstacles):
         d = np.linalg.norm(starts[:, None, :2] - obstacles[None, :, :2], axis=-1) - obstacles[:, 2]
-        caps.append((float(d.min()) - 0.5 * diameter - START_GAP) / math.sqrt(2.0))
+        caps.append((float(d.min()) - 0.5 * diameter - START_GAP) / math.sqrt(2.0) - jitter)
     x0, x1, y0, y1 = ARENA
     walls = np.minimum.reduce([starts[:, 0] - x0, x1 - starts[:, 0], starts[:, 1] - y0,
                                y1 - starts[:, 1]])

@@ -65,8 +65,9 @@ class Renderer:
         pts = [config.path.sample(400), np.asarray(config.initial_poses)[:, :2]]
         if config.obstacles:
             ob = np.asarray(config.obstacles)
-            pts.append(ob[:, :2] + ob[:, 2:3])
-            pts.append(ob[:, :2] - ob[:, 2:3])
+            reach = ob[:, 2:3] + config.obstacle_jitter  # moved about at every reset
+            pts.append(ob[:, :2] + reach)
+            pts.append(ob[:, :2] - reach)
         if config.procedural is not None:  # a new task at every reset: frame the whole area
             pts.append(np.array([[-1.0, -1.0], [1.0, 1.0]]) * config.procedural.extent)
         allp = np.vstack(pts)

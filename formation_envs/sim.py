@@ -780,6 +780,11 @@ class FormationSim:
         self.coordination = Coordination(config.path, config.formation, config.gains, dt)
         k_max = config.n_obstacles if spec is None else spec.max_obstacles
         self._obstacles = np.zeros((b, k_max, 3), dtype=dt)
+        #: ``obstacle_jitter`` [m] where it moves something (0 without obstacles).
+        self._jitter = config.obstacle_jitter if k_max and spec is None else 0.0
+        #: The envs hold different tasks or obstacles (procedural, or obstacle jitter).
+        self._tasks_vary = spec is not None or self._jitter > 0
+        self._jittered: list[ScenarioConfig | None] = [None] * b
         self._start_poses = np.zeros((b, m, 3))
         self._start_leader = np.zeros((b, 2), dtype=dt)
         self._formation_unit = np.zeros(b)
@@ -855,6 +860,21 @@ class FormationSim:
         self._obstacles[idx] = 0.0
         self._obstacles[idx, :k] = np.asarray(task.obstacles, dtype=self.dtype).reshape(-1, 3)
 
+    def _jitter_obstacles(self, idx: np.ndarray) -> None:
+        """Move the obstacles of the envs ``idx``: each centre ``(x, y) + U(-j, j)`` per
+        axis (``j = obstacle_jitter``) from the env's own generator (after its start
+        noise), into its rows of the tables and its read-outs."""
+        nominal = np.asarray(self.config.obstacles, dtype=np.float64)
+        shift = np.zeros((idx.size, nominal.shape[0], 2))
+        _uniforms(self._addresses(idx), shift)  # each env's rng.uniform(-1, 1, (K, 2))
+        moved = np.repeat(nominal[None], idx.size, axis=0)
+        moved[..., :2] += self._jitter * shift
+        rec = self._tables.record
+        for row, b in enumerate(idx.tolist()):
+            self._tables.floats[b, rec["obst_f0"][b]:rec["obst_f1"][b]] = moved[row].reshape(-1)
+            self._jittered[b] = None
+        self._obstacles[idx] = moved
+
     def _addresses(self, idx: np.ndarray) -> np.ndarray:
         """The bit generators of the envs ``idx`` (:func:`~formation_envs.jit.bitgen_address`)."""
         rngs = self._rngs
@@ -890,11 +910,19 @@ class FormationSim:
 
     @property
     def tasks(self) -> list[ScenarioConfig] | None:
-        """Procedural: the ``B`` drawn tasks, ordinary configs (built on first read of each
-        draw, through the public classes: :func:`~formation_envs.procedural.task_config`);
-        else ``None``."""
-        if self.procedural is None:
+        """The ``B`` tasks as ordinary configs where the envs hold different ones, else
+        ``None``. Procedural: the drawn tasks (built on first read of each draw, through the
+        public classes: :func:`~formation_envs.procedural.task_config`). With
+        ``obstacle_jitter``: the scenario with each env's moved obstacles (and no jitter)."""
+        if not self._tasks_vary:
             return None
+        if self.procedural is None:
+            for b, task in enumerate(self._jittered):
+                if task is None:
+                    self._jittered[b] = dataclasses.replace(
+                        self.config, obstacle_jitter=0.0,
+                        obstacles=tuple(map(tuple, self._obstacles[b].astype(np.float64).tolist())))
+            return list(self._jittered)
         draw = self._draw
         for b, task in enumerate(draw.tasks):
             if task is None:
@@ -917,8 +945,9 @@ class FormationSim:
 
     @property
     def obstacles(self) -> np.ndarray:
-        """Obstacles (x [m], y [m], radius [m]): ``(K, 3)``, procedural ``(B, K, 3)`` padded."""
-        return self._obstacles if self.procedural is not None else self._obstacles[0]
+        """Obstacles (x [m], y [m], radius [m]): ``(K, 3)``; where the envs hold different ones
+        ``(B, K, 3)`` (procedural: padded with zero rows; ``obstacle_jitter``: moved)."""
+        return self._obstacles if self._tasks_vary else self._obstacles[0]
 
     @property
     def initial_poses(self) -> np.ndarray:
@@ -1006,6 +1035,8 @@ class FormationSim:
             bound = np.array([cfg.init_position_noise] * 2 + [cfg.init_heading_noise])
             _uniforms(self._addresses(idx), noise)  # each env's rng.uniform(-1, 1, (m, 3))
             noise *= bound
+        if self._jitter > 0:
+            self._jitter_obstacles(idx)
         pose = (self._start_poses[idx] + noise).astype(self.dtype)
         pose[..., 2] = wrap_angle(pose[..., 2])
         self.pose[idx] = pose
@@ -1187,10 +1218,12 @@ class FormationSim:
         obstacles; obstacle axes padded to ``K`` (clearance ``inf``, offsets 0) where an env
         has fewer (procedural)."""
         xy, r = self.pose[..., :2], self.config.robot_radius
-        if self.procedural is None:
+        if not self._tasks_vary:
             return pairwise_geometry(xy, self.obstacles, r)
         k_max, parts = self._obstacles.shape[1], []
-        for b, k in enumerate(self._draw.ints[:, pr.I_OBSTACLES].tolist()):
+        counts = ([k_max] * self.num_envs if self.procedural is None
+                  else self._draw.ints[:, pr.I_OBSTACLES].tolist())
+        for b, k in enumerate(counts):
             g = pairwise_geometry(xy[b:b + 1], self._obstacles[b, :k], r)
             pad = k_max - k
             parts.append(dataclasses.replace(

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Regenerate results/: every training run, then the comparisons (see results/README.md).
 #
-#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the 39 runs, two at a time (one core
-#                                      # each), ~4.5 hours on 2 cores; SCENARIO/ROW: only those
+#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the 45 runs, two at a time (one core
+#                                      # each), ~5.5 hours on 2 cores; SCENARIO/ROW: only those
 #   bash results/regenerate.sh rllib     # the RLlib PPO run (run it with the rllib venv active)
 #   bash results/regenerate.sh compare   # the comparison tables and plots, both splits
 #   bash results/regenerate.sh robotarium  # the run on the Robotarium preset, then its table
@@ -41,6 +41,9 @@ MIX="-o team_sizes=[3,4,5,6,7,8,9] --n-envs 3"
 
 train_jobs() {
   # scenario  row  minutes  [extra arguments]            (longest first, for the job queue)
+  # ppo.yaml with the obstacle moved about at every reset (+-0.2 m, +-0.5 m per axis)
+  for s in 0 1 2; do echo "triangle_obstacle ppo_jitter 15 --set obstacle_jitter=0.2"; done
+  for s in 0 1 2; do echo "triangle_obstacle ppo_jitter50 15 --set obstacle_jitter=0.5"; done
   for s in 0 1 2; do echo "triangle ppo15 15"; done
   for s in 0 1 2; do echo "procedural generalist_mix 35 $GENERALIST $MIX $PLAIN"; done
   for s in 0 1 2; do echo "procedural generalist 25 $GENERALIST $PLAIN"; done
@@ -128,6 +131,8 @@ case ${1:-} in
           --group ppo_plain="$OUT/triangle_obstacle/ppo_plain_s*" \
           --group residual="$OUT/triangle_obstacle/residual_s*" \
           --group ppo_fast="$OUT/triangle_obstacle/ppo_fast_s*" \
+          --group ppo_jitter="$OUT/triangle_obstacle/ppo_jitter_s*" \
+          --group ppo_jitter50="$OUT/triangle_obstacle/ppo_jitter50_s*" \
           --run random --out-dir "$OUT/triangle_obstacle/compare_$split"
       python -m baselines.compare --scenario procedural --split "$split" \
           --episodes "$EPISODES" --seed "$SEED" \

@@ -52,7 +52,7 @@ def world_bound(config: ScenarioConfig) -> float:
     """Half-width [m] of the square that bounds every position in the global state."""
     pts = [np.abs(config.path.sample(512)).max(), np.abs(np.asarray(config.initial_poses)[:, :2]).max()]
     if config.obstacles:
-        pts.append(np.abs(np.asarray(config.obstacles)[:, :2]).max())
+        pts.append(np.abs(np.asarray(config.obstacles)[:, :2]).max() + config.obstacle_jitter)
     if config.procedural is not None:  # tasks drawn at every reset
         pts.append(config.procedural.extent)
     return float(math.ceil(max(pts) + config.observation.position_clip))
