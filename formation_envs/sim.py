@@ -780,8 +780,9 @@ class FormationSim:
         self.coordination = Coordination(config.path, config.formation, config.gains, dt)
         k_max = config.n_obstacles if spec is None else spec.max_obstacles
         self._obstacles = np.zeros((b, k_max, 3), dtype=dt)
-        #: ``obstacle_jitter`` [m] where it moves something (0 without obstacles).
-        self._jitter = config.obstacle_jitter if k_max and spec is None else 0.0
+        #: ``obstacle_jitter`` [m] where it moves something (0 without obstacles; the config
+        #: refuses it for procedural).
+        self._jitter = config.obstacle_jitter if k_max else 0.0
         #: The envs hold different tasks or obstacles (procedural, or obstacle jitter).
         self._tasks_vary = spec is not None or self._jitter > 0
         self._jittered: list[ScenarioConfig | None] = [None] * b

@@ -14,7 +14,7 @@ import pytest
 
 from formation_envs import scenarios
 from formation_envs.actors import ExpertPolicy, as_actor
-from formation_envs.config import with_overrides
+from formation_envs.config import ScenarioConfig, with_overrides
 from formation_envs.envs.parallel import parallel_env
 from formation_envs.rollout import record_episodes, simulate
 from formation_envs.sim import FormationSim
@@ -22,7 +22,7 @@ from formation_envs.sim import FormationSim
 JITTER = 0.2
 
 
-def _jittered(**extra) -> object:
+def _jittered(**extra) -> ScenarioConfig:
     return with_overrides(scenarios.get("triangle_obstacle"), obstacle_jitter=JITTER, **extra)
 
 
