@@ -39,8 +39,15 @@ GENERALIST="--set init_position_noise=0.05 --set rewards.tracking_scale=1.0 \
 # (3 scenario copies each, 126 rows) in one batch.
 MIX="-o team_sizes=[3,4,5,6,7,8,9] --n-envs 3"
 
+# The test split's sensor and actuation noise (the scenarios' TEST_CONDITIONS), in training:
+# the ppo_noise rows.
+NOISE="--set noise.position=0.01 --set noise.heading=0.02 --set noise.speed=0.02 \
+--set noise.turn_rate=0.05"
+
 train_jobs() {
   # scenario  row  minutes  [extra arguments]            (longest first, for the job queue)
+  # ppo.yaml trained with the test split's sensor and actuation noise
+  for s in 0 1 2; do echo "triangle ppo_noise 15 $NOISE"; done
   # ppo.yaml with the obstacle moved about at every reset (+-0.2 m, +-0.5 m per axis)
   for s in 0 1 2; do echo "triangle_obstacle ppo_jitter 15 --set obstacle_jitter=0.2"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_jitter50 15 --set obstacle_jitter=0.5"; done
@@ -124,6 +131,7 @@ case ${1:-} in
           --group residual="$OUT/triangle/residual_s*" \
           --group ppo_fast="$OUT/triangle/ppo_fast_s*" \
           --group ppo15="$OUT/triangle/ppo15_s*" \
+          --group ppo_noise="$OUT/triangle/ppo_noise_s*" \
           "${rllib[@]}" --run random --out-dir "$OUT/triangle/compare_$split"
       python -m baselines.compare --scenario triangle_obstacle --split "$split" \
           --episodes "$EPISODES" --seed "$SEED" \

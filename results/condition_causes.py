@@ -1,0 +1,111 @@
+"""Which test-split condition costs a policy its tracking, or brings it into contact.
+
+``python results/condition_causes.py --scenario triangle expert RUN_DIR [RUN_DIR ...]``
+evaluates each policy (a run directory, or ``expert`` / ``random``) on the results' episodes
+(seeds 1000-1019) in these cases:
+
+* the train split and the test split;
+* the test split with one of its conditions taken back to the train split's value (the
+  start spread, the sensor and actuation noise, the drift, the path's perturbation);
+* the train split with one of the test split's conditions added.
+
+The conditions are the scenario's own (:func:`formation_envs.scenarios.test_conditions`:
+:data:`~formation_envs.config.TEST_CONDITIONS` and its path perturbation), so the cases
+change with the scenario. Per case it prints the tail tracking error (mean and largest over
+the episodes) [m], the share of episodes with an obstacle contact and, with ``--show K``,
+the smallest clearance of the first K episodes [m] and the robot that had it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from baselines.overrides import make_config
+from baselines.policies import load_actor, policy_config
+from formation_envs import scenarios
+from formation_envs.config import ScenarioConfig
+from formation_envs.metrics import episode_metrics
+from formation_envs.rollout import Recording, record_episodes
+
+#: Names of the test conditions in the table (the config field they set).
+LABELS = {"init_position_noise": "start spread", "init_heading_noise": "start headings",
+          "noise": "noise", "disturbance": "drift", "path": "path perturbation"}
+
+
+def _value_of(config: ScenarioConfig, key: str, test_value: Any) -> Any:
+    """``config``'s value of the condition ``key``, in the form of its test-split override."""
+    value = getattr(config, key)
+    if isinstance(test_value, Mapping):  # a group (noise, path): the overridden fields only
+        return {field: getattr(value, field) for field in test_value}
+    if dataclasses.is_dataclass(value):
+        return dataclasses.asdict(value)
+    return value
+
+
+def cases(scenario: str) -> list[tuple[str, str, dict[str, Any]]]:
+    """``(label, split, overrides)``: both splits, the test split without each of its
+    conditions, the train split with each of them (start headings and spread together)."""
+    conditions = scenarios.test_conditions(scenario)
+    train = make_config(scenario)
+    groups: list[tuple[str, tuple[str, ...]]] = [
+        ("starts", ("init_position_noise", "init_heading_noise"))]
+    groups += [(LABELS.get(k, k), (k,)) for k in conditions if not k.startswith("init_")]
+    out = [("train split", "train", {}), ("test split", "test", {})]
+    for label, keys in groups:
+        out.append((f"test, train {label}", "test",
+                    {k: _value_of(train, k, conditions[k]) for k in keys}))
+    for label, keys in groups:
+        out.append((f"train, test {label}", "train", {k: conditions[k] for k in keys}))
+    return out
+
+
+def tails(rec: Recording, config: ScenarioConfig) -> np.ndarray:
+    """Each episode's tail tracking error [m] (:func:`~formation_envs.metrics.episode_metrics`)."""
+    out = []
+    for k in range(len(rec.seeds)):
+        n, end = int(rec.lengths[k]), int(rec.terminated_at[k])
+        arrays = {name: a[k, :n] for name, a in rec.arrays.items()}
+        out.append(episode_metrics(arrays, config, None if end < 0 else end)["tail_tracking_error"])
+    return np.asarray(out)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", help="policies: expert, random or SB3 run directories")
+    parser.add_argument("--scenario", default="triangle_obstacle")
+    parser.add_argument("--seed", type=int, default=1000, help="seed of episode 0")
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--show", type=int, default=0, help="episodes listed per case")
+    args = parser.parse_args()
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    for run in args.runs:
+        print(f"## {run} on {args.scenario}, seeds {seeds[0]}-{seeds[-1]}\n")
+        print("| case | tail mean [m] | tail max [m] | contact share | smallest clearance [m] |")
+        print("|---|---:|---:|---:|---:|")
+        for label, split, overrides in cases(args.scenario):
+            config = make_config(args.scenario, {**overrides, "split": split})
+            actor, info = load_actor(run, config)
+            run_config = policy_config(config, info)
+            rec = record_episodes(run_config, actor, seeds)
+            tail = tails(rec, run_config)
+            row = f"| {label} | {tail.mean():.3f} | {tail.max():.3f} |"
+            if "clearance" in rec.arrays:
+                per_robot = np.nanmin(rec.arrays["clearance"], axis=1)  # (episodes, robots)
+                smallest = per_robot.min(axis=1)
+                row += f" {np.mean(smallest < 0):.2f} | {smallest.min():.3f} |"
+                if args.show:
+                    row += (f" first {args.show}: {np.round(smallest[:args.show], 3).tolist()},"
+                            f" robots {per_robot.argmin(axis=1)[:args.show].tolist()} |")
+            else:
+                row += " n/a | n/a |"
+            print(row, flush=True)
+        print()
+
+
+if __name__ == "__main__":
+    main()
