@@ -44,10 +44,15 @@ MIX="-o team_sizes=[3,4,5,6,7,8,9] --n-envs 3"
 NOISE="--set noise.position=0.01 --set noise.heading=0.02 --set noise.speed=0.02 \
 --set noise.turn_rate=0.05"
 
+# The learning rate annealed linearly to 0 over 10 M robot-steps (the run ends there).
+ANNEAL="--hp learning_rate=linear:3.0e-4 --timesteps 10000000"
+
 train_jobs() {
   # scenario  row  minutes  [extra arguments]            (longest first, for the job queue)
   # ppo.yaml trained with the test split's sensor and actuation noise
   for s in 0 1 2; do echo "triangle ppo_noise 15 $NOISE"; done
+  # ... with the learning rate annealed linearly to 0 over 10 M robot-steps
+  for s in 0 1 2; do echo "triangle ppo_noiselin 15 $NOISE $ANNEAL"; done
   # ppo.yaml with the obstacle moved about at every reset (+-0.2 m, +-0.5 m per axis)
   for s in 0 1 2; do echo "triangle_obstacle ppo_jitter 15 --set obstacle_jitter=0.2"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_jitter50 15 --set obstacle_jitter=0.5"; done
@@ -132,6 +137,7 @@ case ${1:-} in
           --group ppo_fast="$OUT/triangle/ppo_fast_s*" \
           --group ppo15="$OUT/triangle/ppo15_s*" \
           --group ppo_noise="$OUT/triangle/ppo_noise_s*" \
+          --group ppo_noiselin="$OUT/triangle/ppo_noiselin_s*" \
           "${rllib[@]}" --run random --out-dir "$OUT/triangle/compare_$split"
       python -m baselines.compare --scenario triangle_obstacle --split "$split" \
           --episodes "$EPISODES" --seed "$SEED" \
