@@ -75,9 +75,18 @@ def yaml_number(value: Any) -> Any:
     return value
 
 
+#: Prefix of a hyperparameter that decays linearly to 0 over the run: ``"linear:3.0e-4"``.
+LINEAR_SCHEDULE = "linear:"
+
+
+def is_schedule(value: Any) -> bool:
+    """Whether a hyperparameter value is a schedule over the run's ``timesteps``."""
+    return isinstance(value, str) and value.startswith(LINEAR_SCHEDULE)
+
+
 def _schedule(key: str, value: Any) -> Any:
     """``"linear:3e-4"`` -> a linear decay from 3e-4 to 0 over training; numbers unchanged."""
-    if isinstance(value, str) and value.startswith("linear:"):
+    if is_schedule(value):
         try:
             start = float(value.split(":", 1)[1])
         except ValueError:

@@ -40,7 +40,7 @@ from formation_envs.config import ScenarioConfig
 from formation_envs.sim import make_sim
 from formation_envs.validation import boolean, integer
 
-from .algos import check_algo
+from .algos import check_algo, is_schedule
 from .overrides import (
     make_config,
     merge_dotted,
@@ -386,7 +386,9 @@ def apply_arguments(raw: dict[str, Any], args: Any, counts: Mapping[str, Any]) -
     ``--timesteps``, ``--seed``, ``--eval-episodes`` and the framework's own ``counts``
     (``{config key: value or None}``). ``--max-minutes`` without ``--timesteps`` lifts
     the config's ``timesteps`` (:data:`WALL_TIME_ONLY`): a wall-time budget is not
-    silently capped by a default step count."""
+    silently capped by a default step count. Not where a hyperparameter is a schedule
+    (``"linear:3.0e-4"``): it decays over ``timesteps``, and a lifted count would hold it
+    at its start value."""
     apply_dotted(raw, args.override, "", "-o")
     apply_dotted(raw, args.hp, "hyperparams", "--hp")
     raw["env"] = merge_overrides(raw.get("env") or {}, parse_overrides(args.env))
@@ -394,7 +396,9 @@ def apply_arguments(raw: dict[str, Any], args: Any, counts: Mapping[str, Any]) -
                        ("seed", args.seed), *counts.items()):
         if value is not None:
             raw[key] = value
-    if args.timesteps is None and getattr(args, "max_minutes", None) is not None:
+    scheduled = any(map(is_schedule, (raw.get("hyperparams") or {}).values()))
+    if args.timesteps is None and getattr(args, "max_minutes", None) is not None \
+            and not scheduled:
         raw["timesteps"] = WALL_TIME_ONLY
     if args.eval_episodes is not None:
         raw.setdefault("eval", {})["episodes"] = args.eval_episodes

@@ -53,6 +53,10 @@ train_jobs() {
   for s in 0 1 2; do echo "triangle ppo_noise 15 $NOISE"; done
   # ... with the learning rate annealed linearly to 0 over 10 M robot-steps
   for s in 0 1 2; do echo "triangle ppo_noiselin 15 $NOISE $ANNEAL"; done
+  # ... and with target_kl=0.02
+  for s in 0 1 2; do echo "triangle ppo_noisekl 15 $NOISE $ANNEAL --hp target_kl=0.02"; done
+  # the shipped ppo_robust.yaml: the same with 64 copies and 64-step rollouts
+  for s in 0 1 2; do echo "triangle ppo_robust 15 --config baselines/configs/ppo_robust.yaml"; done
   # ppo.yaml with the obstacle moved about at every reset (+-0.2 m, +-0.5 m per axis)
   for s in 0 1 2; do echo "triangle_obstacle ppo_jitter 15 --set obstacle_jitter=0.2"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_jitter50 15 --set obstacle_jitter=0.5"; done
@@ -138,6 +142,8 @@ case ${1:-} in
           --group ppo15="$OUT/triangle/ppo15_s*" \
           --group ppo_noise="$OUT/triangle/ppo_noise_s*" \
           --group ppo_noiselin="$OUT/triangle/ppo_noiselin_s*" \
+          --group ppo_noisekl="$OUT/triangle/ppo_noisekl_s*" \
+          --group ppo_robust="$OUT/triangle/ppo_robust_s*" \
           "${rllib[@]}" --run random --out-dir "$OUT/triangle/compare_$split"
       python -m baselines.compare --scenario triangle_obstacle --split "$split" \
           --episodes "$EPISODES" --seed "$SEED" \

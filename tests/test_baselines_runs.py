@@ -88,6 +88,14 @@ def test_fresh_and_resumed_configs(tmp_path):
     assert cfg["seed"] == 4 and cfg["hyperparams"]["n_steps"] == 32
     assert cfg["env"] == {**cfg["env"], "max_cycles": 20}
     assert cfg["timesteps"] == tc.WALL_TIME_ONLY  # --max-minutes alone bounds the run
+    # ... except where a schedule decays over the config's timesteps
+    robust = tc.fresh_config(_args(config=os.path.join(tc.CONFIG_DIR, "ppo_robust.yaml"),
+                                   max_minutes=15.0), "sb3")
+    assert robust["timesteps"] == 10_000_000
+    assert robust["hyperparams"]["learning_rate"] == "linear:3.0e-4"
+    annealed = tc.fresh_config(_args(algo="ppo", hp=["learning_rate=linear:1.0e-3"],
+                                     max_minutes=1.0), "sb3")
+    assert annealed["timesteps"] == tc.read_yaml(tc.config_path("ppo"))["timesteps"]
     assert tc.default_run_dir(cfg) == os.path.join("runs", "ppo_triangle_s4")
     rl = tc.fresh_config(_args(num_env_runners=0, override=["policies=per_robot"]), "rllib")
     assert rl["num_env_runners"] == 0 and rl["algo"] == "ppo"

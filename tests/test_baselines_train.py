@@ -41,9 +41,9 @@ def _sb3_leftovers(folder):
 def test_shipped_configs_are_valid_and_versioned():
     names = sorted(f[:-5] for f in os.listdir(CONFIG_DIR) if f.endswith(".yaml"))
     assert {"ppo", "sac", "td3", "bc", "tqc"} <= set(names)
-    for name in names:
+    for name in names:  # <algo>.yaml, or <algo>_<variant>.yaml (ppo_robust)
         cfg = load_config(os.path.join(CONFIG_DIR, f"{name}.yaml"))
-        assert cfg["version"] == 1 and cfg["algo"] == name
+        assert cfg["version"] == 1 and name.split("_")[0] == cfg["algo"]
 
 
 @pytest.mark.parametrize("algo", sorted(TINY))
