@@ -6,8 +6,9 @@ of selected metrics on both splits, then the learning-results issue's bounds che
 every trained run against the expert on the same episodes:
 
 * train split: tail tracking error <= 1.2x the expert's, no obstacle collision, minimum
-  obstacle clearance >= half the expert's, no robot-robot contact (centre distance
-  >= 2 robot radii), control effort <= 3x the expert's;
+  obstacle clearance >= half the expert's, no episode with an obstacle or robot contact
+  (``contact_share`` 0; a robot contact: centres at most a diameter apart, per episode, not
+  the mean separation), control effort <= 3x the expert's;
 * test split: tail tracking error <= 1.5x the expert's, a finish rate at least the
   expert's, no episode with an obstacle or robot contact (``contact_share`` 0).
 """
@@ -31,8 +32,6 @@ COLUMNS = (
     ("contact_share", "contact share", "{:.2f}"),
     ("return", "return", "{:.0f}"),
 )
-#: Body radius used for robot-robot contact [m] (ScenarioConfig.robot_radius default).
-ROBOT_RADIUS = 0.05
 
 
 def load(root: str, scenario: str, split: str) -> dict[str, Any] | None:
@@ -96,7 +95,7 @@ def bounds(docs: dict[str, dict[str, Any]]) -> str:
             continue
         tcol = next(c for c in test["columns"] if c["label"] == col["label"])
         members = col["members"] or [col["label"]]
-        vals = {m: _run_values(col, m) for m, _, _ in (*COLUMNS, ("min_robot_separation", "", ""))}
+        vals = {m: _run_values(col, m) for m, _, _ in COLUMNS}
         tvals = {m: _run_values(tcol, m) for m in ("tail_tracking_error", "finish_rate",
                                                    "contact_share")}
         for k, member in enumerate(members):
@@ -110,14 +109,14 @@ def bounds(docs: dict[str, dict[str, Any]]) -> str:
 
             clearance, e_clear = vals["min_obstacle_clearance"][k], expert("train",
                                                                             "min_obstacle_clearance")
-            sep = vals["min_robot_separation"][k]
+            contact = vals["contact_share"][k]  # per episode: a mean separation hides one
             rows.append("| " + " | ".join([
                 os.path.basename(str(member)),
                 ratio(vals["tail_tracking_error"][k], expert("train", "tail_tracking_error"), 1.2),
                 ok(vals["obstacle_collisions"][k] == 0),
                 "n/a" if clearance is None or e_clear is None else
                 f"{clearance:.3f} m " + ok(clearance >= 0.5 * e_clear),
-                "n/a" if sep is None else ok(sep >= 2 * ROBOT_RADIUS),
+                "n/a" if contact is None else f"{contact:.2f} " + ok(contact == 0.0),
                 ratio(vals["control_effort"][k], expert("train", "control_effort"), 3.0),
                 ratio(tvals["tail_tracking_error"][k], expert("test", "tail_tracking_error"), 1.5),
                 "n/a" if tvals["finish_rate"][k] is None else
