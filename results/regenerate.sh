@@ -1,17 +1,20 @@
 #!/usr/bin/env bash
 # Regenerate results/: every training run, then the comparisons (see results/README.md).
 #
-#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the 45 runs, two at a time (one core
-#                                      # each), ~5.5 hours on 2 cores; SCENARIO/ROW: only those
+#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the 57 runs, two at a time (one core
+#                                      # each), at most ~7 hours on 2 cores (the rows with a
+#                                      # 10 M step count end early); SCENARIO/ROW: only those
 #   bash results/regenerate.sh rllib     # the RLlib PPO run (run it with the rllib venv active)
-#   bash results/regenerate.sh compare   # the comparison tables and plots, both splits
+#   bash results/regenerate.sh compare   # the comparison tables and plots, both splits (in the
+#                                        # rllib venv where triangle/rllib_ppo_s0 exists)
 #   bash results/regenerate.sh robotarium  # the run on the Robotarium preset, then its table
 #   bash results/regenerate.sh generalist  # the generalist tables: every scenario, both splits
 #
-# Every run uses a shipped config (baselines/configs/ppo.yaml, rllib/ppo.yaml) with no
+# Every run uses a shipped config (baselines/configs/ppo.yaml, ppo_robust.yaml, rllib/ppo.yaml) with no
 # expert data and the default reward (the generalist rows: tracking_scale 1.0); the command-line settings are the scenario, the seed,
-# the wall-time budget, action_mode=residual for the residual rows, and $PLAIN for the rows
-# trained with ppo.yaml's earlier plain-Gaussian hyperparameters.
+# the wall-time budget, action_mode=residual for the residual rows, $PLAIN for the rows
+# trained with ppo.yaml's earlier plain-Gaussian hyperparameters, and the settings named
+# below for the other rows ($FAST, $GENERALIST, $MIX, $NOISE, $ANNEAL, the jitter).
 # Runs write into $OUT (default results/); checkpoints/ and tb/ are deleted afterwards.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1,11 +1,13 @@
 """Learning actually happens. In the default run: a short PPO run from the shipped config
 (``baselines/configs/ppo.yaml``, no expert data) ends clearly above a random policy on the
-same episodes. Slow (``-m slow``): behaviour cloning matches the expert, and PPO from
-scratch reaches it on the triangle."""
+same episodes. Slow (``-m slow``): behaviour cloning matches the expert, PPO from scratch
+reaches it on the triangle, and ``ppo_robust.yaml`` meets issue 18's item 2 there on both
+splits for a seed the committed rows did not use."""
 
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
@@ -13,6 +15,7 @@ pytest.importorskip("stable_baselines3")
 
 from baselines import train
 from baselines.evaluate import evaluate
+from baselines.training_config import CONFIG_DIR
 
 
 def test_a_short_run_from_the_shipped_config_beats_random(tmp_path):
@@ -71,3 +74,27 @@ def test_ppo_from_scratch_reaches_the_expert_on_the_triangle(tmp_path):
     assert ppo <= 1.2 * expert
     expert, ppo = table["control_effort"]
     assert ppo <= 3.0 * expert
+
+
+@pytest.mark.slow
+def test_ppo_robust_holds_on_both_splits_for_a_seed_results_did_not_use(tmp_path):
+    """Issue 18's item 2 on the triangle with the shipped ``ppo_robust.yaml`` (10 M
+    robot-steps, ~5 minutes on one core) and a training seed the committed rows do not use,
+    against the expert on the same 20 episodes of each split: train split tail within 1.2x
+    of the expert's, effort within 3x, no contact; test split tail within 1.5x, every
+    episode finished (the expert finishes every one), no contact. Measured: see
+    results/README.md (the ppo_robust rows, seeds 0-2)."""
+    run = tmp_path / "robust"
+    config = os.path.join(CONFIG_DIR, "ppo_robust.yaml")
+    assert train.main(["--config", config, "--seed", "3",
+                       "--run-dir", str(run), "--eval-episodes", "0", "--no-progress"]) == 0
+    for split, tail_bound in (("train", 1.2), ("test", 1.5)):
+        agg = {spec: evaluate("triangle", spec, episodes=20, seed=2000, split=split)[1]
+               ["aggregate"] for spec in ("expert", str(run))}
+        expert, model = agg["expert"], agg[str(run)]
+        assert model["tail_tracking_error"]["mean"] <= tail_bound * \
+            expert["tail_tracking_error"]["mean"], split
+        assert model["finish_rate"]["mean"] == 1.0, split  # the expert finishes every one
+        assert model["contact_share"]["mean"] == 0.0, split
+        if split == "train":
+            assert model["control_effort"]["mean"] <= 3.0 * expert["control_effort"]["mean"]
