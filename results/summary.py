@@ -132,8 +132,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--root", default=os.path.dirname(os.path.abspath(__file__)),
                         help="the results folder")
+    parser.add_argument("--scenario", action="append", metavar="NAME",
+                        help=f"a scenario folder under the root (repeatable; default: "
+                             f"{', '.join(SCENARIOS)})")
     args = parser.parse_args()
-    for scenario in SCENARIOS:
+    for scenario in args.scenario or SCENARIOS:
         docs = {s: d for s in ("train", "test") if (d := load(args.root, scenario, s))}
         if not docs:
             continue

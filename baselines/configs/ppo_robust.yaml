@@ -9,7 +9,12 @@
 #   - 64 scenario copies with 64-step rollouts (the same 12,288 robot-steps per update as
 #     ppo.yaml's 16 x 256): each step batches 4x the robots through the policy.
 # Rows trained with it: results/triangle/ppo_robust_s* (results/README.md).
-# Use it with --config baselines/configs/ppo_robust.yaml.
+# Use it with --config baselines/configs/ppo_robust.yaml. What it is for: measured on
+# triangle (3 seeds) and line_sine (1 seed), both without obstacles; with 8 robots
+# (octagon_circle) it learned nothing in its 10 M robot-steps. Around an obstacle
+# (triangle_obstacle) it learned nothing within 15 minutes (results/probes/README.md): use
+# ppo.yaml there. On procedural its +-0.25 m starts are refused before training, as
+# ppo.yaml's are.
 # The schedule decays over `timesteps`: --max-minutes does not lift it here (it does for
 # a constant learning rate), so a wall-time budget stops the run early at the most.
 version: 1
