@@ -12,14 +12,14 @@ evaluates each policy (a run directory, or ``expert`` / ``random``) on the resul
 The conditions are the scenario's own (:func:`formation_envs.scenarios.test_conditions`:
 :data:`~formation_envs.config.TEST_CONDITIONS` and its path perturbation), so the cases
 change with the scenario. Per case it prints the tail tracking error (mean and largest over
-the episodes) [m], the share of episodes with an obstacle contact and, with ``--show K``,
-the smallest clearance of the first K episodes [m] and the robot that had it.
+the episodes) [m], the share of episodes with a contact (an obstacle or another robot, as
+the results' tables count it), the smallest obstacle clearance [m] and, with ``--show K``,
+that of the first K episodes and the robot that had it.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
@@ -27,14 +27,14 @@ import numpy as np
 
 from baselines.overrides import make_config
 from baselines.policies import load_actor, policy_config
+from baselines.rollout import run_episodes
+from baselines.stats import metric_values
 from formation_envs import scenarios
 from formation_envs.config import ScenarioConfig
-from formation_envs.metrics import episode_metrics
-from formation_envs.rollout import Recording, record_episodes
 
-#: Names of the test conditions in the table (the config field they set).
-LABELS = {"init_position_noise": "start spread", "init_heading_noise": "start headings",
-          "noise": "noise", "disturbance": "drift", "path": "path perturbation"}
+#: Names of the test conditions in the table (the config field they set); the start
+#: spread and headings go together as "starts".
+LABELS = {"noise": "noise", "disturbance": "drift", "path": "path perturbation"}
 
 
 def _value_of(config: ScenarioConfig, key: str, test_value: Any) -> Any:
@@ -42,8 +42,6 @@ def _value_of(config: ScenarioConfig, key: str, test_value: Any) -> Any:
     value = getattr(config, key)
     if isinstance(test_value, Mapping):  # a group (noise, path): the overridden fields only
         return {field: getattr(value, field) for field in test_value}
-    if dataclasses.is_dataclass(value):
-        return dataclasses.asdict(value)
     return value
 
 
@@ -64,16 +62,6 @@ def cases(scenario: str) -> list[tuple[str, str, dict[str, Any]]]:
     return out
 
 
-def tails(rec: Recording, config: ScenarioConfig) -> np.ndarray:
-    """Each episode's tail tracking error [m] (:func:`~formation_envs.metrics.episode_metrics`)."""
-    out = []
-    for k in range(len(rec.seeds)):
-        n, end = int(rec.lengths[k]), int(rec.terminated_at[k])
-        arrays = {name: a[k, :n] for name, a in rec.arrays.items()}
-        out.append(episode_metrics(arrays, config, None if end < 0 else end)["tail_tracking_error"])
-    return np.asarray(out)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", help="policies: expert, random or SB3 run directories")
@@ -90,19 +78,20 @@ def main() -> None:
         for label, split, overrides in cases(args.scenario):
             config = make_config(args.scenario, {**overrides, "split": split})
             actor, info = load_actor(run, config)
-            run_config = policy_config(config, info)
-            rec = record_episodes(run_config, actor, seeds)
-            tail = tails(rec, run_config)
-            row = f"| {label} | {tail.mean():.3f} | {tail.max():.3f} |"
-            if "clearance" in rec.arrays:
-                per_robot = np.nanmin(rec.arrays["clearance"], axis=1)  # (episodes, robots)
+            rollout = run_episodes(policy_config(config, info), actor, args.episodes, args.seed)
+            per_episode = rollout.metrics()
+            tail = np.asarray(metric_values(per_episode, "tail_tracking_error"))
+            contact = np.mean(metric_values(per_episode, "contact_share"))
+            row = f"| {label} | {tail.mean():.3f} | {tail.max():.3f} | {contact:.2f} |"
+            if "clearance" in rollout.arrays:
+                per_robot = np.nanmin(rollout.arrays["clearance"], axis=1)  # (episodes, robots)
                 smallest = per_robot.min(axis=1)
-                row += f" {np.mean(smallest < 0):.2f} | {smallest.min():.3f} |"
+                row += f" {smallest.min():.3f} |"
                 if args.show:
                     row += (f" first {args.show}: {np.round(smallest[:args.show], 3).tolist()},"
                             f" robots {per_robot.argmin(axis=1)[:args.show].tolist()} |")
             else:
-                row += " n/a | n/a |"
+                row += " n/a |"
             print(row, flush=True)
         print()
 
