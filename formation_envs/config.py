@@ -321,6 +321,13 @@ class ProceduralSpec:
             the formation's disc around it, the starts after the worst start noise, the
             obstacles) must fit inside the arena with this much to spare [m], in [0, 1];
             it is then centred in the arena (a draw that does not fit is rejected).
+        blocking_obstacles: Share of the drawn obstacles placed *across* a robot's reference
+            track instead of off every track, in [0, 1] (0 by default: the references never
+            lead a robot into an obstacle). With it the robot on that track must leave its
+            reference to get round the obstacle, as in the fixed scenarios with obstacles;
+            Algorithm III.1's reactive term does not always manage (see
+            :mod:`formation_envs.procedural`), so it is a training distribution, not a
+            held-out benchmark.
     """
 
     m: int = 4
@@ -336,9 +343,12 @@ class ProceduralSpec:
     max_tries: int = 100
     unit: float = 1.0
     arena_margin: float = 0.15
+    blocking_obstacles: float = 0.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        set_(self, "blocking_obstacles", val.real("procedural.blocking_obstacles",
+                                                  self.blocking_obstacles, low=0.0, high=1.0))
         set_(self, "m", val.integer("procedural.m", self.m, low=2))
         set_(self, "unit", val.real("procedural.unit", self.unit, low=0.05, high=1.0))
         set_(self, "arena_margin", val.real("procedural.arena_margin", self.arena_margin,

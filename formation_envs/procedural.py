@@ -69,6 +69,10 @@ spread, measurement and actuation noise, a constant drift).
   the obstacle or its neighbours: without this rule 1.3 % (train) and 2.7 % (test) of
   150 draws each ended in a collision with radii of at most 0.3 m, and 44 % of 50 test
   draws with the test split's radii);
+  ``ProceduralSpec.blocking_obstacles`` (0 by default) turns this rule round for that
+  share of the obstacles: they must lie across a track (some track, for some of the five
+  turns, passes through the obstacle), a training distribution for policies that should
+  get round obstacles on their way, as in the fixed scenarios with obstacles;
 * the path's measured :math:`\kappa_{max}` lies in the split's range.
 * where the config has an ``arena`` (the ``robotarium`` preset): the task's bounding box
   (the path's points with the formation's disc around each, the starts after the worst
@@ -228,10 +232,11 @@ class TaskParams:
  I_OBST_F1, I_FORM_I1, DRAWN_INTS) = range(11)
 #: Entries of the draw's float parameters (:func:`draw_parameters`): ranges ``(lo, hi)``,
 #: the generator's length unit, whether the task must fit an arena, the arena
-#: ``(x_min, x_max, y_min, y_max)`` and the margin kept from its walls [m].
+#: ``(x_min, x_max, y_min, y_max)`` and the margin kept from its walls [m], and the share of
+#: obstacles placed across a reference track (``ProceduralSpec.blocking_obstacles``).
 (S_LENGTH, S_CURVATURE, S_SPACING, S_RADIUS, S_JITTER, S_ROBOT_RADIUS, S_NOISE, S_ACTIVATION,
- S_STIFFNESS, S_LEADER_RATIO, S_FORMATION_SCALE, S_UNIT, S_FIT, S_ARENA, S_MARGIN,
- SPEC_FLOATS) = (0, 2, 4, 6, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 21, 22)
+ S_STIFFNESS, S_LEADER_RATIO, S_FORMATION_SCALE, S_UNIT, S_FIT, S_ARENA, S_MARGIN, S_BLOCKING,
+ SPEC_FLOATS) = (0, 2, 4, 6, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 21, 22, 23)
 #: Negative results of :func:`draw_into`: the last draw's rejection rule.
 CURVATURE_RULE, START_GAP_RULE, OBSTACLE_RULE, SPEED_RULE, ARENA_RULE = -1, -2, -3, -4, -5
 #: Most waypoints of a drawn spline, and the most float parameters of a drawn path.
@@ -625,8 +630,8 @@ def draw_into(g: int, b: int, sf: np.ndarray, kinds: np.ndarray, shapes: np.ndar
             rule, number = START_GAP_RULE, gap
             continue
         if not _place_obstacles(g, code, pf, pi, end, s, cum, positions, xy, slots,
-                                radii[:n_obs], r_robot, noise, activation, unit, placed, tracks,
-                                buf):
+                                radii[:n_obs], r_robot, noise, activation, unit, sf[S_BLOCKING],
+                                placed, tracks, buf):
             rule, number = OBSTACLE_RULE, 0.0
             continue
         shift_x, shift_y = 0.0, 0.0
@@ -675,9 +680,16 @@ def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: flo
                      s: np.ndarray, cum: np.ndarray, positions: np.ndarray, start: np.ndarray,
                      slots: np.ndarray,
                      radii: np.ndarray, r_robot: float, noise: float, activation: float,
-                     unit: float, out: np.ndarray, tracks: np.ndarray, buf: np.ndarray) -> bool:
+                     unit: float, blocking: float, out: np.ndarray, tracks: np.ndarray,
+                     buf: np.ndarray) -> bool:
     """Obstacles placed by the rules of the module docstring into ``out (n, 3)``; ``False``
     where one found no place in :data:`OBSTACLE_TRIES` tries.
+
+    Each obstacle is, with probability ``blocking`` (one uniform draw per obstacle, none
+    when ``blocking`` is 0, so such draws are unchanged), a *blocking* one: instead of
+    keeping off every reference track it must lie across one (some track, for some turn
+    of the formation, passes through it), so the robot on it has to leave its reference
+    to get round.
 
     Args:
         s, cum, positions: The path's :func:`_geometry`.
@@ -697,6 +709,7 @@ def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: flo
     for j in range(radii.shape[0]):
         r = radii[j]
         width = radius_f + r + activation
+        across = blocking > 0.0 and uniform(g, 0.0, 1.0) < blocking
         found = False
         for _ in range(OBSTACLE_TRIES):
             at = _interp(uniform(g, 0.0, max(total - 1.0 * unit, 0.0)), cum, s)
@@ -717,8 +730,13 @@ def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: flo
                 continue
             if n_tracks == 0:  # the robots' reference tracks, once needed
                 n_tracks = _tracks(positions, slots, tracks[5 * m:], tracks[:5 * m])
-            if _near_track(tracks[5 * m:5 * m + n_tracks], 5 * m, at / s[n_s - 1] * (n_s - 1) / 8,
-                           cx, cy, r, r_robot + TRACK_MARGIN * unit):
+            first = at / s[n_s - 1] * (n_s - 1) / 8
+            if across:  # a track must pass through it
+                if not _near_track(tracks[5 * m:5 * m + n_tracks], 5 * m, first, cx, cy, r,
+                                   0.0):
+                    continue
+            elif _near_track(tracks[5 * m:5 * m + n_tracks], 5 * m, first, cx, cy, r,
+                             r_robot + TRACK_MARGIN * unit):
                 continue
             gap = math.inf
             for k in range(j):
@@ -951,7 +969,7 @@ def draw_parameters(template: ScenarioConfig) -> tuple[np.ndarray, np.ndarray, n
     sf[S_ACTIVATION] = template.obstacle_activation
     sf[S_STIFFNESS], sf[S_LEADER_RATIO] = TARGET_STIFFNESS, LEADER_RATIO
     sf[S_FORMATION_SCALE] = template.rewards.formation_scale
-    sf[S_UNIT] = spec.unit
+    sf[S_UNIT], sf[S_BLOCKING] = spec.unit, spec.blocking_obstacles
     if template.arena is not None:
         sf[S_FIT], sf[S_MARGIN] = 1.0, spec.arena_margin
         sf[S_ARENA:S_ARENA + 4] = template.arena

@@ -21,6 +21,7 @@ from formation_envs.config import UnknownConfigKeyError, with_overrides
 from formation_envs.envs.vector import FormationVectorEnv
 from formation_envs.jit import PARALLEL_MIN_ENVS
 from formation_envs.procedural import (
+    TRACK_MARGIN,
     ProceduralSpec,
     draw_task,
     max_curvature,
@@ -59,6 +60,8 @@ ID = "FormationEnvs/Procedural-v1"
     ({"path_kinds": ["straight"]}, r"procedural\.path_kinds: a straight path has curvature 0"),
     ({"shapes": ["square"]}, r"procedural\.shapes: must be one of"),
     ({"max_tries": 0}, r"procedural\.max_tries"),
+    ({"blocking_obstacles": 1.5}, r"procedural\.blocking_obstacles: must lie in \[0, 1\]"),
+    ({"blocking_obstacles": "half"}, r"procedural\.blocking_obstacles: expected a real number"),
     ({"mm": 3}, r"procedural\.mm: unknown configuration key"),
     ({"train": {"size": (1, 2)}}, r"procedural\.train\.size: unknown configuration key"),
 ])
@@ -490,3 +493,62 @@ def test_expert_solves_500_draws(split):
         rec, clear, gap = _expert_outcomes(split, list(range(start, start + 100)))
         bad = np.flatnonzero((rec.terminated_at < 0) | (clear <= 0) | (gap <= 0))
         assert bad.size == 0, f"seeds {[start + int(k) for k in bad]} not solved"
+
+
+# ------------------------------------------------------------------------------------------
+# Obstacles across the reference tracks (procedural.blocking_obstacles)
+# ------------------------------------------------------------------------------------------
+
+
+def _blocking(split: str, share: float):
+    return scenarios.get("procedural", split=split, procedural={"blocking_obstacles": share})
+
+
+@pytest.mark.parametrize("split", ["train", "test"])
+def test_blocking_obstacles_meet_some_robot_s_circle_round_the_path(split):
+    """Every obstacle drawn with share 1 lies across a track: then, whatever the formation's
+    orientation (a rigid formation's is free), some robot's distance d_i from the leader
+    puts the circle of radius d_i round some point of the path through the obstacle's disc:
+    ``| |p(s) - c| - d_i | < r``. A necessary condition, checked on the task's own path
+    (densely sampled) and its formation's leader distances, not on the draw's tracks."""
+    template = _blocking(split, 1.0)
+    n_obstacles = 0
+    for seed in range(12):
+        task, _ = draw_task(template, np.random.default_rng(seed))
+        p = task.path.sample(4097)
+        d_leader = np.asarray(task.formation.leader_distances)
+        for cx, cy, r in task.obstacles:
+            n_obstacles += 1
+            dist = np.hypot(p[:, 0] - cx, p[:, 1] - cy)
+            miss = np.abs(dist[:, None] - d_leader[None, :]).min()
+            assert miss < r, f"seed {seed}: obstacle ({cx:.2f}, {cy:.2f}, {r:.2f}) off every track"
+    assert n_obstacles >= 10
+
+
+def _reference_clearances(config, seeds):
+    """Per obstacle of every episode: the smallest distance [m] between any robot's reference
+    (as the simulator moves it, Algorithm III.1 driving the robots) and its surface."""
+    rec = record_episodes(config, _Expert(config), seeds)
+    out = []
+    for k, task in enumerate(rec.tasks):
+        refs = rec.arrays["refs"][k]
+        refs = refs[np.isfinite(refs[..., 0]).all(axis=1)]
+        for cx, cy, r in task.obstacles:
+            out.append(np.hypot(refs[..., 0] - cx, refs[..., 1] - cy).min() - r)
+    return np.array(out)
+
+
+def test_blocking_obstacles_block_the_references_the_simulator_moves():
+    """With share 1 the references the simulator gives the robots run into (or within the
+    track margin of) nearly every obstacle; with the default share 0 they keep clear of
+    nearly every one (the draw checks five turns of the formation, the simulator turns it
+    as F's descent does)."""
+    seeds = list(range(2000, 2024))
+    limit = _blocking("train", 0.0).robot_radius + TRACK_MARGIN
+    blocked = _reference_clearances(_blocking("train", 1.0), seeds)
+    clear = _reference_clearances(_blocking("train", 0.0), seeds)
+    assert blocked.size >= 15 and clear.size >= 15
+    # measured at these seeds: 22 of 22 within the limit (20 run through the obstacle) with
+    # share 1, 0 of 26 with share 0
+    assert np.mean(blocked < limit) >= 0.9, np.round(blocked, 3)
+    assert np.mean(clear < limit) <= 0.05, np.round(clear, 3)
