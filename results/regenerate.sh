@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Regenerate results/: every training run, then the comparisons (see results/README.md).
 #
-#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the 60 runs, two at a time (one core
+#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the 57 runs, two at a time (one core
 #                                      # each), at most ~7 hours on 2 cores (the rows with a
 #                                      # 10 M step count end early); SCENARIO/ROW: only those
 #   bash results/regenerate.sh rllib     # the RLlib PPO run (run it with the rllib venv active)
@@ -14,7 +14,7 @@
 # expert data and the default reward (the generalist rows: tracking_scale 1.0); the command-line settings are the scenario, the seed,
 # the wall-time budget, action_mode=residual for the residual rows, $PLAIN for the rows
 # trained with ppo.yaml's earlier plain-Gaussian hyperparameters, and the settings named
-# below for the other rows ($FAST, $GENERALIST, $MIX, $BLOCKING, $NOISE, $ANNEAL, the jitter).
+# below for the other rows ($FAST, $GENERALIST, $MIX, $NOISE, $ANNEAL, the jitter).
 # Runs write into $OUT (default results/); checkpoints/ and tb/ are deleted afterwards.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -42,10 +42,6 @@ GENERALIST="--set init_position_noise=0.05 --set rewards.tracking_scale=1.0 \
 # (3 scenario copies each, 126 rows) in one batch.
 MIX="-o team_sizes=[3,4,5,6,7,8,9] --n-envs 3"
 
-# The generalist over every team size, with half of the drawn obstacles placed across a
-# robot's reference track (procedural.blocking_obstacles): the generalist_block rows.
-BLOCKING="--set procedural.blocking_obstacles=0.5"
-
 # The test split's sensor and actuation noise (the scenarios' TEST_CONDITIONS), in training:
 # the ppo_noise rows.
 NOISE="--set noise.position=0.01 --set noise.heading=0.02 --set noise.speed=0.02 \
@@ -68,7 +64,6 @@ train_jobs() {
   for s in 0 1 2; do echo "triangle_obstacle ppo_jitter 15 --set obstacle_jitter=0.2"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_jitter50 15 --set obstacle_jitter=0.5"; done
   for s in 0 1 2; do echo "triangle ppo15 15"; done
-  for s in 0 1 2; do echo "procedural generalist_block 40 $GENERALIST $MIX $PLAIN $BLOCKING"; done
   for s in 0 1 2; do echo "procedural generalist_mix 35 $GENERALIST $MIX $PLAIN"; done
   for s in 0 1 2; do echo "procedural generalist 25 $GENERALIST $PLAIN"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_fast 12 $FAST"; done
@@ -132,7 +127,7 @@ case ${1:-} in
     ;;
   generalist)
     # every generalist run zero-shot on every scenario, beside the expert (same layout)
-    for row in generalist generalist_mix generalist_block; do
+    for row in generalist generalist_mix; do
       for split in train test; do
         python results/generalist_table.py --row "$row" --split "$split" --out "$OUT/procedural"
       done
