@@ -60,6 +60,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import hashlib
+import math
 import os
 import sys
 import threading
@@ -73,6 +74,11 @@ from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
+from numba.np.random._constants import fi_double as _ZIG_F
+from numba.np.random._constants import ki_double as _ZIG_K
+from numba.np.random._constants import wi_double as _ZIG_W
+from numba.np.random._constants import ziggurat_nor_inv_r as _ZIG_INV_R
+from numba.np.random._constants import ziggurat_nor_r as _ZIG_R
 
 #: Where the package's sources lie (their digest guards the kernel cache beside them).
 PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
@@ -393,6 +399,52 @@ def next_uint32(typingctx: Any, address: Any) -> Any:
         return builder.zext(_bitgen_call(builder, args[0], 2, ir.IntType(32)), _I64)
 
     return sig, codegen
+
+
+@intrinsic
+def next_uint64(typingctx: Any, address: Any) -> Any:
+    """The next 64 random bits of the bit generator at ``address`` (:func:`bitgen_address`)."""
+    sig = types.uint64(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return _bitgen_call(builder, args[0], 1, _I64)
+
+    return sig, codegen
+
+
+# numpy's ziggurat tables for the standard normal (numba's port of numpy's distributions
+# carries the same tables: _ZIG_K, _ZIG_W, _ZIG_F, and the base layer's r and 1 / r).
+
+
+@kernel(inline=True)
+def standard_normal(address: int) -> float:
+    """``Generator.standard_normal()`` of the bit generator at ``address``: numpy's
+    ``random_standard_normal``, the ziggurat. 52 bits of one ``next_uint64`` scaled by the
+    layer's width are the draw when they fall inside the layer's rectangle (about 99 % of
+    draws); otherwise the wedge is tested against ``exp(-x^2 / 2)``, and the base layer's
+    tail beyond ``r`` = 3.654 is drawn by Marsaglia's exponential method."""
+    while True:
+        r = next_uint64(address)
+        idx = np.int64(r & np.uint64(0xFF))
+        r = r >> np.uint64(8)
+        sign = r & np.uint64(1)
+        rabs = (r >> np.uint64(1)) & np.uint64(0x000FFFFFFFFFFFFF)
+        x = np.float64(rabs) * _ZIG_W[idx]
+        if sign == np.uint64(1):
+            x = -x
+        if rabs < _ZIG_K[idx]:
+            return x
+        if idx == 0:
+            while True:
+                xx = -_ZIG_INV_R * math.log1p(-next_double(address))
+                yy = -math.log1p(-next_double(address))
+                if yy + yy > xx * xx:
+                    if (rabs >> np.uint64(8)) & np.uint64(1):
+                        return -(_ZIG_R + xx)
+                    return _ZIG_R + xx
+        elif ((_ZIG_F[idx - 1] - _ZIG_F[idx]) * next_double(address) + _ZIG_F[idx]
+              < math.exp(-0.5 * x * x)):
+            return x
 
 
 @kernel(inline=True)

@@ -52,7 +52,7 @@ from .coordination import (
 from .dynamics import saturate_controls, wrap, wrap_angle
 from .formations import PYTHON_CALLABLE as PYTHON_FORMATION
 from .formations import RIGID, value_gradient
-from .jit import kernel, uniform
+from .jit import kernel, standard_normal, uniform
 from .observations import Geometry, ObservationLayout, nearest_gaps, observe_robot, pairwise_geometry
 from .paths import PYTHON_CALLABLE as PYTHON_PATH
 from .procedural import TaskParams, check_template
@@ -553,6 +553,18 @@ def _uniforms(addresses: np.ndarray, out: np.ndarray) -> None:
         for i in range(out.shape[1]):
             for c in range(out.shape[2]):
                 out[r, i, c] = uniform(addresses[r], -1.0, 1.0)
+
+
+@kernel
+def _normals(addresses: np.ndarray, sigma: np.ndarray, out: np.ndarray) -> None:
+    """``out[r, :, :C] = rng_r.standard_normal((out.shape[1], C)) * sigma`` (``C =
+    sigma.size``) for the generator of each bit generator ``addresses[r]``
+    (:func:`~formation_envs.jit.bitgen_address`), in turn: the same streams and products
+    as numpy's, envs sharing a generator included."""
+    for r in range(out.shape[0]):
+        for i in range(out.shape[1]):
+            for c in range(sigma.shape[0]):
+                out[r, i, c] = standard_normal(addresses[r]) * sigma[c]
 
 
 @kernel
@@ -1130,9 +1142,7 @@ class FormationSim:
         generator (``columns = 3``: measurement noise only, at reset) and store the
         measurement part. Returns the scaled draws."""
         out = np.zeros((idx.size, self.m, 5))
-        sigma = self._noise_sigma[:columns]
-        for row, i in enumerate(idx):
-            out[row, :, :columns] = self._rngs[int(i)].standard_normal((self.m, columns)) * sigma
+        _normals(self._addresses(idx), self._noise_sigma[:columns], out)
         self.measurement_noise[idx] = out[..., :3]
         return out
 

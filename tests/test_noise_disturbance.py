@@ -256,3 +256,41 @@ def test_noise_is_the_same_in_every_view():
 def test_bad_noise_and_drift_are_refused(overrides, field):
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
         scenarios.get("triangle", **overrides)
+
+
+@pytest.mark.parametrize("seed", [0, 7, 2**63 + 11])
+def test_compiled_normals_are_numpy_s_stream(seed):
+    """The simulator's noise comes from each env's generator through its C bit generator
+    (``jit.standard_normal``, a port of numpy's ziggurat): 500,000 draws equal
+    ``Generator.standard_normal`` bit for bit (the base layer's tail, beyond 3.65, and
+    the wedges included), and the generator is left where numpy's own draws leave it."""
+    from formation_envs import jit
+    from formation_envs.sim import _normals
+
+    ours, numpy_s = np.random.default_rng(seed), np.random.default_rng(seed)
+    sigma = np.array([1.0, 0.5, 3.0, 2.0, 0.25])
+    out = np.zeros((2, 50_000, 5))
+    # two envs sharing one generator draw in turn, as numpy would
+    _normals(np.array([jit.bitgen_address(ours)] * 2), sigma, out)
+    expected = numpy_s.standard_normal((2, 50_000, 5)) * sigma
+    assert np.array_equal(out, expected)
+    assert np.abs(expected / sigma).max() > 3.65  # the tail was drawn
+    assert ours.random() == numpy_s.random()
+
+
+def test_measurement_noise_is_each_env_s_own_generator_s():
+    """``sim.measurement_noise`` after a step: each env's ``rng.standard_normal((m, 5))``
+    times the sigmas (position, position, heading; speed and turn rate act on the controls),
+    drawn from copies of the envs' generators taken before the step."""
+    import copy
+
+    cfg = scenarios.get("triangle", split="test")
+    sim = make_sim(cfg, num_envs=5)
+    sim.reset(seeds=[3, 1, 4, 1, 5])
+    before = [copy.deepcopy(r) for r in sim.rngs]
+    sim.step(np.zeros((5, cfg.m, 2)))
+    nc = cfg.noise
+    sigma = np.array([nc.position, nc.position, nc.heading, nc.speed, nc.turn_rate])
+    for b, rng in enumerate(before):
+        assert np.array_equal(sim.measurement_noise[b], (rng.standard_normal((cfg.m, 5))
+                                                         * sigma)[:, :3])
