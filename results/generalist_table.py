@@ -4,7 +4,7 @@ freshly drawn ``procedural`` tasks; ``--row generalist``, the default, or
 scenario's split, beside the expert on the same episodes (issue 18, item 3).
 
     python results/generalist_table.py [--row generalist] [--episodes 20] [--split test]
-        [--out results/procedural]
+        [--dir results/procedural] [--out results/procedural]
 
 Every policy, the expert included, runs with the observation layout the runs were trained
 with (``observation.n_neighbors = 8`` with ``neighbor_mask``, ``n_obstacles = 3``: one
@@ -45,17 +45,18 @@ def _cell(name: str, policy: str, episodes: int, split: str,
             "wall_s": time.perf_counter() - start}
 
 
-def rows(episodes: int, split: str, row: str = "generalist"
+def rows(episodes: int, split: str, row: str = "generalist",
+         folder: str = os.path.join(ROOT, "procedural")
          ) -> tuple[list[str], list[dict[str, Any]]]:
     runs = []
-    for path in sorted(glob.glob(os.path.join(ROOT, "procedural", f"{row}_s*", "run.json"))):
+    for path in sorted(glob.glob(os.path.join(folder, f"{row}_s*", "run.json"))):
         status = read_run_file(os.path.dirname(path)).get("status")
         if status in ("finished", "time_limit"):
             runs.append(os.path.dirname(path))
         else:  # still training (or stopped without a final model)
             print(f"skipped {os.path.dirname(path)}: status {status!r}", flush=True)
     if not runs:
-        raise SystemExit(f"no results/procedural/{row}_s*/run.json: train them first")
+        raise SystemExit(f"no {os.path.join(folder, row)}_s*/run.json: train them first")
     observation = read_run_file(runs[0])["overrides"]["observation"]
     labels = [os.path.relpath(r, os.path.dirname(ROOT)) for r in runs]
     out = []
@@ -91,13 +92,16 @@ def markdown(labels: list[str], table: list[dict[str, Any]]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--row", default="generalist", help="runs procedural/<row>_s*")
+    parser.add_argument("--row", default="generalist", help="runs <dir>/<row>_s*")
+    parser.add_argument("--dir", default=os.path.join(ROOT, "procedural"),
+                        help="where the runs are (default results/procedural; probes: "
+                             "results/probes)")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--split", choices=("train", "test"), default="test")
     parser.add_argument("--out", default=os.path.join(ROOT, "procedural"))
     args = parser.parse_args()
     start = time.perf_counter()
-    labels, table = rows(args.episodes, args.split, args.row)
+    labels, table = rows(args.episodes, args.split, args.row, args.dir)
     doc = {"split": args.split, "seeds": [SEED, SEED + args.episodes - 1], "runs": labels,
            "wall_s": time.perf_counter() - start, "rows": table}
     os.makedirs(args.out, exist_ok=True)

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Regenerate results/: every training run, then the comparisons (see results/README.md).
 #
-#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the 57 runs, two at a time (one core
-#                                      # each), at most ~7 hours on 2 cores (the rows with a
+#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the 60 runs, two at a time (one core
+#                                      # each), at most ~8 hours on 2 cores (the rows with a
 #                                      # 10 M step count end early); SCENARIO/ROW: only those
 #   bash results/regenerate.sh rllib     # the RLlib PPO run (run it with the rllib venv active)
 #   bash results/regenerate.sh compare   # the comparison tables and plots, both splits (in the
@@ -64,6 +64,8 @@ train_jobs() {
   for s in 0 1 2; do echo "triangle_obstacle ppo_jitter 15 --set obstacle_jitter=0.2"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_jitter50 15 --set obstacle_jitter=0.5"; done
   for s in 0 1 2; do echo "triangle ppo15 15"; done
+  # ... in the residual action mode (a bounded correction of Algorithm III.1's controls)
+  for s in 0 1 2; do echo "procedural generalist_residual 30 $GENERALIST $MIX $PLAIN --set action_mode=residual"; done
   for s in 0 1 2; do echo "procedural generalist_mix 35 $GENERALIST $MIX $PLAIN"; done
   for s in 0 1 2; do echo "procedural generalist 25 $GENERALIST $PLAIN"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_fast 12 $FAST"; done
@@ -127,7 +129,7 @@ case ${1:-} in
     ;;
   generalist)
     # every generalist run zero-shot on every scenario, beside the expert (same layout)
-    for row in generalist generalist_mix; do
+    for row in generalist generalist_mix generalist_residual; do
       for split in train test; do
         python results/generalist_table.py --row "$row" --split "$split" --out "$OUT/procedural"
       done
@@ -162,6 +164,7 @@ case ${1:-} in
           --group ppo_plain="$OUT/procedural/ppo_plain_s*" \
           --group generalist="$OUT/procedural/generalist_s*" \
           --group generalist_mix="$OUT/procedural/generalist_mix_s*" \
+          --group generalist_residual="$OUT/procedural/generalist_residual_s*" \
           --group residual="$OUT/procedural/residual_s*" \
           --run random --out-dir "$OUT/procedural/compare_$split"
     done
