@@ -730,13 +730,10 @@ def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: flo
                 continue
             if n_tracks == 0:  # the robots' reference tracks, once needed
                 n_tracks = _tracks(positions, slots, tracks[5 * m:], tracks[:5 * m])
-            first = at / s[n_s - 1] * (n_s - 1) / 8
-            if across:  # a track must pass through it
-                if not _near_track(tracks[5 * m:5 * m + n_tracks], 5 * m, first, cx, cy, r,
-                                   0.0):
-                    continue
-            elif _near_track(tracks[5 * m:5 * m + n_tracks], 5 * m, first, cx, cy, r,
-                             r_robot + TRACK_MARGIN * unit):
+            # off every track by the margin, or (across) a track passing through it
+            limit = 0.0 if across else r_robot + TRACK_MARGIN * unit
+            if _near_track(tracks[5 * m:5 * m + n_tracks], 5 * m,
+                           at / s[n_s - 1] * (n_s - 1) / 8, cx, cy, r, limit) != across:
                 continue
             gap = math.inf
             for k in range(j):
