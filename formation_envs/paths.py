@@ -64,6 +64,21 @@ def _placed(c: float, sn: float, x0: float, y0: float, px: float, py: float, dpx
 
 
 @kernel(inline=True)
+def spline_segment_at(pf: np.ndarray, n: int, seg: int, s: float) -> tuple:
+    """A ``WAYPOINTS`` path of ``n`` knots (``pf``: :func:`spline_params`) at ``s`` on its
+    segment ``seg`` (the last knot ``<= s``, clamped to ``[0, n - 2]``), as :func:`path_at`:
+    ``p = c0 + c1 u + c2 u^2 + c3 u^3`` with ``u = s - knot_seg``, and its two derivatives."""
+    u = s - pf[seg]
+    o = n + 8 * seg  # c0x c0y c1x c1y c2x c2y c3x c3y of the segment
+    return (pf[o] + u * (pf[o + 2] + u * (pf[o + 4] + u * pf[o + 6])),
+            pf[o + 1] + u * (pf[o + 3] + u * (pf[o + 5] + u * pf[o + 7])),
+            pf[o + 2] + u * (2.0 * pf[o + 4] + 3.0 * u * pf[o + 6]),
+            pf[o + 3] + u * (2.0 * pf[o + 5] + 3.0 * u * pf[o + 7]),
+            2.0 * pf[o + 4] + 6.0 * u * pf[o + 6],
+            2.0 * pf[o + 5] + 6.0 * u * pf[o + 7])
+
+
+@kernel(inline=True)
 def path_at(kind: int, pf: np.ndarray, pi: np.ndarray, s: float, buf: np.ndarray) -> tuple:
     r""":math:`p_0(s)`, :math:`p_0'(s)`, :math:`p_0''(s)` as ``(x, y, x', y', x'', y'')``.
 
@@ -103,14 +118,7 @@ def path_at(kind: int, pf: np.ndarray, pi: np.ndarray, s: float, buf: np.ndarray
                 seg = mid
             else:
                 hi = mid
-        u = s - pf[seg]
-        o = n + 8 * seg  # c0x c0y c1x c1y c2x c2y c3x c3y of the segment
-        return (pf[o] + u * (pf[o + 2] + u * (pf[o + 4] + u * pf[o + 6])),
-                pf[o + 1] + u * (pf[o + 3] + u * (pf[o + 5] + u * pf[o + 7])),
-                pf[o + 2] + u * (2.0 * pf[o + 4] + 3.0 * u * pf[o + 6]),
-                pf[o + 3] + u * (2.0 * pf[o + 5] + 3.0 * u * pf[o + 7]),
-                2.0 * pf[o + 4] + 6.0 * u * pf[o + 6],
-                2.0 * pf[o + 5] + 6.0 * u * pf[o + 7])
+        return spline_segment_at(pf, n, seg, s)
     call_path(pi[0], s, buf)  # NUMBA_CALLABLE or PYTHON_CALLABLE: a C callback
     return buf[0], buf[1], buf[2], buf[3], buf[4], buf[5]
 

@@ -150,6 +150,7 @@ from .paths import (
     placed_params,
     sine_params,
     spline_params,
+    spline_segment_at,
 )
 from .rewards import packed_weights
 
@@ -203,7 +204,7 @@ class TaskParams:
 # was Python, so that every seed draws the task it drew then: the generator's calls in the
 # same order with the same arguments (through its C bit generator: jit.uniform, jit.integers);
 # numpy's linspace, sequential cumsum, interp, mean and norm orders and its hypot (the C
-# library's); CPython's math.hypot (_py_hypot) and float ** 2 (c_pow); the fused multiply-adds
+# library's, glibc's algorithm inlined: _c_hypot); CPython's math.hypot (_py_hypot) and float ** 2 (c_pow); the fused multiply-adds
 # of numpy's @ on the 2 x 2 rotations (fma); LAPACK's dgesv and dsyevd for the spline and the
 # stiffness (numba calls the routines numpy calls). One exception: the curvature's speed ** 3
 # was numpy's vectorised pow (Intel SVML on AVX-512 machines), which is not correctly rounded
@@ -254,6 +255,35 @@ def table_widths(m: int, max_obstacles: int, n_weights: int) -> tuple[int, int]:
     ``max_obstacles`` obstacles (:func:`~formation_envs.sim.pack`'s layout)."""
     edges = m * (m - 1) // 2 + m
     return PATH_FLOATS + 2 * edges + 3 * max_obstacles + n_weights, 2 + 2 * edges
+
+
+#: glibc's hypot (2.35 on): its common range, and its kernel's correction (Borges 2019)
+_HYPOT_LARGE, _HYPOT_TINY, _HYPOT_EPS = 2.0**511, 2.0**-459, 2.0**-54
+
+
+@kernel(inline=True)
+def _c_hypot(x: float, y: float) -> float:
+    """The C library's ``hypot(x, y)`` (numpy's), inlined: for ``ax = max(|x|, |y|) <=
+    2^511``, ``ay = min(...) >= 2^-459`` and ``ay > 2^-54 ax`` the root
+    ``h = sqrt(ax^2 + ay^2)`` with one Newton-like correction ``h -= (t1 + t2) / (2 h)``
+    of its rounding error (C. F. Borges, "An improved algorithm for hypot(a, b)", 2019),
+    the operations glibc 2.35 and later do, so the same bits; any other input calls the
+    library. The draw's path speed takes about a quarter of a reset through the library
+    call (a function call per sample, which keeps the loop from overlapping samples)."""
+    x, y = abs(x), abs(y)
+    ax, ay = (y, x) if x < y else (x, y)
+    if not (ax <= _HYPOT_LARGE and ay >= _HYPOT_TINY and ay > ax * _HYPOT_EPS):
+        return math.hypot(x, y)  # huge, tiny, widely varying or non-finite: the library's
+    h = math.sqrt(ax * ax + ay * ay)
+    if h <= 2.0 * ay:
+        delta = h - ay
+        t1 = ax * (2.0 * delta - ax)
+        t2 = (delta - 2.0 * (ax - ay)) * delta
+    else:
+        delta = h - ax
+        t1 = 2.0 * delta * (ax - 2.0 * ay)
+        t2 = (4.0 * delta - ay) * ay + delta * delta
+    return h - (t1 + t2) / (2.0 * h)
 
 
 @kernel(inline=True)
@@ -371,12 +401,23 @@ def _geometry(kind: int, pf: np.ndarray, pi: np.ndarray, length: float, s: np.nd
     n = s.shape[0]
     step = length / (n - 1)
     top, slowest, previous = 0.0, math.inf, 0.0
+    seg, last_seg = 0, pi[0] - 2  # a spline's segment, found as s grows (not searched)
+    # a straight path's derivative is its direction (pf[2], pf[3]) at every sample: its
+    # speed and cube once, not per sample (the same bits)
+    straight = kind == paths.STRAIGHT
+    line_speed = _c_hypot(pf[2], pf[3]) if straight else 0.0
+    line_cube = _cube(line_speed)
     for i in range(n):
         s[i] = i * step if i < n - 1 else length
-        px, py, dx, dy, ddx, ddy = path_at(kind, pf, pi, s[i], buf)
+        if kind == paths.WAYPOINTS:
+            while seg < last_seg and pf[seg + 1] <= s[i]:
+                seg += 1
+            px, py, dx, dy, ddx, ddy = spline_segment_at(pf, pi[0], seg, s[i])
+        else:
+            px, py, dx, dy, ddx, ddy = path_at(kind, pf, pi, s[i], buf)
         if i % 8 == 0:
             positions[i // 8, 0], positions[i // 8, 1] = px, py
-        speed = math.hypot(dx, dy)
+        speed = line_speed if straight else _c_hypot(dx, dy)
         cum[i] = 0.0 if i == 0 else cum[i - 1] + (0.5 * (speed + previous)) * (s[i] - s[i - 1])
         previous = speed
         slowest = min(slowest, speed)
@@ -384,11 +425,11 @@ def _geometry(kind: int, pf: np.ndarray, pi: np.ndarray, length: float, s: np.nd
             if cum[i] > limit:
                 return top, slowest, i + 1
             continue
-        cross, cube = abs(dx * ddy - dy * ddx), _cube(speed)
+        cross, cube = abs(dx * ddy - dy * ddx), line_cube if straight else _cube(speed)
         bound = top * cube
         if curvature == LARGEST_CURVATURE and bound > 1e-300 and cross <= bound * _BELOW:
             continue  # this sample's curvature is below top
-        k = cross / cube
+        k = 0.0 if cross == 0.0 and cube > 0.0 else cross / cube  # +0.0 either way
         if curvature == EVERY_CURVATURE:
             kappa[i] = k
         top = max(top, k)
@@ -732,7 +773,7 @@ def _place_obstacles(g: int, code: int, pf: np.ndarray, pi: np.ndarray, end: flo
                 n_tracks = _tracks(positions, slots, tracks[5 * m:], tracks[:5 * m])
             # off every track by the margin, or (across) a track passing through it
             limit = 0.0 if across else r_robot + TRACK_MARGIN * unit
-            if _near_track(tracks[5 * m:5 * m + n_tracks], 5 * m,
+            if _near_track(tracks[5 * m:5 * m + n_tracks], 5 * m, positions, radius_f,
                            at / s[n_s - 1] * (n_s - 1) / 8, cx, cy, r, limit) != across:
                 continue
             gap = math.inf
@@ -808,20 +849,34 @@ def _shift_path(kind: int, path: np.ndarray, points: np.ndarray, n_way: int, dx:
     return end
 
 
+#: Slack [m] of :func:`_near_track`'s block test (roundings are ~1e-15 m at these sizes).
+_SKIP_MARGIN = 1e-6
+
+
 @kernel(inline=True)
-def _near_track(tracks: np.ndarray, block: int, first: float, cx: float, cy: float, r: float,
-                limit: float) -> bool:
+def _near_track(tracks: np.ndarray, block: int, centres: np.ndarray, reach: float,
+                first: float, cx: float, cy: float, r: float, limit: float) -> bool:
     """Whether an obstacle of radius ``r`` at ``(cx, cy)`` comes within ``limit`` of the
     ``tracks`` (blocks of ``block`` points, one block per 8th path sample):
     ``sqrt(min |track - c|^2) - r < limit``. The blocks are scanned from ``first`` (where
     the obstacle sits along the path) on, round the end, and the scan stops once the
     closest point so far is close enough: sqrt and the subtraction round monotonically, so
-    the answer is the full minimum's, bit for bit."""
+    the answer is the full minimum's, bit for bit.
+
+    Block ``k``'s points lie within ``reach`` of its path point ``centres[k]`` (the
+    formation's slots turned about the leader), so a block whose path point is farther
+    than ``reach + r + limit`` (and :data:`_SKIP_MARGIN` [m] more, far above the roundings)
+    has no point near enough and is skipped: the same answer, without its ``block``
+    distances."""
     n_blocks = tracks.shape[0] // block
     start = min(max(int(first + 0.5), 0), n_blocks - 1)
+    far = reach + r + limit + _SKIP_MARGIN
     near = math.inf
     for t in range(n_blocks):
         b = start + t if start + t < n_blocks else start + t - n_blocks
+        px, py = centres[b, 0] - cx, centres[b, 1] - cy
+        if px * px + py * py > far * far:
+            continue
         # four running minima (the minimum of a set does not depend on the order)
         n0, n1, n2, n3 = near, near, near, near
         k, stop = b * block, (b + 1) * block

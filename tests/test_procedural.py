@@ -246,6 +246,108 @@ def test_compiled_draws_equal_their_tasks_rebuilt_through_the_public_classes(spl
 
 
 # ------------------------------------------------------------------------------------------
+# The draw's geometry against numpy (what it reproduces), and its shortcuts
+# ------------------------------------------------------------------------------------------
+
+_GEOMETRY_PATHS = [
+    paths.StraightPath(length=5.3, start=(0.2, -0.4), heading=0.7),
+    paths.StraightPath(length=4.0, heading=0.0),  # speed exactly 1
+    paths.SinePath(amplitude=0.9, wavelength=3.1, length=6.0, start=(1.0, 2.0), heading=-2.0),
+    paths.CirclePath(radius=1.7, center=(0.5, 0.5), laps=0.6, start_angle=0.3, clockwise=True),
+    paths.LemniscatePath(size=2.5, laps=0.45, start=(-1.0, 0.0), heading=0.4),
+    paths.WaypointPath(waypoints=((0.0, 0.0), (1.0, 0.8), (2.1, -0.7), (3.0, 0.9), (4.2, 0.0))),
+    paths.WaypointPath(waypoints=((0.0, 0.0), (2.0, 1.0), (4.0, 0.0))),
+]
+
+
+@pytest.mark.parametrize("path", _GEOMETRY_PATHS, ids=lambda p: type(p).__name__)
+def test_draw_geometry_is_numpy_s_on_the_path_s_own_evaluation(path):
+    """The draw's compiled pass (a spline's segment walked as s grows, the C library's
+    hypot inlined, a straight path's speed computed once) gives, bit for bit, what numpy
+    computes from the path's public evaluation (a binary search per sample for a spline):
+    linspace samples, np.hypot speeds, a sequential trapezoid cumsum; the curvature
+    ``|p' x p''| / |p'|^3`` to rounding (numpy's ``** 3`` is not correctly rounded)."""
+    s, cum, kappa = path_geometry(path)
+    want_s = np.linspace(0.0, path.length, s.size)
+    np.testing.assert_array_equal(s, want_s)
+    _, d1, d2 = path.evaluate(want_s)
+    speed = np.hypot(d1[:, 0], d1[:, 1])
+    want_cum = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(want_s))])
+    np.testing.assert_array_equal(cum, want_cum)
+    cross = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    np.testing.assert_allclose(kappa, cross / speed**3, rtol=1e-14, atol=0.0)
+
+
+def test_inlined_hypot_is_the_c_library_s():
+    """``_c_hypot`` (glibc 2.35's algorithm, inlined into the draw) against the C library's
+    ``hypot`` that numpy calls, on 2 million random pairs across 18 magnitudes and the
+    special values; the fallback covers what the fast path leaves out."""
+    import platform
+
+    from formation_envs.procedural import _c_hypot
+
+    libc, version = platform.libc_ver()
+    if libc != "glibc" or tuple(map(int, version.split(".")[:2])) < (2, 35):
+        pytest.skip(f"the draw inlines glibc 2.35's hypot; this C library is {libc} {version}")
+    rng = np.random.default_rng(7)
+    scales = 10.0 ** rng.integers(-310, 308, size=(2_000_000, 2))
+    pairs = rng.uniform(-1, 1, (2_000_000, 2)) * np.where(rng.random((2_000_000, 1)) < 0.5,
+                                                            1.0, scales)
+    special = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, 2.0**511, 2.0**-459,
+                        2.0**-54, 1.0, 3.0])
+    grid = np.stack(np.meshgrid(special, special), -1).reshape(-1, 2)
+    pairs = np.concatenate([pairs, grid])
+    got, want = _hypot_all(pairs), np.hypot(pairs[:, 0], pairs[:, 1])
+    assert np.array_equal(got, want, equal_nan=True)
+    assert _c_hypot(3.0, -4.0) == 5.0  # and through the dispatcher
+
+
+def _hypot_all(pairs: np.ndarray) -> np.ndarray:
+    import numba
+
+    from formation_envs.procedural import _c_hypot
+
+    @numba.njit
+    def run(p):
+        out = np.empty(p.shape[0])
+        for i in range(p.shape[0]):
+            out[i] = _c_hypot(p[i, 0], p[i, 1])
+        return out
+
+    return run(pairs)
+
+
+def test_near_track_skips_only_blocks_too_far_to_matter():
+    """``_near_track`` skips a block of track points by its path point alone; on random
+    formations, paths and obstacles (many within rounding of the limit) its answer is the
+    brute-force one over every point."""
+    from formation_envs.procedural import _near_track, _tracks
+
+    rng = np.random.default_rng(3)
+    checked = near = 0
+    for _ in range(60):
+        m = int(rng.integers(2, 7))
+        slots = rng.uniform(-1.2, 1.2, (m, 2))
+        centres = np.cumsum(rng.uniform(-0.2, 0.3, (int(rng.integers(5, 60)), 2)), axis=0)
+        tracks = np.empty((5 * m * len(centres) + 5 * m, 2))
+        n = _tracks(centres, slots, tracks[5 * m:], tracks[:5 * m])
+        points = tracks[5 * m:5 * m + n]
+        reach = float(np.sqrt((slots**2).sum(1)).max())
+        for _ in range(40):
+            c = centres[rng.integers(len(centres))] + rng.uniform(-3, 3, 2)
+            r, limit = rng.uniform(0.05, 0.5), rng.choice([0.0, rng.uniform(0, 0.6)])
+            gap = math.sqrt(((points - c) ** 2).sum(1).min()) - r
+            if rng.random() < 0.3:  # put the obstacle at the limit, to rounding
+                limit = gap
+            want = gap < limit
+            got = _near_track(points, 5 * m, centres, reach, rng.uniform(0, len(centres)),
+                              c[0], c[1], r, limit)
+            assert got == want, (m, c, r, limit, gap)
+            checked, near = checked + 1, near + want
+    assert checked == 2400 and 200 < near < 2200
+
+
+# ------------------------------------------------------------------------------------------
 # Seeding: the same seed gives the same task and episode in every view
 # ------------------------------------------------------------------------------------------
 
