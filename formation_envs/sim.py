@@ -27,6 +27,7 @@ packed tables (path, formation, obstacle and reward parameters), built once by
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections import namedtuple
 from collections.abc import Sequence
@@ -636,12 +637,17 @@ class StepResult:
     """
 
     reward: np.ndarray
-    terms: dict[str, np.ndarray]
     terminated: np.ndarray
     truncated: np.ndarray
     refinements: np.ndarray
     means: np.ndarray
     table: np.ndarray
+
+    @functools.cached_property
+    def terms(self) -> dict[str, np.ndarray]:
+        """Reward terms by name, each ``(B, m)``: rows of :attr:`table` (built on first
+        read: the ParallelEnv's step reads the table itself)."""
+        return dict(zip(REWARD_TERMS, self.table, strict=False))
 
     def robot_means(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """``(reward (B,), terms by name (B,))``: the rows of :attr:`means` (the centralised
@@ -1172,8 +1178,7 @@ class FormationSim:
         out, means, done, refinements = outputs
         if bad:
             self._refuse_nonfinite(out[N_TERMS])
-        terms = dict(zip(REWARD_TERMS, out, strict=False))
-        return StepResult(out[N_TERMS], terms, done[0], done[1], refinements, means, out)
+        return StepResult(out[N_TERMS], done[0], done[1], refinements, means, out)
 
     def _refuse_nonfinite(self, reward: np.ndarray) -> None:
         """Refuse to go on from a non-finite state (instead of spreading NaN/inf)."""
