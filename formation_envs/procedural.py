@@ -200,17 +200,18 @@ class TaskParams:
 # Drawing one task: compiled
 # ----------------------------------------------------------------------------------------------
 
-# The draw reproduces, operation for operation, what numpy and CPython computed when the draw
-# was Python, so that every seed draws the task it drew then: the generator's calls in the
-# same order with the same arguments (through its C bit generator: jit.uniform, jit.integers);
-# numpy's linspace, sequential cumsum, interp, mean and norm orders and its hypot (the C
-# library's, glibc's algorithm inlined: _c_hypot); CPython's math.hypot (_py_hypot) and float ** 2 (c_pow); the fused multiply-adds
-# of numpy's @ on the 2 x 2 rotations (fma); LAPACK's dgesv and dsyevd for the spline and the
-# stiffness (numba calls the routines numpy calls). One exception: the curvature's speed ** 3
-# was numpy's vectorised pow (Intel SVML on AVX-512 machines), which is not correctly rounded
-# and which no C library reproduces; the draw uses the correctly rounded cube (_cube), which
-# agrees with it on about 95 % of samples, so a measured curvature can differ in its last bit
-# and, through the waypoint iteration, a waypoint spline by about as little. Shortcuts never
+# The draw reproduces, operation for operation, what numpy and CPython computed when the
+# draw was Python, so that every seed draws the task it drew then: the generator's calls in
+# the same order with the same arguments (through its C bit generator: jit.uniform,
+# jit.integers); numpy's linspace, sequential cumsum, interp, mean and norm orders and its
+# hypot (the C library's, glibc's algorithm inlined: _c_hypot); CPython's math.hypot
+# (_py_hypot) and float ** 2 (c_pow); the fused multiply-adds of numpy's @ on the 2 x 2
+# rotations (fma); LAPACK's dgesv and dsyevd for the spline and the stiffness (numba calls
+# the routines numpy calls). One exception: the curvature's speed ** 3 was numpy's
+# vectorised pow (Intel SVML on AVX-512 machines), which is not correctly rounded and which
+# no C library reproduces; the draw uses the correctly rounded cube (_cube), which agrees
+# with it on about 95 % of samples, so a measured curvature can differ in its last bit and,
+# through the waypoint iteration, a waypoint spline by about as little. Shortcuts never
 # change a decision: a draw is abandoned as soon as its rejection is certain (only the last
 # draw's reason is reported), and minima of distances are taken over squares (sqrt rounds
 # monotonically).
@@ -383,48 +384,75 @@ NO_CURVATURE, LARGEST_CURVATURE, EVERY_CURVATURE = 0, 1, 2
 _BELOW = 1.0 - 2.0**-50  # see _geometry
 
 
+@kernel(inline=True)
+def _sample(kind: int, pf: np.ndarray, pi: np.ndarray, s: float, buf: np.ndarray, seg: int
+            ) -> tuple:
+    """:func:`~formation_envs.paths.path_at` at ``s`` as ``(seg, x, y, x', y', x'', y'')``,
+    a spline's segment ``seg`` walked on from the previous sample's (``s`` grows within a
+    pass, which starts at ``seg = 0``) instead of searched: the same segment, the same bits."""
+    if kind == paths.WAYPOINTS:
+        while seg < pi[0] - 2 and pf[seg + 1] <= s:
+            seg += 1
+        px, py, dx, dy, ddx, ddy = spline_segment_at(pf, pi[0], seg, s)
+        return seg, px, py, dx, dy, ddx, ddy
+    px, py, dx, dy, ddx, ddy = path_at(kind, pf, pi, s, buf)
+    return seg, px, py, dx, dy, ddx, ddy
+
+
+@kernel(inline=True)
+def _arc_to(i: int, s: np.ndarray, cum: np.ndarray, speed: float, previous: float) -> None:
+    """``cum[i]``: the trapezoid rule's length up to sample ``i`` (numpy's sequential
+    cumsum of ``0.5 (|p'_i| + |p'_{i-1}|) (s_i - s_{i-1})``)."""
+    cum[i] = 0.0 if i == 0 else cum[i - 1] + (0.5 * (speed + previous)) * (s[i] - s[i - 1])
+
+
 @kernel
 def _geometry(kind: int, pf: np.ndarray, pi: np.ndarray, length: float, s: np.ndarray,
               cum: np.ndarray, kappa: np.ndarray, positions: np.ndarray, buf: np.ndarray,
               curvature: int, limit: float) -> tuple:
     r""":func:`path_geometry` into ``s``, ``cum`` and (``EVERY_CURVATURE``) ``kappa`` (each
     ``(n,)``), the path's points at every 8th sample into ``positions`` ``(ceil(n / 8), 2)``
-    [m]; returns ``(largest curvature [1/m] (0 with NO_CURVATURE), smallest speed,
-    samples done)``. The pass stops after the first sample whose cumulative length (without
-    curvature) or curvature (with it) exceeds ``limit``: what follows cannot change an
-    interpolation at ``limit`` or a rejection for too much curvature.
+    [m] (not with ``NO_CURVATURE``); returns ``(largest curvature [1/m] (0 with
+    NO_CURVATURE), smallest speed, samples done)``. The pass stops after the first sample
+    whose cumulative length (without curvature) or curvature (with it) exceeds ``limit``:
+    what follows cannot change an interpolation at ``limit`` or a rejection for too much
+    curvature.
 
-    ``LARGEST_CURVATURE`` divides only where the sample can raise the maximum: a numerator
-    ``|p' x p''|`` at most ``fl(fl(top * |p'|^3) (1 - 2^-50))`` bounds the quotient below
-    ``top`` whatever the roundings, so the maximum is the one of every sample's, bit for bit.
-    (A kernel of its own, as is :func:`_place_obstacles`: one compiled copy for all callers.)"""
+    ``NO_CURVATURE`` is a loop of its own that reads only the path's first derivative (a
+    sine path's then needs no sine, only the cosine). ``LARGEST_CURVATURE`` divides only
+    where the sample can raise the maximum: a numerator ``|p' x p''|`` at most
+    ``fl(fl(top * |p'|^3) (1 - 2^-50))`` bounds the quotient below ``top`` whatever the
+    roundings, so the maximum is the one of every sample's, bit for bit. (A kernel of its
+    own, as is :func:`_place_obstacles`: one compiled copy for all callers.)"""
     n = s.shape[0]
     step = length / (n - 1)
     top, slowest, previous = 0.0, math.inf, 0.0
-    seg, last_seg = 0, pi[0] - 2  # a spline's segment, found as s grows (not searched)
+    seg = 0
     # a straight path's derivative is its direction (pf[2], pf[3]) at every sample: its
     # speed and cube once, not per sample (the same bits)
     straight = kind == paths.STRAIGHT
     line_speed = _c_hypot(pf[2], pf[3]) if straight else 0.0
     line_cube = _cube(line_speed)
+    if curvature == NO_CURVATURE:
+        for i in range(n):
+            s[i] = i * step if i < n - 1 else length
+            seg, _, _, dx, dy, _, _ = _sample(kind, pf, pi, s[i], buf, seg)
+            speed = line_speed if straight else _c_hypot(dx, dy)
+            _arc_to(i, s, cum, speed, previous)
+            previous = speed
+            slowest = min(slowest, speed)
+            if cum[i] > limit:
+                return top, slowest, i + 1
+        return top, slowest, n
     for i in range(n):
         s[i] = i * step if i < n - 1 else length
-        if kind == paths.WAYPOINTS:
-            while seg < last_seg and pf[seg + 1] <= s[i]:
-                seg += 1
-            px, py, dx, dy, ddx, ddy = spline_segment_at(pf, pi[0], seg, s[i])
-        else:
-            px, py, dx, dy, ddx, ddy = path_at(kind, pf, pi, s[i], buf)
+        seg, px, py, dx, dy, ddx, ddy = _sample(kind, pf, pi, s[i], buf, seg)
         if i % 8 == 0:
             positions[i // 8, 0], positions[i // 8, 1] = px, py
         speed = line_speed if straight else _c_hypot(dx, dy)
-        cum[i] = 0.0 if i == 0 else cum[i - 1] + (0.5 * (speed + previous)) * (s[i] - s[i - 1])
+        _arc_to(i, s, cum, speed, previous)
         previous = speed
         slowest = min(slowest, speed)
-        if curvature == NO_CURVATURE:
-            if cum[i] > limit:
-                return top, slowest, i + 1
-            continue
         cross, cube = abs(dx * ddy - dy * ddx), line_cube if straight else _cube(speed)
         bound = top * cube
         if curvature == LARGEST_CURVATURE and bound > 1e-300 and cross <= bound * _BELOW:
