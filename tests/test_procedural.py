@@ -21,8 +21,13 @@ from formation_envs.config import UnknownConfigKeyError, with_overrides
 from formation_envs.envs.vector import FormationVectorEnv
 from formation_envs.jit import PARALLEL_MIN_ENVS
 from formation_envs.procedural import (
+    NO_CURVATURE,
     TRACK_MARGIN,
     ProceduralSpec,
+    _c_hypot,
+    _geometry,
+    _near_track,
+    _tracks,
     draw_task,
     max_curvature,
     path_geometry,
@@ -276,6 +281,17 @@ def test_draw_geometry_is_numpy_s_on_the_path_s_own_evaluation(path):
     np.testing.assert_array_equal(cum, want_cum)
     cross = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
     np.testing.assert_allclose(kappa, cross / speed**3, rtol=1e-14, atol=0.0)
+    # the length-only pass (its own loop): the same lengths, stopped after the first sample
+    # beyond the limit
+    limit = 0.6 * want_cum[-1]
+    kind, pf, pi = path.kernel_args
+    s2, cum2 = np.empty(s.size), np.empty(s.size)
+    top, slowest, done = _geometry(kind, pf, pi, float(path.length), s2, cum2, np.empty(0),
+                                   np.empty(((s.size + 7) // 8, 2)), np.empty(6),
+                                   NO_CURVATURE, limit)
+    assert done == int(np.argmax(want_cum > limit)) + 1 and top == 0.0
+    np.testing.assert_array_equal(cum2[:done], want_cum[:done])
+    assert slowest == speed[:done].min()
 
 
 def test_inlined_hypot_is_the_c_library_s():
@@ -283,8 +299,6 @@ def test_inlined_hypot_is_the_c_library_s():
     ``hypot`` that numpy calls, on 2 million random pairs across 18 magnitudes and the
     special values; the fallback covers what the fast path leaves out."""
     import platform
-
-    from formation_envs.procedural import _c_hypot
 
     libc, version = platform.libc_ver()
     if libc != "glibc" or tuple(map(int, version.split(".")[:2])) < (2, 35):
@@ -305,8 +319,6 @@ def test_inlined_hypot_is_the_c_library_s():
 def _hypot_all(pairs: np.ndarray) -> np.ndarray:
     import numba
 
-    from formation_envs.procedural import _c_hypot
-
     @numba.njit
     def run(p):
         out = np.empty(p.shape[0])
@@ -321,8 +333,6 @@ def test_near_track_skips_only_blocks_too_far_to_matter():
     """``_near_track`` skips a block of track points by its path point alone; on random
     formations, paths and obstacles (many within rounding of the limit) its answer is the
     brute-force one over every point."""
-    from formation_envs.procedural import _near_track, _tracks
-
     rng = np.random.default_rng(3)
     checked = near = 0
     for _ in range(60):
