@@ -141,6 +141,39 @@ def to_controls(actions: np.ndarray, config: ScenarioConfig,
     return out
 
 
+class ControlBuffer:
+    """:func:`to_controls` for one config and one batch shape, for a caller that maps
+    actions of that shape at every step (the ParallelEnv): the caller writes the
+    normalised actions into :attr:`actions` and calls the buffer for the controls.
+
+    In the direct action mode without a wheel speed limit that is one compiled call
+    (:func:`to_controls`' own scaling kernel) into a buffer of controls it owns, no
+    allocation and no lookup; otherwise it is :func:`to_controls` itself. The returned
+    controls are that buffer: valid until the next call.
+    """
+
+    def __init__(self, config: ScenarioConfig, shape: tuple[int, ...]) -> None:
+        mp = _mapping(config)
+        self._config = config
+        #: True where a call is the plain scaling (no residual mode, no wheel limit).
+        self.plain = not mp.residual and not math.isfinite(mp.wheel_limit)
+        self._v_max, self._omega_max = float(mp.scale[0]), float(mp.scale[1])
+        #: ``(*shape, 2)`` float64: the normalised actions, written by the caller.
+        self.actions = np.zeros((*shape, 2))
+        self._controls = np.zeros_like(self.actions)
+        self._actions_2d, self._controls_2d = self.actions.reshape(-1, 2), self._controls.reshape(-1, 2)
+
+    def __reduce__(self) -> tuple:
+        return type(self), (self._config, self.actions.shape[:-1])  # fresh views, fresh buffers
+
+    def __call__(self, observations: np.ndarray | None = None) -> np.ndarray:
+        """Physical controls of :attr:`actions` (``observations``: the residual mode's)."""
+        if self.plain:
+            _scale_actions(self._actions_2d, self._v_max, self._omega_max, self._controls_2d)
+            return self._controls
+        return to_controls(self.actions, self._config, observations)
+
+
 def to_actions(controls: np.ndarray, config: ScenarioConfig) -> np.ndarray:
     """Normalised actions ``(..., 2)`` of physical controls: ``u / (v_max, omega_max)``,
     clipped to ``[-1, 1]`` (the inverse of :func:`to_controls` inside the limits, in the
@@ -148,4 +181,4 @@ def to_actions(controls: np.ndarray, config: ScenarioConfig) -> np.ndarray:
     return np.clip(np.asarray(controls, dtype=np.float64) / _mapping(config).scale, -1.0, 1.0)
 
 
-__all__ = ["to_actions", "to_controls"]
+__all__ = ["ControlBuffer", "to_actions", "to_controls"]

@@ -7,7 +7,7 @@ Per robot: ``rho``, ``clearance`` (with obstacles), ``separation`` (m > 1) and o
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -15,6 +15,7 @@ import numpy as np
 from ..jit import kernel
 from ..rewards import REWARD_TERMS, robot_mean
 from ..sim import ENV, N_TERMS, ROBOT, FormationSim, StepResult
+from .displays import column_dict, nested_dict
 
 #: Per-robot info keys (each a float), besides the reward terms.
 AGENT_INFO_KEYS = ("rho", "clearance", "separation")
@@ -87,42 +88,52 @@ def agent_info(arrays: Mapping[str, Any], b: int, i: int) -> dict[str, float | i
 
 @kernel
 def _agent_rows(b: int, robot_d: np.ndarray, env_d: np.ndarray, s0: np.ndarray,
-                path_length: np.ndarray, terms: np.ndarray, with_clearance: bool,
-                with_separation: bool, robot_out: np.ndarray, env_out: np.ndarray) -> None:
-    """Env ``b``'s info values: each robot's into ``robot_out (m, K)`` (``rho``, then
-    ``clearance`` and ``separation`` where present, then the reward terms; ``terms
-    (N_TERMS + 1, B, m)`` or empty: zeros) and the shared :data:`ENV_INFO_KEYS` into
-    ``env_out (4,)``."""
-    env_out[0], env_out[1] = env_d[b, ENV.f_refs], env_d[b, ENV.f_robots]
-    env_out[2], env_out[3] = s0[b], min(s0[b] / path_length[b], 1.0)
-    for i in range(robot_out.shape[0]):
+                path_length: np.ndarray, invalid_actions: np.ndarray, terms: np.ndarray,
+                refinements: np.ndarray, with_clearance: bool, with_separation: bool,
+                out: np.ndarray) -> tuple[int, int]:
+    """Env ``b``'s float info values, one row per robot into ``out (m, K + 1)`` in the
+    order of the info keys without the counters: ``rho``, then ``clearance`` and
+    ``separation`` where present, then the shared :data:`ENV_INFO_KEYS`, then the
+    reward terms (``terms (N_TERMS + 1, B, m)``, or empty: zeros); the last column is
+    the robot's reward (the table's last row). Returns the counters
+    (``invalid_actions[b]``, ``refinements[b]``)."""
+    f_refs, f_robots = env_d[b, ENV.f_refs], env_d[b, ENV.f_robots]
+    leader_s, progress = s0[b], min(s0[b] / path_length[b], 1.0)
+    have_terms = terms.shape[0] > 0
+    for i in range(out.shape[0]):
         k = 0
-        robot_out[i, k] = robot_d[b, i, ROBOT.rho]
+        out[i, k] = robot_d[b, i, ROBOT.rho]
         k += 1
         if with_clearance:
-            robot_out[i, k] = min(robot_d[b, i, ROBOT.clearance], NO_OBSTACLE_CLEARANCE)
+            out[i, k] = min(robot_d[b, i, ROBOT.clearance], NO_OBSTACLE_CLEARANCE)
             k += 1
         if with_separation:
-            robot_out[i, k] = robot_d[b, i, ROBOT.separation]
+            out[i, k] = robot_d[b, i, ROBOT.separation]
             k += 1
-        for t in range(N_TERMS):
-            robot_out[i, k + t] = terms[t, b, i] if terms.shape[0] > 0 else 0.0
+        out[i, k], out[i, k + 1], out[i, k + 2], out[i, k + 3] = f_refs, f_robots, leader_s, progress
+        k += 4
+        for t in range(N_TERMS + 1):
+            out[i, k + t] = terms[t, b, i] if have_terms else 0.0
+    return invalid_actions[b], refinements[b]
 
 
 class AgentInfoReader:
     """Every robot's :func:`agent_info` of env ``b``, read straight from the simulator by
-    one compiled call and two ``tolist()`` (what the ParallelEnv's step uses; equal to
-    ``agent_info(info_arrays(sim, result), b, i)`` key by key, types included).
+    one compiled call and one ``tolist()`` (what the ParallelEnv's step uses; equal to
+    ``agent_info(info_arrays(sim, result), b, i)`` key by key, types included), and
+    from the same rows the robots' rewards.
 
     What stays fixed for a simulator (the keys, whether there are obstacle and neighbour
-    entries, the buffers) is worked out once, here, not at every step. Each step fills one
-    dict with the entries every robot shares and copies it per robot (copying a dict and
-    updating existing keys costs about half of building it from its keys: no rehash, no
-    resize).
+    entries, the buffer, the dict displays of :mod:`~formation_envs.envs.displays`) is
+    worked out once, here, not at every step.
     """
 
-    def __init__(self, sim: FormationSim, b: int = 0) -> None:
+    def __init__(self, sim: FormationSim, b: int = 0, agents: Sequence[Any] | None = None) -> None:
         self._sim, self._b = sim, int(b)
+        #: The keys of the returned dicts (default ``0 ... m-1``).
+        self.agents: tuple[Any, ...] = tuple(range(sim.m)) if agents is None else tuple(agents)
+        if len(self.agents) != sim.m:
+            raise ValueError(f"agents: expected {sim.m} names, got {len(self.agents)}")
         self._with_clearance, self._with_separation = sim.obstacles.shape[-2] > 0, sim.m > 1
         agent_keys = tuple(k for k, on in zip(AGENT_INFO_KEYS, (True, self._with_clearance,
                                                                 self._with_separation),
@@ -130,40 +141,44 @@ class AgentInfoReader:
         reward_keys = tuple(map(reward_info_key, REWARD_TERMS))
         #: Every info's keys, in order.
         self.keys: tuple[str, ...] = (*agent_keys, *ENV_INFO_KEYS, *COUNTER_KEYS, *reward_keys)
-        self._robot_keys = (*agent_keys, *reward_keys)
-        self._template: dict[str, float | int] = dict.fromkeys(self.keys, 0.0)
-        self._robot_rows = np.empty((sim.m, len(self._robot_keys)))
-        self._env_row = np.empty(len(ENV_INFO_KEYS))
+        n_floats = len(self.keys) - len(COUNTER_KEYS)
+        self._rows = np.empty((sim.m, n_floats + 1))  # the info's floats, then the reward
+        self._infos = nested_dict(self.agents, self.keys, COUNTER_KEYS)
+        self._rewards = column_dict(self.agents, n_floats)
+        # the simulator's arrays the rows read (it updates them in place, never replaces them)
+        self._state = (sim.robot_fields, sim.env_fields, sim.s0, sim.path_length,
+                       sim.invalid_actions)
         # after a reset: no refinements, and an empty table of reward terms (they read as 0)
         self._no_refinements = np.zeros(sim.num_envs, dtype=np.int64)
         self._no_terms = np.zeros((0, 1, 1), dtype=sim.dtype)
 
-    def __call__(self, result: StepResult | None) -> list[dict[str, float | int]]:
-        """The info dicts of env ``b``'s robots after ``result`` (``None``: after a reset)."""
-        sim, b = self._sim, self._b
+    def __reduce__(self) -> tuple:
+        return type(self), (self._sim, self._b, self.agents)  # the displays are regenerated
+
+    def __call__(self, result: StepResult | None) -> dict[Any, dict[str, float | int]]:
+        """The info dicts of env ``b``'s robots after ``result`` (``None``: after a reset),
+        by agent."""
         if result is None:
-            refinements, table = self._no_refinements, self._no_terms
-        else:
-            refinements, table = result.refinements, result.table
-        _agent_rows(b, sim.robot_fields, sim.env_fields, sim.s0, sim.path_length, table,
-                    self._with_clearance, self._with_separation, self._robot_rows,
-                    self._env_row)
-        shared = self._template.copy()
-        shared.update(zip(ENV_INFO_KEYS, self._env_row.tolist(), strict=True))
-        shared["invalid_actions"] = int(sim.invalid_actions[b])
-        shared["refinements"] = int(refinements[b])
-        keys, out = self._robot_keys, []
-        for row in self._robot_rows.tolist():
-            info = shared.copy()
-            info.update(zip(keys, row, strict=True))
-            out.append(info)
-        return out
+            counters = _agent_rows(self._b, *self._state, self._no_terms, self._no_refinements,
+                                   self._with_clearance, self._with_separation, self._rows)
+            return self._infos(self._rows.tolist(), *counters)
+        return self.rewards_and_infos(result)[1]
+
+    def rewards_and_infos(self, result: StepResult) -> tuple[dict[Any, float],
+                                                              dict[Any, dict[str, float | int]]]:
+        """After a step: the rewards of env ``b``'s robots (``result.reward[b]``) and their
+        info dicts, by agent."""
+        counters = _agent_rows(self._b, *self._state, result.table, result.refinements,
+                               self._with_clearance, self._with_separation, self._rows)
+        rows = self._rows.tolist()
+        return self._rewards(rows), self._infos(rows, *counters)
 
 
 def agent_infos(sim: FormationSim, result: StepResult | None, b: int = 0
                 ) -> list[dict[str, float | int]]:
-    """:class:`AgentInfoReader` of ``sim`` and env ``b`` applied once to ``result``."""
-    return AgentInfoReader(sim, b)(result)
+    """:class:`AgentInfoReader` of ``sim`` and env ``b`` applied once to ``result``: the
+    robots' info dicts in robot order."""
+    return list(AgentInfoReader(sim, b)(result).values())
 
 
 def joint_info(arrays: Mapping[str, Any], b: int) -> dict[str, Any]:

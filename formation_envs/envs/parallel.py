@@ -8,7 +8,9 @@ import numpy as np
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
+from ..actions import ControlBuffer
 from ..config import ScenarioConfig
+from .displays import positional_dict
 from .infos import AgentInfoReader
 from .spaces import action_box, decode_actions, global_state, observation_box, state_box
 from .view import RENDER_FPS, RENDER_MODES, SimView, agent_names
@@ -152,7 +154,29 @@ class FormationParallelEnv(SimView, ParallelEnv):
         self.observation_spaces = {a: observation_box(self.layout, dtype) for a in self.possible_agents}
         self.action_spaces = {a: action_box() for a in self.possible_agents}
         self.state_space = state_box(self.config, dtype)
-        self._read_infos = AgentInfoReader(self.sim, 0)
+        self._init_step_helpers()
+
+    _STEP_HELPERS = ("_read_infos", "_control_buffer", "_agent_rows", "_by_agent")
+
+    def _init_step_helpers(self) -> None:
+        """What the step reuses: the info reader, the control buffer with a view of each
+        agent's row, the dict display by agent (rebuilt after unpickling, as views and
+        generated functions do not survive a pickle)."""
+        self._read_infos = AgentInfoReader(self.sim, 0, self.possible_agents)
+        self._control_buffer = ControlBuffer(self.config, (1, self.config.m))
+        self._agent_rows = tuple(zip(self.possible_agents, self._control_buffer.actions[0],
+                                     strict=True))
+        self._by_agent = positional_dict(self.possible_agents)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        for name in self._STEP_HELPERS:
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._init_step_helpers()
 
     # -- PettingZoo API --------------------------------------------------------------------
 
@@ -176,22 +200,22 @@ class FormationParallelEnv(SimView, ParallelEnv):
         self.agents = self.possible_agents[:]
         if self._renderer is not None:
             self._renderer.restart(self.sim)
-        return self._observations(), self._infos(None)
+        return self._by_agent(self.sim.observe(self._obs_dtype)[0]), self._read_infos(None)
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
             raise RuntimeError("step() called on a finished episode; call reset() first")
-        u = decode_actions(self.sim, self._gather(actions))
-        result = self.sim.step(u)
-        obs = self._observations()
-        infos = self._infos(result)
-        names = self.possible_agents
-        rewards = dict(zip(names, result.reward[0].tolist(), strict=True))
+        self._gather(actions)
+        sim, buffer, by_agent = self.sim, self._control_buffer, self._by_agent
+        result = sim.step(buffer() if buffer.plain else decode_actions(sim, buffer.actions))
+        obs = by_agent(sim.observe(self._obs_dtype)[0])
+        rewards, infos = self._read_infos.rewards_and_infos(result)
         term, trunc = bool(result.terminated[0]), bool(result.truncated[0])
+        names = self.possible_agents
         terminations = dict.fromkeys(names, term)
         truncations = dict.fromkeys(names, trunc)
         if self._renderer is not None:
-            self._renderer.record(self.sim.pose[0, :, :2])
+            self._renderer.record(sim.pose[0, :, :2])
         if term or trunc:
             self.agents = []
         if self.render_mode == "human":
@@ -205,12 +229,17 @@ class FormationParallelEnv(SimView, ParallelEnv):
 
     # -- helpers ---------------------------------------------------------------------------
 
-    def _gather(self, actions: dict[str, Any]) -> np.ndarray:
+    def _gather(self, actions: dict[str, Any]) -> None:
+        """Write every agent's action into the control buffer's ``(1, m, 2)`` actions."""
         if type(actions) is dict and len(actions) == len(self.possible_agents):
-            try:  # fast path: every agent with a 2-vector; anything else is diagnosed below
-                out = np.array([actions[a] for a in self.possible_agents], dtype=np.float64)
-                if out.shape == (self.config.m, 2):
-                    return out[None]
+            try:  # fast path: every agent with 2 numbers; anything else is diagnosed below
+                for agent, row in self._agent_rows:
+                    a = actions[agent]
+                    if len(a) != 2:  # (a scalar raises TypeError; (2, k) fails to broadcast)
+                        break
+                    row[...] = a
+                else:
+                    return
             except (KeyError, TypeError, ValueError):
                 pass
         if not isinstance(actions, dict):
@@ -218,7 +247,6 @@ class FormationParallelEnv(SimView, ParallelEnv):
         unknown = set(actions) - set(self.possible_agents)
         if unknown:
             raise ValueError(f"actions: unknown agents {sorted(unknown)}; agents are {self.agents}")
-        out = np.empty((1, self.config.m, 2))
         for i, agent in enumerate(self.possible_agents):
             if agent not in actions or actions[agent] is None:
                 raise ValueError(f"actions: missing action for {agent} (every live agent acts)")
@@ -229,15 +257,7 @@ class FormationParallelEnv(SimView, ParallelEnv):
                                  f"{actions[agent]!r:.60}") from exc
             if a.shape != (2,):
                 raise ValueError(f"actions[{agent!r}]: expected shape (2,), got {a.shape}")
-            out[0, i] = a
-        return out
-
-    def _observations(self) -> dict[str, np.ndarray]:
-        obs = self.sim.observe(self._obs_dtype)[0]
-        return dict(zip(self.possible_agents, obs, strict=True))
-
-    def _infos(self, result) -> dict[str, dict]:
-        return dict(zip(self.possible_agents, self._read_infos(result), strict=True))
+            self._control_buffer.actions[0, i] = a
 
     def __str__(self) -> str:
         return f"FormationParallelEnv<{self.config.name}>"
