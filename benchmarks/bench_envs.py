@@ -84,7 +84,8 @@ def _time_loop(step, n_calls_hint: int, seconds: float) -> float:
 # -- measurements (each runs in its own subprocess, see _run) ----------------------------------
 
 
-def bench_parallel(seconds: float) -> float:
+def _parallel_stepper():
+    """One ParallelEnv step of ``triangle`` per call, random actions (reset when it ends)."""
     import formation_envs as fe
 
     env = fe.parallel_env("triangle", max_cycles=10**9)
@@ -100,7 +101,28 @@ def bench_parallel(seconds: float) -> float:
         if not env.agents:
             env.reset()
 
-    return _time_loop(step, 200, seconds)
+    return step
+
+
+def bench_parallel(seconds: float) -> float:
+    return _time_loop(_parallel_stepper(), 200, seconds)
+
+
+def bench_parallel_over_core(seconds: float) -> float:
+    """Time of a ParallelEnv step over the core's B = 1 step + observe, the two measured
+    in alternating bursts of 2000 calls in this one process (``seconds`` in all), each
+    side's fastest burst: a paired figure, unlike the two rows measured minutes apart in
+    separate processes (this machine's speed drifts by up to 2x between them)."""
+    parallel, core = _parallel_stepper(), _core_stepper(1, "float64")
+    best = {parallel: float("inf"), core: float("inf")}
+    t_end = time.perf_counter() + seconds
+    while time.perf_counter() < t_end or min(best.values()) == float("inf"):
+        for step in (parallel, core):
+            t0 = time.perf_counter()
+            for _ in range(2000):
+                step()
+            best[step] = min(best[step], time.perf_counter() - t0)
+    return best[parallel] / best[core]
 
 
 def mpe2_formation():
@@ -163,7 +185,8 @@ def bench_vmas(seconds: float, batch: int, threads: int) -> float:
     return batch * _time_loop(step, max(2, 2000 // batch), seconds)
 
 
-def bench_core(seconds: float, batch: int, precision: str, scenario: str = "triangle") -> float:
+def _core_stepper(batch: int, precision: str, scenario: str = "triangle"):
+    """One core step + ``observe(float32)`` of ``batch`` envs per call, random controls."""
     import formation_envs as fe
     from formation_envs.sim import FormationSim
 
@@ -177,7 +200,12 @@ def bench_core(seconds: float, batch: int, precision: str, scenario: str = "tria
         sim.observe(np.float32)
         k[0] += 1
 
-    return batch * _time_loop(step, max(5, 2000 // batch), seconds)
+    return step
+
+
+def bench_core(seconds: float, batch: int, precision: str, scenario: str = "triangle") -> float:
+    return batch * _time_loop(_core_stepper(batch, precision, scenario), max(5, 2000 // batch),
+                              seconds)
 
 
 def bench_reset(seconds: float, batch: int, scenario: str) -> float:
@@ -262,7 +290,8 @@ def versions() -> str:
     return json.dumps(out)
 
 
-MEASUREMENTS = {"parallel": bench_parallel, "mpe2": bench_mpe2, "vmas": bench_vmas,
+MEASUREMENTS = {"parallel": bench_parallel, "parallel_over_core": bench_parallel_over_core,
+                "mpe2": bench_mpe2, "vmas": bench_vmas,
                 "core": bench_core, "reset": bench_reset, "vector": bench_vector,
                 "start": start_up, "import": import_only, "numba_floor": numba_floor,
                 "versions": versions}
@@ -342,6 +371,7 @@ def main() -> None:
     formation = (vers["peers"] or {}).get("mpe2_formation_env") or "simple_formation"
     par = _run(me, "parallel", s, reps=r, env=env_with_threads(1))
     rows.append(("ParallelEnv triangle (PettingZoo)", 1, 1, par))
+    par_over_core = _run(me, "parallel_over_core", 3 * s, reps=r, env=env_with_threads(1))
     mpe = _run(peers, "mpe2", s, reps=r) if peers else None
     rows.append((f"MPE2 {formation} parallel_env (peer)", 1, 1, mpe))
     for precision in ("float64", "float32"):
@@ -421,10 +451,12 @@ def main() -> None:
         if v64 and core:
             print(f"  make_vec / core at B = 4096, {threads} thread(s): {v64 / core:.2f}x "
                   f"(target >= 0.8x): {verdict(v64 / core >= 0.8)}")
+    if par_over_core:
+        print(f"  ParallelEnv step / core step + observe at B = 1, paired in one process: "
+              f"{par_over_core:.2f}x the time (target <= 2x): {verdict(par_over_core <= 2.0)}")
     if par and core1:
-        print(f"  ParallelEnv step / core step + observe at B = 1: {core1 / par:.2f}x the time "
-              f"({1e6 / par:.1f} vs {1e6 / core1:.1f} us; target <= 2x): "
-              f"{verdict(core1 / par <= 2.0)}")
+        print(f"    (the two rows above, measured apart: {core1 / par:.2f}x, "
+              f"{1e6 / par:.1f} vs {1e6 / core1:.1f} us)")
     if warm and imports:
         print(f"  warm start / import numpy+numba+gymnasium+pettingzoo ({imports:.2f} s): "
               f"{warm / imports:.2f}x (target <= 2x): {verdict(warm / imports <= 2.0)}")
@@ -442,6 +474,7 @@ def main() -> None:
                        "warm_start_s": warm, "cold_start_s": cold, "import_only_s": imports,
                        "numba_floor_s": floor,
                        "procedural_reset_1024_s": reset_s,
+                       "parallel_over_core_paired": par_over_core,
                        "load_before": os.getloadavg()[0]}, fh, indent=2)
 
 
