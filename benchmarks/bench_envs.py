@@ -11,6 +11,10 @@ about ``--seconds`` each. Printed, with the issue-10 targets:
 3. ``gymnasium.make_vec`` at B = 4096 with 1 and 2 numba threads, float64 and float32,
    beside VMAS ``navigation`` (3 agents, CPU) at B = 4096 with the same number of torch
    threads (targets: at least 10x VMAS, at least 2.5 M env-steps/s in float64);
+   the issue-17 ratios (``make_vec`` over the core at B = 4096, the ParallelEnv step over
+   the core's at B = 1) are paired: the two sides alternate in bursts in one process,
+   each side's fastest burst, since this machine's speed drifts by up to 2x between
+   separate processes minutes apart;
 4. warm start: a fresh process doing ``import formation_envs``, ``parallel_env`` and the
    first ``reset()`` + ``step()`` with the compiled kernels cached (target: under 1 s),
    and with ``--cold`` the same with an empty numba cache (compiles every kernel).
@@ -113,16 +117,7 @@ def bench_parallel_over_core(seconds: float) -> float:
     in alternating bursts of 2000 calls in this one process (``seconds`` in all), each
     side's fastest burst: a paired figure, unlike the two rows measured minutes apart in
     separate processes (this machine's speed drifts by up to 2x between them)."""
-    parallel, core = _parallel_stepper(), _core_stepper(1, "float64")
-    best = {parallel: float("inf"), core: float("inf")}
-    t_end = time.perf_counter() + seconds
-    while time.perf_counter() < t_end or min(best.values()) == float("inf"):
-        for step in (parallel, core):
-            t0 = time.perf_counter()
-            for _ in range(2000):
-                step()
-            best[step] = min(best[step], time.perf_counter() - t0)
-    return best[parallel] / best[core]
+    return _paired(_parallel_stepper(), _core_stepper(1, "float64"), 2000, seconds)
 
 
 def mpe2_formation():
@@ -217,7 +212,8 @@ def bench_reset(seconds: float, batch: int, scenario: str) -> float:
     return 1.0 / _time_loop(sim.reset, 1, seconds)
 
 
-def bench_vector(seconds: float, batch: int, precision: str) -> float:
+def _vector_stepper(batch: int, precision: str):
+    """One ``gymnasium.make_vec`` step of ``batch`` ``triangle`` envs per call."""
     import gymnasium as gym
 
     import formation_envs  # noqa: F401
@@ -232,7 +228,34 @@ def bench_vector(seconds: float, batch: int, precision: str) -> float:
         envs.step(pool[k[0] & 7])
         k[0] += 1
 
-    return batch * _time_loop(step, max(5, 2000 // batch), seconds)
+    return step
+
+
+def bench_vector(seconds: float, batch: int, precision: str) -> float:
+    return batch * _time_loop(_vector_stepper(batch, precision), max(5, 2000 // batch), seconds)
+
+
+def _paired(a, b, calls: int, seconds: float) -> float:
+    """Fastest burst of ``calls`` calls of ``a`` over that of ``b``, the two alternating
+    in this one process for about ``seconds`` in all."""
+    best = {a: float("inf"), b: float("inf")}
+    t_end = time.perf_counter() + seconds
+    while time.perf_counter() < t_end or max(best.values()) == float("inf"):
+        for step in (a, b):
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                step()
+            best[step] = min(best[step], time.perf_counter() - t0)
+    return best[a] / best[b]
+
+
+def bench_vector_over_core(seconds: float, batch: int) -> float:
+    """Throughput of ``make_vec`` over the core's step + observe at the same ``batch``
+    (float64), paired: alternating bursts in one process (see
+    :func:`bench_parallel_over_core`)."""
+    calls = max(5, 2000 // batch)
+    return _paired(_core_stepper(batch, "float64"), _vector_stepper(batch, "float64"), calls,
+                   seconds)
 
 
 def start_up() -> float:
@@ -291,6 +314,7 @@ def versions() -> str:
 
 
 MEASUREMENTS = {"parallel": bench_parallel, "parallel_over_core": bench_parallel_over_core,
+                "vector_over_core": bench_vector_over_core,
                 "mpe2": bench_mpe2, "vmas": bench_vmas,
                 "core": bench_core, "reset": bench_reset, "vector": bench_vector,
                 "start": start_up, "import": import_only, "numba_floor": numba_floor,
@@ -388,8 +412,10 @@ def main() -> None:
                            env=env_with_threads(2))
         rows.append((f"core step + observe, {name}", 1024, 2, tasks[name]))
     reset_s = _run(me, "reset", s, 1024, "procedural", reps=r, env=env_with_threads(2))
-    vector, vmas = {}, {}
+    vector, vmas, vector_over_core = {}, {}, {}
     for threads in (1, 2):
+        vector_over_core[threads] = _run(me, "vector_over_core", 3 * s, 4096, reps=r,
+                                         env=env_with_threads(threads))
         for precision in ("float64", "float32"):
             vector[threads, precision] = _run(me, "vector", s, 4096, precision, reps=r,
                                               env=env_with_threads(threads))
@@ -447,10 +473,13 @@ def main() -> None:
               f"{verdict(reset_s <= steps100)}")
     core_by = {(b, t): e for n, b, t, e in rows if n == "core step + observe, float64"}
     for threads in (1, 2):
-        v64, core = vector[threads, "float64"], core_by.get((4096, threads))
+        v64, core, paired = vector[threads, "float64"], core_by.get((4096, threads)), \
+            vector_over_core[threads]
+        if paired:
+            print(f"  make_vec / core at B = 4096, {threads} thread(s), paired in one process: "
+                  f"{paired:.2f}x (target >= 0.8x): {verdict(paired >= 0.8)}")
         if v64 and core:
-            print(f"  make_vec / core at B = 4096, {threads} thread(s): {v64 / core:.2f}x "
-                  f"(target >= 0.8x): {verdict(v64 / core >= 0.8)}")
+            print(f"    (the two rows above, measured apart: {v64 / core:.2f}x)")
     if par_over_core:
         print(f"  ParallelEnv step / core step + observe at B = 1, paired in one process: "
               f"{par_over_core:.2f}x the time (target <= 2x): {verdict(par_over_core <= 2.0)}")
@@ -475,6 +504,7 @@ def main() -> None:
                        "numba_floor_s": floor,
                        "procedural_reset_1024_s": reset_s,
                        "parallel_over_core_paired": par_over_core,
+                       "vector_over_core_paired": {str(t): v for t, v in vector_over_core.items()},
                        "load_before": os.getloadavg()[0]}, fh, indent=2)
 
 
