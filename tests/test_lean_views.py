@@ -122,7 +122,7 @@ def test_parallel_env_step_is_the_plain_path(mode):
 
 
 @pytest.mark.parametrize("bad", [0.5, np.zeros((1, 2)), np.zeros((2, 1)), np.zeros(3), "ab",
-                                 None, [0.1], np.array(["a", "b"])])
+                                 "12", b"12", None, [0.1], np.array(["a", "b"]), {0.1, 0.2}])
 def test_parallel_env_refuses_malformed_actions(bad):
     """The step's fast path (arrays of 2 written row by row) hands anything that is not 2
     numbers to the diagnosis: a ``ValueError`` that names the agent."""

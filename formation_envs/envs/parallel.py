@@ -235,7 +235,9 @@ class FormationParallelEnv(SimView, ParallelEnv):
             try:  # fast path: every agent with 2 numbers; anything else is diagnosed below
                 for agent, row in self._agent_rows:
                     a = actions[agent]
-                    if len(a) != 2:  # (a scalar raises TypeError; (2, k) fails to broadcast)
+                    # a scalar raises TypeError and (2, k) fails to broadcast; a string of
+                    # length 2 would broadcast its number
+                    if len(a) != 2 or isinstance(a, (str, bytes)):
                         break
                     row[...] = a
                 else:
