@@ -112,6 +112,10 @@ def test_parallel_env_step_is_the_plain_path(mode):
             np.testing.assert_array_equal(obs[agent], want_obs[i])
             assert obs[agent].dtype == want_obs.dtype
         assert infos[env.possible_agents[0]]["invalid_actions"] == int(twin.invalid_actions[0])
+        for flags, want in ((terms, result.terminated[0]), (truncs, result.truncated[0])):
+            assert flags == dict.fromkeys(env.possible_agents, bool(want))
+            assert all(type(f) is bool for f in flags.values())
+            flags[env.possible_agents[0]] = "mutated by the caller"  # a fresh dict each step
         kept.append({agent: o.copy() for agent, o in obs.items()})
         kept.append(obs)
         if not env.agents:

@@ -156,7 +156,7 @@ class FormationParallelEnv(SimView, ParallelEnv):
         self.state_space = state_box(self.config, dtype)
         self._init_step_helpers()
 
-    _STEP_HELPERS = ("_read_infos", "_control_buffer", "_agent_rows", "_by_agent")
+    _STEP_HELPERS = ("_read_infos", "_control_buffer", "_agent_rows", "_by_agent", "_flags_by_agent")
 
     def _init_step_helpers(self) -> None:
         """What the step reuses: the info reader, the control buffer with a view of each
@@ -167,6 +167,8 @@ class FormationParallelEnv(SimView, ParallelEnv):
         self._agent_rows = tuple(zip(self.possible_agents, self._control_buffer.actions[0],
                                      strict=True))
         self._by_agent = positional_dict(self.possible_agents)
+        self._flags_by_agent = {flag: dict.fromkeys(self.possible_agents, flag)
+                                for flag in (False, True)}
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
@@ -211,9 +213,8 @@ class FormationParallelEnv(SimView, ParallelEnv):
         obs = by_agent(sim.observe(self._obs_dtype)[0])
         rewards, infos = self._read_infos.rewards_and_infos(result)
         term, trunc = bool(result.terminated[0]), bool(result.truncated[0])
-        names = self.possible_agents
-        terminations = dict.fromkeys(names, term)
-        truncations = dict.fromkeys(names, trunc)
+        flags = self._flags_by_agent  # fresh copies of {agent: False} and {agent: True}
+        terminations, truncations = flags[term].copy(), flags[trunc].copy()
         if self._renderer is not None:
             self._renderer.record(sim.pose[0, :, :2])
         if term or trunc:
