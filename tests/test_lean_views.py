@@ -200,5 +200,6 @@ def test_step_helpers_survive_a_pickle():
     result = sim.step(np.zeros((1, config.m, 2)))
     reader, clone_sim = pickle.loads(pickle.dumps((AgentInfoReader(sim, 0, "abc"), sim)))
     rewards, infos = reader.rewards_and_infos(result)
-    assert infos == dict(zip("abc", agent_infos(sim, result), strict=True))
+    plain = info_arrays(sim, result)  # the per-key code, on the original simulator
+    assert infos == {name: agent_info(plain, 0, i) for i, name in enumerate("abc")}
     assert rewards == dict(zip("abc", result.reward[0].tolist(), strict=True))

@@ -158,18 +158,18 @@ class AgentInfoReader:
     def __call__(self, result: StepResult | None) -> dict[Any, dict[str, float | int]]:
         """The info dicts of env ``b``'s robots after ``result`` (``None``: after a reset),
         by agent."""
-        if result is None:
-            counters = _agent_rows(self._b, *self._state, self._no_terms, self._no_refinements,
-                                   self._with_clearance, self._with_separation, self._rows)
-            return self._infos(self._rows.tolist(), *counters)
         return self.rewards_and_infos(result)[1]
 
-    def rewards_and_infos(self, result: StepResult) -> tuple[dict[Any, float],
-                                                              dict[Any, dict[str, float | int]]]:
-        """After a step: the rewards of env ``b``'s robots (``result.reward[b]``) and their
-        info dicts, by agent."""
-        counters = _agent_rows(self._b, *self._state, result.table, result.refinements,
-                               self._with_clearance, self._with_separation, self._rows)
+    def rewards_and_infos(self, result: StepResult | None) -> tuple[
+            dict[Any, float], dict[Any, dict[str, float | int]]]:
+        """The rewards of env ``b``'s robots (``result.reward[b]``; zeros after a reset,
+        ``result=None``) and their info dicts, by agent."""
+        if result is None:
+            table, refinements = self._no_terms, self._no_refinements
+        else:
+            table, refinements = result.table, result.refinements
+        counters = _agent_rows(self._b, *self._state, table, refinements, self._with_clearance,
+                               self._with_separation, self._rows)
         rows = self._rows.tolist()
         return self._rewards(rows), self._infos(rows, *counters)
 

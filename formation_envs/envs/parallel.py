@@ -156,7 +156,7 @@ class FormationParallelEnv(SimView, ParallelEnv):
         self.state_space = state_box(self.config, dtype)
         self._init_step_helpers()
 
-    _STEP_HELPERS = ("_read_infos", "_control_buffer", "_agent_rows", "_by_agent", "_flags_by_agent")
+    _STEP_HELPERS = ("_read_infos", "_control_buffer", "_action_rows", "_by_agent", "_flags_by_agent")
 
     def _init_step_helpers(self) -> None:
         """What the step reuses: the info reader, the control buffer with a view of each
@@ -164,8 +164,8 @@ class FormationParallelEnv(SimView, ParallelEnv):
         generated functions do not survive a pickle)."""
         self._read_infos = AgentInfoReader(self.sim, 0, self.possible_agents)
         self._control_buffer = ControlBuffer(self.config, (1, self.config.m))
-        self._agent_rows = tuple(zip(self.possible_agents, self._control_buffer.actions[0],
-                                     strict=True))
+        self._action_rows = tuple(zip(self.possible_agents, self._control_buffer.actions[0],
+                                      strict=True))
         self._by_agent = positional_dict(self.possible_agents)
         self._flags_by_agent = {flag: dict.fromkeys(self.possible_agents, flag)
                                 for flag in (False, True)}
@@ -234,7 +234,7 @@ class FormationParallelEnv(SimView, ParallelEnv):
         """Write every agent's action into the control buffer's ``(1, m, 2)`` actions."""
         if type(actions) is dict and len(actions) == len(self.possible_agents):
             try:  # fast path: every agent with 2 numbers; anything else is diagnosed below
-                for agent, row in self._agent_rows:
+                for agent, row in self._action_rows:
                     a = actions[agent]
                     # a scalar raises TypeError and (2, k) fails to broadcast; a string of
                     # length 2 would broadcast its number
