@@ -305,12 +305,18 @@ def export_robotarium(policy: str, config: ScenarioConfig, out: str | os.PathLik
 
     Raises:
         ValueError: a config without the preset, a policy other than the expert or an SB3
-            actor-critic MLP, or a formation or path the script cannot carry.
+            actor-critic MLP, a formation or path the script cannot carry, or a barrier rps
+            does not have (obstacle rows, a magnitude limit other than 0.2 m/s).
     """
     if getattr(config, "preset", None) != "robotarium":
         raise ValueError("config: --format robotarium needs the Robotarium preset "
                          "(use --set preset=robotarium, or scenarios.get(name, "
                          "preset='robotarium'))")
+    barrier = config.barrier
+    if config.safety == "barrier" and (barrier.obstacles or barrier.magnitude_limit != 0.2):
+        raise ValueError("barrier: the script filters through rps's own certificate, which "
+                         "has no obstacle rows and clamps at 0.2 m/s; export with "
+                         "barrier.obstacles=false and barrier.magnitude_limit=0.2")
     if config.procedural is not None:
         if task_seed is None:
             raise ValueError("--task-seed: procedural draws a task at every reset; pass the "

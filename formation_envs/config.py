@@ -422,13 +422,21 @@ class BarrierConfig:
         safety_radius: Centre distance the robots keep [m], >= 0.12 (``rps`` refuses less).
         projection_distance: How far ahead of each robot its single-integrator point sits
             [m], in (0, 0.5].
-        magnitude_limit: Cap on each point's velocity before the QP [m/s], in (0, 0.2].
+        magnitude_limit: Cap on each point's velocity before the QP [m/s], in (0, 10]
+            (the Robotarium's 0.2 by default: raise it for faster scenarios, whose robots
+            it would otherwise slow to 0.2 m/s).
+        obstacles: Also keep every robot off every obstacle of its task (not in rps, whose
+            arena has none): one more row per robot and obstacle (docs/method.md §17).
+        obstacle_margin: With ``obstacles``, the gap each robot's body keeps from every
+            obstacle's edge [m], in [0, 1].
     """
 
     gain: float = 100.0
     safety_radius: float = 0.12
     projection_distance: float = 0.05
     magnitude_limit: float = 0.2
+    obstacles: bool = False
+    obstacle_margin: float = 0.02
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -439,7 +447,10 @@ class BarrierConfig:
             "barrier.projection_distance", self.projection_distance, low=0.0, high=0.5,
             low_inclusive=False))
         set_(self, "magnitude_limit", val.real("barrier.magnitude_limit", self.magnitude_limit,
-                                               low=0.0, high=0.2, low_inclusive=False))
+                                               low=0.0, high=10.0, low_inclusive=False))
+        set_(self, "obstacles", val.boolean("barrier.obstacles", self.obstacles))
+        set_(self, "obstacle_margin", val.real("barrier.obstacle_margin", self.obstacle_margin,
+                                               low=0.0, high=1.0))
 
 
 def _arena(value: Any) -> tuple[float, float, float, float] | None:

@@ -49,8 +49,26 @@ and four rows per robot for the boundary
 1/(m^2 s) there.)
 
 Rows are ordered as rps builds them: the pairs :math:`(0,1), (0,2), \dots, (m-2, m-1)`, then
-the four boundary rows of robot 0, of robot 1, ... With every :math:`h \ge 0` and every
-point inside the shrunk boundary, :math:`u = 0` is feasible.
+the four boundary rows of robot 0, of robot 1, ...
+
+**Obstacles** (not in rps; none unless given). For each robot :math:`i` and each disc
+obstacle :math:`k` with centre :math:`c_k` and radius :math:`R_k` [m], one more row after
+the walls (robot 0's obstacles first), with :math:`e = p_i - c_k`,
+:math:`\rho_k = R_k + \delta + l` (:math:`\delta` the ``obstacle_clearance``: the
+robot's body radius plus a margin) and :math:`h = \|e\|^2 - \rho_k^2`:
+
+.. math::
+
+    -2 e^\top u_i \le \gamma\, h^3 .
+
+The obstacle does not move, so this is the pair row with :math:`u_j = 0`: it keeps
+:math:`\dot h \ge -\gamma h^3`, hence :math:`h \ge 0` along the continuous-time flow
+from a safe start. The body's centre lies :math:`l` behind its point, so
+:math:`\|p_i - c_k\| \ge \rho_k` keeps the centre at least :math:`R_k + \delta` from
+the obstacle's centre: the body at least the margin off the obstacle's edge.
+
+With every :math:`h \ge 0` and every point inside the shrunk boundary, :math:`u = 0` is
+feasible.
 
 **Back to the unicycle.**
 :math:`v_i = \cos\theta_i\, u_{i,x} + \sin\theta_i\, u_{i,y}`,
@@ -86,14 +104,15 @@ ones with no multiplier able to give way proves the problem infeasible.
   negative status.
 
 **Kernel contract** (:func:`barrier_kernel`, callable from other numba kernels):
-``barrier_kernel(pose, controls, params, scratch) -> int`` with ``pose`` ``(m, 3)``
-float64 (x, y, theta), ``controls`` ``(m, 2)`` float64 (v, omega), filtered in place,
-``params`` the packed float64 array of :func:`barrier_params`, and ``scratch`` a contiguous
-float64 1-D array of at least :func:`barrier_scratch_size` ``(m)`` entries (its first ``2 m`` hold the
-filtered single-integrator velocities ``u`` on return). The status is the number of
-active-set steps (``>= 0``: solved) or one of :data:`INFEASIBLE`, :data:`ITERATION_CAP`,
-:data:`NOT_FINITE`, :data:`SCRATCH_TOO_SMALL`; on any negative status the controls are set
-to zero.
+``barrier_kernel(pose, controls, params, obstacles, scratch) -> int`` with ``pose``
+``(m, 3)`` float64 (x, y, theta), ``controls`` ``(m, 2)`` float64 (v, omega), filtered in
+place, ``params`` the packed float64 array of :func:`barrier_params`, ``obstacles``
+``(K, 3)`` float64 (x, y, radius [m]; ``K = 0``: rps's certificate), and ``scratch`` a
+contiguous float64 1-D array of at least :func:`barrier_scratch_size` ``(m, K)`` entries
+(its first ``2 m`` hold the filtered single-integrator velocities ``u`` on return). The
+status is the number of active-set steps (``>= 0``: solved) or one of :data:`INFEASIBLE`,
+:data:`ITERATION_CAP`, :data:`NOT_FINITE`, :data:`SCRATCH_TOO_SMALL`; on any negative status
+the controls are set to zero.
 """
 
 from __future__ import annotations
@@ -113,7 +132,10 @@ P_PROJECTION = 2  #: projection distance l [m]
 P_MAGNITUDE = 3  #: clamp of the points' speed [m/s]
 P_X_MIN, P_X_MAX, P_Y_MIN, P_Y_MAX = 4, 5, 6, 7  #: boundary [m]
 P_OMEGA_LIMIT = 8  #: clamp of the returned angular velocity [rad/s]
-N_PARAMS = 9  #: length of the packed parameter array
+P_OBSTACLE_CLEARANCE = 9  #: distance a robot's centre keeps off an obstacle's edge [m]
+N_PARAMS = 10  #: length of the packed parameter array
+#: Largest ``magnitude_limit`` accepted [m/s] (the Robotarium's is 0.2).
+MAX_MAGNITUDE = 10.0
 
 # Status codes (negative: failure; the controls are then zero).
 INFEASIBLE = -1  #: no velocity satisfies every constraint
@@ -133,14 +155,15 @@ def qp_scratch_size(n: int, p: int) -> int:
     return 2 * n * n + 5 * n + 2 * p
 
 
-def barrier_constraints(m: int) -> int:
-    """Number of rows of the barrier QP for ``m`` robots: ``m (m-1) / 2`` pairs + ``4 m``."""
-    return m * (m - 1) // 2 + 4 * m
+def barrier_constraints(m: int, k: int = 0) -> int:
+    """Number of rows of the barrier QP for ``m`` robots and ``k`` obstacles:
+    ``m (m-1) / 2`` pairs + ``4 m`` walls + ``m k`` obstacle rows."""
+    return m * (m - 1) // 2 + 4 * m + m * k
 
 
-def barrier_scratch_size(m: int) -> int:
-    """Scratch length of :func:`barrier_kernel` for ``m`` robots."""
-    n, p = 2 * m, barrier_constraints(m)
+def barrier_scratch_size(m: int, k: int = 0) -> int:
+    """Scratch length of :func:`barrier_kernel` for ``m`` robots and ``k`` obstacles."""
+    n, p = 2 * m, barrier_constraints(m, k)
     return 4 * n + p * n + p + qp_scratch_size(n, p)
 
 
@@ -310,15 +333,17 @@ def qp_identity(a: np.ndarray, b: np.ndarray, d: np.ndarray, u: np.ndarray,
 
 @kernel
 def barrier_kernel(pose: np.ndarray, controls: np.ndarray, params: np.ndarray,
-                   scratch: np.ndarray) -> int:
+                   obstacles: np.ndarray, scratch: np.ndarray) -> int:
     """Filter ``controls`` ``(m, 2)`` (v [m/s], omega [rad/s]) in place through the barrier
-    certificate at ``pose`` ``(m, 3)``; ``params`` from :func:`barrier_params`, ``scratch``
-    of at least :func:`barrier_scratch_size` ``(m)`` float64 entries. Returns the status
-    (module docstring); on a negative status the controls are zero.
+    certificate at ``pose`` ``(m, 3)``, keeping off the ``obstacles`` ``(K, 3)`` (x, y,
+    radius [m]); ``params`` from :func:`barrier_params`, ``scratch`` of at least
+    :func:`barrier_scratch_size` ``(m, K)`` float64 entries. Returns the status (module
+    docstring); on a negative status the controls are zero.
     """
     m = pose.shape[0]
+    n_obstacles = obstacles.shape[0]
     n = 2 * m
-    p = m * (m - 1) // 2 + 4 * m
+    p = m * (m - 1) // 2 + 4 * m + m * n_obstacles
     if scratch.shape[0] < 4 * n + p * n + p + 2 * n * n + 5 * n + 2 * p:
         for i in range(m):
             controls[i, 0] = 0.0
@@ -330,6 +355,7 @@ def barrier_kernel(pose: np.ndarray, controls: np.ndarray, params: np.ndarray,
     x_min, x_max = params[P_X_MIN], params[P_X_MAX]
     y_min, y_max = params[P_Y_MIN], params[P_Y_MAX]
     omega_limit = params[P_OMEGA_LIMIT]
+    obstacle_gap = params[P_OBSTACLE_CLEARANCE] + ell
     radius = params[P_SAFETY_RADIUS] + ell
     u = scratch[0:n]
     d = scratch[n:2 * n]
@@ -342,6 +368,9 @@ def barrier_kernel(pose: np.ndarray, controls: np.ndarray, params: np.ndarray,
     finite = True
     for j in range(N_PARAMS):
         finite = finite and math.isfinite(params[j])
+    for k in range(n_obstacles):
+        for c in range(3):
+            finite = finite and math.isfinite(obstacles[k, c])
     # Projected points, their velocities, the clamp.
     for i in range(m):
         c, s = math.cos(pose[i, 2]), math.sin(pose[i, 2])
@@ -392,6 +421,16 @@ def barrier_kernel(pose: np.ndarray, controls: np.ndarray, params: np.ndarray,
         a[row + 3, 2 * i] = -1.0
         b[row + 3] = wall * (-x_min - half + x) ** 3
         row += 4
+    for i in range(m):  # the obstacles (none in rps): pair rows whose partner stands still
+        for k in range(n_obstacles):
+            ex = pt[2 * i] - obstacles[k, 0]
+            ey = pt[2 * i + 1] - obstacles[k, 1]
+            reach = obstacles[k, 2] + obstacle_gap
+            h = ex * ex + ey * ey - reach * reach
+            a[row, 2 * i] = -2.0 * ex
+            a[row, 2 * i + 1] = -2.0 * ey
+            b[row] = gain * h * h * h
+            row += 1
     status = qp_identity(a, b, d, u, work)
     if status < 0:
         for i in range(m):
@@ -409,7 +448,8 @@ def barrier_kernel(pose: np.ndarray, controls: np.ndarray, params: np.ndarray,
 def barrier_params(*, barrier_gain: float = 100.0, safety_radius: float = 0.12,
                    projection_distance: float = 0.05, magnitude_limit: float = 0.2,
                    boundary: Sequence[float] = (-1.6, 1.6, -1.0, 1.0),
-                   angular_velocity_limit: float = math.pi) -> np.ndarray:
+                   angular_velocity_limit: float = math.pi,
+                   obstacle_clearance: float = 0.0) -> np.ndarray:
     """The validated, packed float64 parameters of :func:`barrier_kernel` (length
     :data:`N_PARAMS`; layout ``P_*``). Arguments as :func:`unicycle_barrier`;
     ``angular_velocity_limit`` [rad/s] clips the returned omega (rps's default, pi).
@@ -420,8 +460,10 @@ def barrier_params(*, barrier_gain: float = 100.0, safety_radius: float = 0.12,
     gain = positive("barrier_gain", barrier_gain)
     radius = real("safety_radius", safety_radius, low=0.12)
     ell = positive("projection_distance", projection_distance)
-    limit = real("magnitude_limit", magnitude_limit, low=0.0, low_inclusive=False, high=0.2)
+    limit = real("magnitude_limit", magnitude_limit, low=0.0, low_inclusive=False,
+                 high=MAX_MAGNITUDE)
     omega_limit = positive("angular_velocity_limit", angular_velocity_limit, allow_inf=True)
+    clearance = real("obstacle_clearance", obstacle_clearance, low=0.0, high=10.0)
     box = array("boundary", boundary, (4,))
     if not box[0] < box[1]:
         raise ValueError(f"boundary: expected x_min < x_max, got x_min={box[0]:g}, x_max={box[1]:g}")
@@ -431,13 +473,16 @@ def barrier_params(*, barrier_gain: float = 100.0, safety_radius: float = 0.12,
     out[P_GAIN], out[P_SAFETY_RADIUS], out[P_PROJECTION], out[P_MAGNITUDE] = gain, radius, ell, limit
     out[P_X_MIN:P_Y_MAX + 1] = box
     out[P_OMEGA_LIMIT] = omega_limit
+    out[P_OBSTACLE_CLEARANCE] = clearance
     return out
 
 
 def unicycle_barrier(poses: np.ndarray, controls: np.ndarray, *, barrier_gain: float = 100.0,
                      safety_radius: float = 0.12, projection_distance: float = 0.05,
                      magnitude_limit: float = 0.2,
-                     boundary: Sequence[float] = (-1.6, 1.6, -1.0, 1.0)) -> np.ndarray:
+                     boundary: Sequence[float] = (-1.6, 1.6, -1.0, 1.0),
+                     obstacles: np.ndarray | None = None,
+                     obstacle_clearance: float = 0.0) -> np.ndarray:
     """The controls closest to ``controls`` that the barrier certificate allows.
 
     Args:
@@ -447,11 +492,15 @@ def unicycle_barrier(poses: np.ndarray, controls: np.ndarray, *, barrier_gain: f
         safety_radius: r_s >= 0.12 m (rps's bound, the robot's diameter); the points keep
             ``safety_radius + projection_distance`` apart.
         projection_distance: l > 0 m, how far ahead of each robot its point lies.
-        magnitude_limit: clamp of each point's speed, in (0, 0.2] m/s. rps's
-            ``create_unicycle_barrier_certificate_with_boundary`` ignores its own argument and
-            always clamps at 0.2 m/s; this function applies the value given (same result at
-            the default).
+        magnitude_limit: clamp of each point's speed, in (0, 10] m/s (the Robotarium's
+            0.2 by default). rps's ``create_unicycle_barrier_certificate_with_boundary``
+            ignores its own argument and always clamps at 0.2 m/s; this function applies
+            the value given (same result at the default).
         boundary: ``(x_min, x_max, y_min, y_max)`` [m] with ``x_min < x_max``, ``y_min < y_max``.
+        obstacles: ``(K, 3)`` discs (x [m], y [m], radius [m] >= 0) to keep off (not in rps);
+            ``None``: none, rps's certificate.
+        obstacle_clearance: How far each robot's centre keeps off every obstacle's edge
+            [m], in [0, 10]: its body radius plus a margin.
 
     Returns:
         New ``(m, 2)`` float64 controls (v, omega), omega clipped to ``[-pi, pi]``. Where the
@@ -462,14 +511,20 @@ def unicycle_barrier(poses: np.ndarray, controls: np.ndarray, *, barrier_gain: f
     """
     params = barrier_params(barrier_gain=barrier_gain, safety_radius=safety_radius,
                             projection_distance=projection_distance,
-                            magnitude_limit=magnitude_limit, boundary=boundary)
+                            magnitude_limit=magnitude_limit, boundary=boundary,
+                            obstacle_clearance=obstacle_clearance)
     pose = np.ascontiguousarray(array("poses", poses, (None, 3)))
     m = pose.shape[0]
     if m < 1:
         raise ValueError("poses: expected at least one robot, got shape (0, 3)")
     out = np.ascontiguousarray(array("controls", controls, (m, 2)))
-    scratch = np.empty(barrier_scratch_size(m))
-    args = (pose, out, params, scratch)
+    discs = np.zeros((0, 3)) if obstacles is None else np.ascontiguousarray(
+        array("obstacles", obstacles, (None, 3)))
+    if np.any(discs[:, 2] < 0.0):
+        raise ValueError("obstacles: expected radii >= 0 in column 2, got "
+                         f"{discs[:, 2].min():g}")
+    scratch = np.empty(barrier_scratch_size(m, discs.shape[0]))
+    args = (pose, out, params, discs, scratch)
     ensure_compiled(barrier_kernel, args)
     barrier_kernel(*args)
     return out

@@ -64,6 +64,7 @@ from .safety import (
 from .safety import (
     P_GAIN,
     P_MAGNITUDE,
+    P_OBSTACLE_CLEARANCE,
     P_OMEGA_LIMIT,
     P_PROJECTION,
     P_SAFETY_RADIUS,
@@ -87,15 +88,17 @@ MODEL = np.dtype([
     ("wheel_limit", "f8"), ("half_base", "f8"), ("arena_x0", "f8"), ("arena_x1", "f8"),
     ("arena_y0", "f8"), ("arena_y1", "f8"),
     # the barrier certificate (safety = "barrier"): gain, safety radius, projection
-    # distance [m], magnitude limit [m/s] (formation_envs.safety)
+    # distance [m], magnitude limit [m/s], how far a robot's centre keeps off an obstacle's
+    # edge [m] (formation_envs.safety)
     ("barrier_gain", "f8"), ("barrier_radius", "f8"), ("barrier_projection", "f8"),
-    ("barrier_magnitude", "f8"),
+    ("barrier_magnitude", "f8"), ("barrier_clearance", "f8"),
     # observation clips and the last action's bounds
     ("position_clip", "f8"), ("velocity_clip", "f8"), ("acceleration_clip", "f8"),
     ("v_bound", "f8"), ("omega_bound", "f8"),
     # sizes and switches
     ("m", "i8"), ("substeps", "i8"), ("n_nb", "i8"), ("n_ob", "i8"), ("n_flags", "i8"),
     ("terminate_on_collision", "i8"), ("terminate_outside_arena", "i8"), ("barrier", "i8"),
+    ("barrier_obstacles", "i8"),
     # where the path, formation, obstacles and reward weights sit in the packed tables
     ("path_kind", "i8"), ("path_f0", "i8"), ("path_f1", "i8"), ("path_i0", "i8"),
     ("path_i1", "i8"), ("form_kind", "i8"), ("form_f0", "i8"), ("form_f1", "i8"),
@@ -209,6 +212,8 @@ def pack(config: ScenarioConfig, layout: ObservationLayout,
         "barrier_radius": config.barrier.safety_radius,
         "barrier_projection": config.barrier.projection_distance,
         "barrier_magnitude": config.barrier.magnitude_limit,
+        "barrier_obstacles": int(config.barrier.obstacles),
+        "barrier_clearance": config.robot_radius + config.barrier.obstacle_margin,
         "path_kind": path_kind, "path_f0": starts[0], "path_f1": starts[1],
         "path_i0": istarts[0], "path_i1": istarts[1],
         "form_kind": form_kind, "form_f0": starts[1], "form_f1": starts[2],
@@ -246,10 +251,11 @@ def _task(tables: Tables, b: int) -> Task:
                 floats[p.reward_f0:p.reward_f0 + len(W)])
 
 
-def workspace_size(m: int) -> int:
-    """Floats of scratch one chunk of envs needs (:func:`_workspace`)."""
+def workspace_size(m: int, k: int = 0) -> int:
+    """Floats of scratch one chunk of envs needs (:func:`_workspace`) with ``m`` robots and
+    up to ``k`` obstacles per env."""
     return N_PLANAR * 2 * m + N_PER_ROBOT * m + 4 * m + 6 + N_BARRIER_PARAMS \
-        + barrier_scratch_size(m)
+        + barrier_scratch_size(m, k)
 
 
 @kernel(inline=True)
@@ -325,9 +331,11 @@ def _derive_env(task: Task, b: int, ws: Workspace, xt: np.ndarray, s0: np.ndarra
 
 
 @kernel(inline=True)
-def _barrier(p: Any, pose: np.ndarray, controls: np.ndarray, ws: Workspace) -> None:
-    """Env ``p``'s saturated ``controls (m, 2)`` through the unicycle barrier certificate at
-    ``pose (m, 3)``, with the arena's walls as its boundary, then saturated again."""
+def _barrier(task: Task, pose: np.ndarray, controls: np.ndarray, ws: Workspace) -> None:
+    """The env's saturated ``controls (m, 2)`` through the unicycle barrier certificate at
+    ``pose (m, 3)``, with the arena's walls as its boundary (and the task's obstacles when
+    ``barrier.obstacles`` is on), then saturated again."""
+    p = task.p
     bp = ws.barrier_params
     bp[P_GAIN], bp[P_SAFETY_RADIUS] = p.barrier_gain, p.barrier_radius
     bp[P_PROJECTION], bp[P_MAGNITUDE] = p.barrier_projection, p.barrier_magnitude
@@ -336,7 +344,9 @@ def _barrier(p: Any, pose: np.ndarray, controls: np.ndarray, ws: Workspace) -> N
     bp[P_Y_MIN] = max(p.arena_y0, -OPEN_BOUNDARY)
     bp[P_Y_MAX] = min(p.arena_y1, OPEN_BOUNDARY)
     bp[P_OMEGA_LIMIT] = math.pi  # rps's si-to-unicycle map clamps omega to pi
-    barrier_kernel(pose, controls, bp, ws.barrier_scratch)
+    bp[P_OBSTACLE_CLEARANCE] = p.barrier_clearance
+    obstacles = task.obstacles if p.barrier_obstacles != 0 else task.obstacles[:0]
+    barrier_kernel(pose, controls, bp, obstacles, ws.barrier_scratch)
     for i in range(controls.shape[0]):
         controls[i, 0], controls[i, 1] = saturate_controls(
             controls[i, 0], controls[i, 1], p.v_max, p.omega_max, p.wheel_limit, p.half_base)
@@ -371,7 +381,7 @@ def _step_chunk(lo: int, hi: int, tables: Tables, state: SimState, inputs: StepI
                 inputs.controls[b, i, 0], inputs.controls[b, i, 1], p.v_max, p.omega_max,
                 p.wheel_limit, p.half_base)
         if p.barrier != 0:  # the certificate's controls, saturated again (safety.py)
-            _barrier(p, pose[b], controls[b], ws)
+            _barrier(task, pose[b], controls[b], ws)
         for i in range(m):
             applied[b, i, 0] = controls[b, i, 0] + inputs.actuation_noise[b, i, 0]
             applied[b, i, 1] = controls[b, i, 1] + inputs.actuation_noise[b, i, 1]
@@ -454,7 +464,7 @@ def step_serial(record, floats, ints, pose, xt, s0, arc, controls, applied, prev
     state is not finite. The arguments are the fields of :data:`Tables`, :data:`SimState`,
     :data:`StepInputs`, :data:`DerivedState` and :data:`StepOutputs`, flat (numba types flat
     arguments fastest at the Python boundary), then ``max_cycles``, ``chunks``,
-    ``scratch (chunks, workspace_size(m))`` and ``scratch_i`` (unused here)."""
+    ``scratch (chunks, workspace_size(m, k))`` and ``scratch_i`` (unused here)."""
     return _step_chunk(0, pose.shape[0], Tables(record, floats, ints),
                        SimState(pose, xt, s0, arc, controls, applied, previous, steps),
                        StepInputs(u_in, act_noise), DerivedState(robot_d, env_d),
@@ -828,7 +838,7 @@ class FormationSim:
         # per-chunk scratch of the kernels (they allocate nothing)
         self._max_chunks = min(b, 4 * numba.config.NUMBA_NUM_THREADS)
         n_keys = max(m, k_max, 1)
-        self._scratch = np.zeros((self._max_chunks, max(workspace_size(m), 2 * m + n_keys)))
+        self._scratch = np.zeros((self._max_chunks, max(workspace_size(m, k_max), 2 * m + n_keys)))
         self._scratch_i = np.zeros((self._max_chunks, n_keys), dtype=np.int64)
         nc = config.noise
         #: Per-robot noise standard deviations: measured x, y, heading; applied v, omega.

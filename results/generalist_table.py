@@ -4,7 +4,7 @@ freshly drawn ``procedural`` tasks; ``--row generalist``, the default, or
 scenario's split, beside the expert on the same episodes (issue 18, item 3).
 
     python results/generalist_table.py [--row generalist] [--episodes 20] [--split test]
-        [--dir results/procedural] [--out results/procedural]
+        [--dir results/procedural] [--out results/procedural] [--barrier]
 
 Every policy, the expert included, runs with the observation layout the runs were trained
 with (``observation.n_neighbors = 8`` with ``neighbor_mask``, ``n_obstacles = 3``: one
@@ -12,6 +12,10 @@ vector for 2 to 9 robots and 0 to 3 obstacles; the expert reads only its own slo
 padding does not change it). Seeds are 1000 + episode, as in results/regenerate.sh. Writes
 ``<row>_<split>.json`` (every cell's aggregate, the settings, the wall time) and
 ``<row>_<split>.md`` (the table results/README.md quotes).
+
+``--barrier`` runs every policy, the expert included, through the barrier certificate
+with its obstacle rows (:data:`BARRIER`: ``safety="barrier"``, ``barrier.obstacles``, a
+magnitude limit above the scenarios' speeds) and writes ``<row>_<split>_barrier.*``.
 """
 
 from __future__ import annotations
@@ -30,24 +34,30 @@ from formation_envs import scenarios
 SEED = 1000
 ROOT = os.path.dirname(os.path.abspath(__file__))
 METRICS = ("finish_rate", "tail_tracking_error", "contact_share", "obstacle_collisions",
-           "control_effort")
+           "control_effort", "min_obstacle_clearance")
+#: ``--barrier``: the certificate keeps every robot 0.02 m off every obstacle's edge (and
+#: the robots' centres 0.12 m apart); its 2.5 m/s point-speed clamp lies above what the
+#: scenarios' robots reach (v_max 2 m/s), so it does not slow them.
+BARRIER = {"safety": "barrier",
+           "barrier": {"obstacles": True, "magnitude_limit": 2.5, "obstacle_margin": 0.02}}
 
 
 def _cell(name: str, policy: str, episodes: int, split: str,
-          observation: dict[str, Any]) -> dict[str, Any]:
+          observation: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     start = time.perf_counter()
     _, result, _ = evaluate(name, policy, episodes=episodes, seed=SEED, split=split,
-                            overrides={"observation": observation})
+                            overrides={"observation": observation, **extra})
     agg = result["aggregate"]
     per = result["per_episode"]
-    return {**{k: agg[k]["mean"] for k in METRICS},
+    return {**{k: (agg[k] or {}).get("mean") if k in agg else None for k in METRICS},
             "min_robot_separation": min(ep["min_robot_separation"] for ep in per),
             "wall_s": time.perf_counter() - start}
 
 
 def rows(episodes: int, split: str, row: str = "generalist",
-         folder: str = os.path.join(ROOT, "procedural")
+         folder: str = os.path.join(ROOT, "procedural"), extra: dict[str, Any] | None = None
          ) -> tuple[list[str], list[dict[str, Any]]]:
+    extra = extra or {}
     runs = []
     for path in sorted(glob.glob(os.path.join(folder, f"{row}_s*", "run.json"))):
         status = read_run_file(os.path.dirname(path)).get("status")
@@ -62,9 +72,9 @@ def rows(episodes: int, split: str, row: str = "generalist",
     out = []
     for name in scenarios.names():
         row = {"scenario": name, "m": scenarios.get(name).m,
-               "expert": _cell(name, "expert", episodes, split, observation)}
+               "expert": _cell(name, "expert", episodes, split, observation, extra)}
         for label, run in zip(labels, runs, strict=True):
-            row[label] = _cell(name, run, episodes, split, observation)
+            row[label] = _cell(name, run, episodes, split, observation, extra)
         out.append(row)
         cells = " ".join(f"{row[k]['finish_rate']:.2f}/{row[k]['tail_tracking_error']:.3f}"
                          for k in ["expert", *labels])
@@ -99,17 +109,20 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--split", choices=("train", "test"), default="test")
     parser.add_argument("--out", default=os.path.join(ROOT, "procedural"))
+    parser.add_argument("--barrier", action="store_true",
+                        help="every policy through the barrier certificate with obstacle rows")
     args = parser.parse_args()
     start = time.perf_counter()
-    labels, table = rows(args.episodes, args.split, args.row, args.dir)
+    extra = BARRIER if args.barrier else {}
+    labels, table = rows(args.episodes, args.split, args.row, args.dir, extra)
     doc = {"split": args.split, "seeds": [SEED, SEED + args.episodes - 1], "runs": labels,
-           "wall_s": time.perf_counter() - start, "rows": table}
+           "overrides": extra, "wall_s": time.perf_counter() - start, "rows": table}
     os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, f"{args.row}_{args.split}.json"), "w",
-              encoding="utf-8") as fh:
+    stem = f"{args.row}_{args.split}" + ("_barrier" if args.barrier else "")
+    with open(os.path.join(args.out, f"{stem}.json"), "w", encoding="utf-8") as fh:
         json.dump(doc, fh, indent=1)
     text = markdown(labels, table)
-    with open(os.path.join(args.out, f"{args.row}_{args.split}.md"), "w", encoding="utf-8") as fh:
+    with open(os.path.join(args.out, f"{stem}.md"), "w", encoding="utf-8") as fh:
         fh.write(text)
     print(text)
 

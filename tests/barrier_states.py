@@ -92,3 +92,41 @@ def si_to_uni(pose: np.ndarray, u: np.ndarray, ell: float = ELL,
     ux, uy = u[0::2], u[1::2]
     return np.column_stack([c * ux + s * uy,
                             np.clip((-s * ux + c * uy) / ell, -omega_limit, omega_limit)])
+
+
+def random_obstacle_state(rng: np.random.Generator, m: int, k: int, clearance: float
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(pose (m, 3), controls (m, 2), obstacles (k, 3))``: a :func:`random_state` and ``k``
+    discs (x, y, radius), each placed just outside the reach ``radius + clearance + ELL`` of
+    a robot's point, most of them ahead of it (so that their rows are active), none within
+    any point's reach (``u = 0`` stays feasible)."""
+    pose, controls = random_state(rng, m)
+    pts = pose[:, :2] + ELL * np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
+    discs: list[np.ndarray] = []
+    while len(discs) < k:
+        j = int(rng.integers(m))
+        radius = rng.uniform(0.0, 0.3)
+        angle = pose[j, 2] + rng.normal(0.0, 0.6)  # mostly ahead of robot j
+        centre = pts[j] + (radius + clearance + ELL + rng.uniform(1e-3, 0.1)) * np.array(
+            [np.cos(angle), np.sin(angle)])
+        if np.all(np.linalg.norm(pts - centre, axis=1) > (radius + clearance + ELL) * (1 + 1e-6)):
+            discs.append(np.array([centre[0], centre[1], radius]))
+    return pose, controls, np.array(discs)
+
+
+def obstacle_rows(pose: np.ndarray, obstacles: np.ndarray, clearance: float,
+                  gain: float = GAIN, ell: float = ELL) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, b)`` of the obstacle rows, written out from docs/method.md §17: for robot i (outer)
+    and disc k (inner), ``-2 (p_i - c_k)' u_i <= gain h^3`` with
+    ``h = |p_i - c_k|^2 - (R_k + clearance + ell)^2``."""
+    m = pose.shape[0]
+    pts = pose[:, :2] + ell * np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
+    rows, rhs = [], []
+    for i in range(m):
+        for cx, cy, radius in obstacles:
+            e = pts[i] - np.array([cx, cy])
+            row = np.zeros(2 * m)
+            row[2 * i:2 * i + 2] = -2 * e
+            rows.append(row)
+            rhs.append(gain * (e @ e - (radius + clearance + ell) ** 2) ** 3)
+    return np.array(rows).reshape(-1, 2 * m), np.array(rhs)

@@ -53,6 +53,10 @@ def test_override_example_from_the_docs():
     ({"path": {"bogus": 1.0}}, "path.bogus"),
     ({"formation": {"leader_weights": (1.0, -1.0, 1.0)}}, "formation.leader_weights"),
     ({"colour": "red"}, "colour"),
+    ({"barrier": {"magnitude_limit": 10.5}}, "barrier.magnitude_limit"),
+    ({"barrier": {"obstacles": "yes"}}, "barrier.obstacles"),
+    ({"barrier": {"obstacle_margin": -0.01}}, "barrier.obstacle_margin"),
+    ({"barrier": {"obstacle_margin": 1.5}}, "barrier.obstacle_margin"),
 ])
 def test_invalid_configuration_names_the_field(overrides, field):
     with pytest.raises(ValueError) as info:

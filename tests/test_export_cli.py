@@ -161,6 +161,12 @@ def test_robotarium_refusals(tmp_path, capsys):
     config = scenarios.get("triangle", preset="robotarium")
     with pytest.raises(ValueError, match="exports 'expert' or an SB3 PPO/A2C MlpPolicy run"):
         export.export_robotarium("random", config, out)
+    # rps's certificate has no obstacle rows and clamps at 0.2 m/s
+    for barrier in ({"obstacles": True}, {"magnitude_limit": 0.15}):
+        with pytest.raises(ValueError, match="^barrier: the script filters through rps"):
+            export.export_robotarium("expert", scenarios.get(
+                "triangle_obstacle", preset="robotarium", barrier=barrier), out)
+    assert not out.exists()
     # a run trained without the preset
     assert export.main(["--policy", RUN, "--format", "robotarium", "--out", str(out)]) == 2
     assert "preset=robotarium" in capsys.readouterr().err and not out.exists()

@@ -181,6 +181,55 @@ def test_the_barrier_keeps_a_head_on_pair_apart():
     assert gaps["barrier"] > RPS["diameter"]
 
 
+# -- the barrier with obstacle rows (barrier.obstacles) ---------------------------------------
+
+OBSTACLE_BARRIER = {"safety": "barrier",
+                    "barrier": {"obstacles": True, "magnitude_limit": 2.0, "obstacle_margin": 0.02}}
+
+
+@pytest.mark.parametrize("name", ["triangle_obstacle", "procedural"])
+def test_the_barrier_with_obstacles_in_the_step_is_unicycle_barrier(name):
+    """barrier.obstacles: the step's commanded controls are unicycle_barrier's output with
+    each env's own obstacles (procedural: every env its drawn ones), the body radius plus
+    the margin as clearance and no walls, saturated to the box again."""
+    cfg = scenarios.get(name, **OBSTACLE_BARRIER)
+    assert cfg.arena is None and cfg.wheel_limit == math.inf  # box saturation only
+    sim = make_sim(cfg, num_envs=4)
+    sim.reset(seeds=[3, 4, 5, 6])
+    tasks = sim.tasks or [cfg] * 4
+    assert any(len(t.obstacles) > 0 for t in tasks)
+    rng = np.random.default_rng(1)
+    limits = np.array([cfg.v_max, cfg.omega_max])
+    for _ in range(30):
+        pose = sim.pose.copy()
+        u = rng.uniform(-1, 1, size=(4, cfg.m, 2)) * [1.0, 2.0]
+        sim.step(u)
+        for b in range(4):
+            sat = np.clip(u[b], -limits, limits)
+            want = unicycle_barrier(pose[b], sat, magnitude_limit=2.0,
+                                    boundary=(-1e6, 1e6, -1e6, 1e6),
+                                    obstacles=np.array(tasks[b].obstacles).reshape(-1, 3),
+                                    obstacle_clearance=cfg.robot_radius + 0.02)
+            np.testing.assert_allclose(sim.controls[b], np.clip(want, -limits, limits),
+                                       rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["triangle_obstacle", "column_obstacles"])
+def test_the_barrier_keeps_the_robots_off_the_obstacles(name):
+    """The expert without its avoidance term drives through the obstacles; with the
+    obstacle rows its robots keep the margin and still finish the path."""
+    free = with_overrides(scenarios.get(name), obstacle_gain=0.0)
+    out = {}
+    for label, cfg in (("none", free), ("barrier", with_overrides(free, **OBSTACLE_BARRIER))):
+        tr = simulate(cfg, "expert", seed=0)
+        out[label] = (float(tr.clearance.min()),
+                      episode_metrics(tr.arrays(), cfg, tr.terminated_at))
+    assert out["none"][0] < 0.0 and out["none"][1]["obstacle_collisions"] > 0
+    clearance, barrier = out["barrier"]
+    assert clearance >= 0.02 - 1e-3
+    assert barrier["obstacle_collisions"] == 0 and barrier["time_to_finish"] is not None
+
+
 # -- procedural under the preset: every draw fits the arena ----------------------------------
 
 

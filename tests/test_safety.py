@@ -30,17 +30,32 @@ from formation_envs import safety
 from formation_envs.jit import kernel
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from barrier_states import BOX, ELL, GAIN, RADIUS, random_states, rps_qp, si_to_uni
+from barrier_states import (
+    BOX,
+    ELL,
+    GAIN,
+    RADIUS,
+    obstacle_rows,
+    random_obstacle_state,
+    random_states,
+    rps_qp,
+    si_to_uni,
+)
 
 PARAMS = safety.barrier_params()
 
 
-def run_kernel(pose: np.ndarray, controls: np.ndarray, params: np.ndarray = PARAMS):
+NO_OBSTACLES = np.zeros((0, 3))
+
+
+def run_kernel(pose: np.ndarray, controls: np.ndarray, params: np.ndarray = PARAMS,
+               obstacles: np.ndarray = NO_OBSTACLES):
     """``(status, filtered controls, u)`` of one kernel call."""
     m = pose.shape[0]
     out = np.array(controls, dtype=np.float64)
-    scratch = np.full(safety.barrier_scratch_size(m), np.nan)
-    status = safety.barrier_kernel(np.ascontiguousarray(pose, dtype=np.float64), out, params, scratch)
+    scratch = np.full(safety.barrier_scratch_size(m, obstacles.shape[0]), np.nan)
+    status = safety.barrier_kernel(np.ascontiguousarray(pose, dtype=np.float64), out, params,
+                                   np.ascontiguousarray(obstacles, dtype=np.float64), scratch)
     return status, out, scratch[:2 * m].copy()
 
 
@@ -78,6 +93,100 @@ def test_matches_quadprog_and_kkt():
     counts = np.bincount(active_counts)
     assert counts[0] < 0.4 * len(states)  # most states have active constraints
     assert counts[3:].sum() >= 20  # and many have several
+
+
+CLEARANCE = 0.07  # a body radius of 0.05 m and a margin of 0.02 m
+
+
+def test_obstacle_rows_match_quadprog_and_kkt():
+    """With obstacles: the QP of rps's rows plus the obstacle rows written out from the
+    docs (barrier_states.obstacle_rows), solved by quadprog, on 200 random states."""
+    rng = np.random.default_rng(20261224)
+    params = safety.barrier_params(obstacle_clearance=CLEARANCE)
+    active_obstacle_rows = 0
+    worst = 0.0
+    for t in range(200):
+        m, k = 2 + t % 5, 1 + t % 3
+        pose, controls, discs = random_obstacle_state(rng, m, k, CLEARANCE)
+        status, out, u = run_kernel(pose, controls, params, discs)
+        assert status >= 0
+        a0, b0, d = rps_qp(pose, controls)
+        a1, b1 = obstacle_rows(pose, discs, CLEARANCE)
+        a, b = np.vstack([a0, a1]), np.concatenate([b0, b1])
+        x = quadprog_u(a, b, d)
+        worst = max(worst, np.abs(u - x).max(), np.abs(out - si_to_uni(pose, x)).max())
+        scale = 1e-9 * (1.0 + np.abs(b))
+        slack = b - a @ u
+        assert np.all(slack >= -scale)
+        active = slack <= scale
+        active_obstacle_rows += int(active[len(b0):].sum())
+        if active.any():
+            lam, residual = nnls(a[active].T, d - u)
+            assert residual <= 1e-9
+        np.testing.assert_array_equal(
+            safety.unicycle_barrier(pose, controls, obstacles=discs, obstacle_clearance=CLEARANCE),
+            out)
+    assert worst <= 1e-6, worst
+    assert active_obstacle_rows >= 60  # the obstacle rows do bind
+
+
+def _drive(pose: np.ndarray, desired, discs: np.ndarray, seconds: float,
+           dt: float = 1e-3, filtered: bool = True) -> tuple[float, np.ndarray]:
+    """Integrate unicycles (exact arcs over ``dt`` [s]) under ``desired`` controls ((m, 2), or
+    a function of the poses giving them), filtered by the certificate with ``discs`` at
+    every step: ``(the smallest gap between a body (radius 0.05 m) and an obstacle's edge
+    over the run [m], the final poses)``."""
+    pose = pose.copy()
+    smallest = np.inf
+    for _ in range(round(seconds / dt)):
+        want = desired(pose) if callable(desired) else desired
+        u = (safety.unicycle_barrier(pose, want, obstacles=discs, obstacle_clearance=CLEARANCE,
+                                     boundary=(-5.0, 5.0, -5.0, 5.0))
+             if filtered else want)
+        v, w = u[:, 0], u[:, 1]
+        th = pose[:, 2]
+        turning = np.abs(w) > 1e-12
+        ws = np.where(turning, w, 1.0)
+        dx = np.where(turning, v / ws * (np.sin(th + w * dt) - np.sin(th)), v * np.cos(th) * dt)
+        dy = np.where(turning, -v / ws * (np.cos(th + w * dt) - np.cos(th)), v * np.sin(th) * dt)
+        pose[:, 0] += dx
+        pose[:, 1] += dy
+        pose[:, 2] += w * dt
+        centres = np.linalg.norm(pose[:, None, :2] - discs[None, :, :2], axis=2)
+        smallest = min(smallest, float((centres - discs[None, :, 2]).min() - 0.05))
+    return smallest, pose
+
+
+def test_a_robot_driven_at_an_obstacle_keeps_its_margin():
+    """Forward invariance (the barrier's theorem, h >= 0 from a safe start) in a run: a robot
+    steered at a goal straight behind a disc (slightly off its centre) keeps at least its
+    margin (0.02 m) off the edge and gets round it, on towards the goal; without the filter
+    it drives through."""
+    disc = np.array([[0.0, 0.0, 0.2]])
+    goal = np.array([0.8, 0.0])
+
+    def to_goal(pose: np.ndarray) -> np.ndarray:  # v = 0.2 cos(dphi), omega = 2 dphi
+        offset = goal - pose[:, :2]
+        turn = np.angle(np.exp(1j * (np.arctan2(offset[:, 1], offset[:, 0]) - pose[:, 2])))
+        speed = 0.2 * np.cos(turn) * np.minimum(1.0, np.linalg.norm(offset, axis=1) / 0.05)
+        return np.column_stack([speed, 2.0 * turn])
+
+    pose = np.array([[-0.8, 0.03, 0.0]])
+    gap, _ = _drive(pose, to_goal, disc, 12.0, filtered=False)
+    assert gap < -0.2
+    gap, end = _drive(pose, to_goal, disc, 12.0)
+    assert gap >= CLEARANCE - 0.05 - 1e-3
+    assert end[0, 0] > 0.5 and abs(end[0, 1]) < 0.1  # round the disc, near the goal
+
+
+def test_random_runs_never_enter_the_obstacles():
+    """The same on random states: robots, discs ahead of them, constant random controls
+    (arcs), 2 s at 1 ms: no body comes closer than its margin (to 1 mm) to any edge."""
+    rng = np.random.default_rng(5)
+    for t in range(12):
+        pose, controls, discs = random_obstacle_state(rng, 2 + t % 3, 2, CLEARANCE)
+        gap, _ = _drive(pose, controls, discs, 2.0)
+        assert gap >= CLEARANCE - 0.05 - 1e-3, (t, gap)
 
 
 def test_generic_solver_matches_quadprog():
@@ -142,9 +251,9 @@ def test_public_function_is_the_kernel_and_leaves_inputs():
 
 
 @kernel
-def _batch(pose, controls, params, scratch, status):
+def _batch(pose, controls, params, obstacles, scratch, status):
     for k in range(pose.shape[0]):
-        status[k] = safety.barrier_kernel(pose[k], controls[k], params, scratch[k])
+        status[k] = safety.barrier_kernel(pose[k], controls[k], params, obstacles, scratch[k])
 
 
 def test_callable_from_another_kernel():
@@ -154,7 +263,7 @@ def test_callable_from_another_kernel():
     expected = np.stack([run_kernel(p, c)[1] for p, c in states])
     scratch = np.empty((len(states), safety.barrier_scratch_size(5)))
     status = np.empty(len(states), dtype=np.int64)
-    _batch(pose, controls, PARAMS, scratch, status)
+    _batch(pose, controls, PARAMS, NO_OBSTACLES, scratch, status)
     assert np.all(status >= 0)
     np.testing.assert_array_equal(controls, expected)
 
@@ -174,7 +283,11 @@ GOOD_CONTROLS = np.zeros((2, 2))
     ({"safety_radius": 0.1}, "safety_radius"),
     ({"projection_distance": 0.0}, "projection_distance"),
     ({"magnitude_limit": 0.0}, "magnitude_limit"),
-    ({"magnitude_limit": 0.25}, "magnitude_limit"),
+    ({"magnitude_limit": 10.5}, "magnitude_limit"),
+    ({"obstacles": np.zeros((1, 2))}, "obstacles"),
+    ({"obstacles": np.array([[0.0, 0.0, -0.1]])}, "obstacles"),
+    ({"obstacles": np.array([[0.0, np.nan, 0.1]])}, "obstacles"),
+    ({"obstacle_clearance": -0.01}, "obstacle_clearance"),
     ({"boundary": (1.0, -1.0, -1.0, 1.0)}, "boundary"),
     ({"boundary": (-1.0, 1.0, 1.0, 1.0)}, "boundary"),
     ({"boundary": (-1.0, 1.0, 1.0)}, "boundary"),
@@ -209,5 +322,6 @@ def test_infeasible_and_failure_statuses():
     assert status == safety.NOT_FINITE
     np.testing.assert_array_equal(out, 0.0)
     out = np.full((2, 2), 0.1)
-    assert safety.barrier_kernel(GOOD_POSE, out, PARAMS, np.empty(10)) == safety.SCRATCH_TOO_SMALL
+    assert safety.barrier_kernel(GOOD_POSE, out, PARAMS, NO_OBSTACLES, np.empty(10)) \
+        == safety.SCRATCH_TOO_SMALL
     np.testing.assert_array_equal(out, 0.0)
