@@ -313,10 +313,12 @@ def export_robotarium(policy: str, config: ScenarioConfig, out: str | os.PathLik
                          "(use --set preset=robotarium, or scenarios.get(name, "
                          "preset='robotarium'))")
     barrier = config.barrier
-    if config.safety == "barrier" and (barrier.obstacles or barrier.magnitude_limit != 0.2):
+    if config.safety == "barrier" and (barrier.obstacles or barrier.magnitude_limit != 0.2
+                                       or barrier.disturbance_bound != 0.0):
         raise ValueError("barrier: the script filters through rps's own certificate, which "
-                         "has no obstacle rows and clamps at 0.2 m/s; export with "
-                         "barrier.obstacles=false and barrier.magnitude_limit=0.2")
+                         "has no obstacle rows, no disturbance bound and clamps at 0.2 m/s; "
+                         "export with barrier.obstacles=false, barrier.disturbance_bound=0 "
+                         "and barrier.magnitude_limit=0.2")
     if config.procedural is not None:
         if task_seed is None:
             raise ValueError("--task-seed: procedural draws a task at every reset; pass the "

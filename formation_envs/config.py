@@ -429,6 +429,9 @@ class BarrierConfig:
             arena has none): one more row per robot and obstacle (docs/method.md §17).
         obstacle_margin: With ``obstacles``, the gap each robot's body keeps from every
             obstacle's edge [m], in [0, 1].
+        disturbance_bound: How fast a robot may move beyond what its controls command
+            (drift, actuation noise) [m/s], in [0, 1]: every row is tightened so that the
+            barrier holds under any such motion (0: rps's rows).
     """
 
     gain: float = 100.0
@@ -437,6 +440,7 @@ class BarrierConfig:
     magnitude_limit: float = 0.2
     obstacles: bool = False
     obstacle_margin: float = 0.02
+    disturbance_bound: float = 0.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -451,6 +455,8 @@ class BarrierConfig:
         set_(self, "obstacles", val.boolean("barrier.obstacles", self.obstacles))
         set_(self, "obstacle_margin", val.real("barrier.obstacle_margin", self.obstacle_margin,
                                                low=0.0, high=1.0))
+        set_(self, "disturbance_bound", val.real(
+            "barrier.disturbance_bound", self.disturbance_bound, low=0.0, high=1.0))
 
 
 def _arena(value: Any) -> tuple[float, float, float, float] | None:

@@ -67,8 +67,16 @@ from a safe start. The body's centre lies :math:`l` behind its point, so
 :math:`\|p_i - c_k\| \ge \rho_k` keeps the centre at least :math:`R_k + \delta` from
 the obstacle's centre: the body at least the margin off the obstacle's edge.
 
-With every :math:`h \ge 0` and every point inside the shrunk boundary, :math:`u = 0` is
-feasible.
+**Unmodelled motion** (not in rps; off unless given). Where each point may move up to
+:math:`w` [m/s] (``disturbance_bound``) faster than its controls command, with any
+direction (a drift, actuation noise), every row is tightened so that the barrier holds
+whatever that motion is: a pair row's bound by :math:`4\|e\| w` (both points may move,
+:math:`|2 e^\top (\delta_i - \delta_j)| \le 4 \|e\| w`), an obstacle row's by
+:math:`2 \|e\| w`, a wall row's by :math:`w`.
+
+With every :math:`h \ge 0`, every point inside the shrunk boundary and :math:`w = 0`,
+:math:`u = 0` is feasible (with :math:`w > 0` a point on the barrier's edge must move away,
+and points pinned between constraints can make the QP infeasible).
 
 **Back to the unicycle.**
 :math:`v_i = \cos\theta_i\, u_{i,x} + \sin\theta_i\, u_{i,y}`,
@@ -133,7 +141,8 @@ P_MAGNITUDE = 3  #: clamp of the points' speed [m/s]
 P_X_MIN, P_X_MAX, P_Y_MIN, P_Y_MAX = 4, 5, 6, 7  #: boundary [m]
 P_OMEGA_LIMIT = 8  #: clamp of the returned angular velocity [rad/s]
 P_OBSTACLE_CLEARANCE = 9  #: distance a robot's centre keeps off an obstacle's edge [m]
-N_PARAMS = 10  #: length of the packed parameter array
+P_DISTURBANCE = 10  #: bound on each point's unmodelled speed [m/s] (rps: 0)
+N_PARAMS = 11  #: length of the packed parameter array
 #: Largest ``magnitude_limit`` accepted [m/s] (the Robotarium's is 0.2).
 MAX_MAGNITUDE = 10.0
 
@@ -356,6 +365,7 @@ def barrier_kernel(pose: np.ndarray, controls: np.ndarray, params: np.ndarray,
     y_min, y_max = params[P_Y_MIN], params[P_Y_MAX]
     omega_limit = params[P_OMEGA_LIMIT]
     obstacle_gap = params[P_OBSTACLE_CLEARANCE] + ell
+    push = params[P_DISTURBANCE]
     radius = params[P_SAFETY_RADIUS] + ell
     u = scratch[0:n]
     d = scratch[n:2 * n]
@@ -406,20 +416,20 @@ def barrier_kernel(pose: np.ndarray, controls: np.ndarray, params: np.ndarray,
             a[row, 2 * i + 1] = -2.0 * ey
             a[row, 2 * j] = 2.0 * ex
             a[row, 2 * j + 1] = 2.0 * ey
-            b[row] = gain * h * h * h
+            b[row] = gain * h * h * h - 4.0 * math.sqrt(ex * ex + ey * ey) * push
             row += 1
     wall = 0.4 * gain
     half = 0.5 * radius
     for i in range(m):
         x, y = pt[2 * i], pt[2 * i + 1]
         a[row, 2 * i + 1] = 1.0
-        b[row] = wall * (y_max - half - y) ** 3
+        b[row] = wall * (y_max - half - y) ** 3 - push
         a[row + 1, 2 * i + 1] = -1.0
-        b[row + 1] = wall * (-y_min - half + y) ** 3
+        b[row + 1] = wall * (-y_min - half + y) ** 3 - push
         a[row + 2, 2 * i] = 1.0
-        b[row + 2] = wall * (x_max - half - x) ** 3
+        b[row + 2] = wall * (x_max - half - x) ** 3 - push
         a[row + 3, 2 * i] = -1.0
-        b[row + 3] = wall * (-x_min - half + x) ** 3
+        b[row + 3] = wall * (-x_min - half + x) ** 3 - push
         row += 4
     for i in range(m):  # the obstacles (none in rps): pair rows whose partner stands still
         for k in range(n_obstacles):
@@ -429,7 +439,7 @@ def barrier_kernel(pose: np.ndarray, controls: np.ndarray, params: np.ndarray,
             h = ex * ex + ey * ey - reach * reach
             a[row, 2 * i] = -2.0 * ex
             a[row, 2 * i + 1] = -2.0 * ey
-            b[row] = gain * h * h * h
+            b[row] = gain * h * h * h - 2.0 * math.sqrt(ex * ex + ey * ey) * push
             row += 1
     status = qp_identity(a, b, d, u, work)
     if status < 0:
@@ -449,7 +459,8 @@ def barrier_params(*, barrier_gain: float = 100.0, safety_radius: float = 0.12,
                    projection_distance: float = 0.05, magnitude_limit: float = 0.2,
                    boundary: Sequence[float] = (-1.6, 1.6, -1.0, 1.0),
                    angular_velocity_limit: float = math.pi,
-                   obstacle_clearance: float = 0.0) -> np.ndarray:
+                   obstacle_clearance: float = 0.0,
+                   disturbance_bound: float = 0.0) -> np.ndarray:
     """The validated, packed float64 parameters of :func:`barrier_kernel` (length
     :data:`N_PARAMS`; layout ``P_*``). Arguments as :func:`unicycle_barrier`;
     ``angular_velocity_limit`` [rad/s] clips the returned omega (rps's default, pi).
@@ -464,6 +475,7 @@ def barrier_params(*, barrier_gain: float = 100.0, safety_radius: float = 0.12,
                  high=MAX_MAGNITUDE)
     omega_limit = positive("angular_velocity_limit", angular_velocity_limit, allow_inf=True)
     clearance = real("obstacle_clearance", obstacle_clearance, low=0.0, high=10.0)
+    push = real("disturbance_bound", disturbance_bound, low=0.0, high=1.0)
     box = array("boundary", boundary, (4,))
     if not box[0] < box[1]:
         raise ValueError(f"boundary: expected x_min < x_max, got x_min={box[0]:g}, x_max={box[1]:g}")
@@ -474,6 +486,7 @@ def barrier_params(*, barrier_gain: float = 100.0, safety_radius: float = 0.12,
     out[P_X_MIN:P_Y_MAX + 1] = box
     out[P_OMEGA_LIMIT] = omega_limit
     out[P_OBSTACLE_CLEARANCE] = clearance
+    out[P_DISTURBANCE] = push
     return out
 
 
@@ -482,7 +495,8 @@ def unicycle_barrier(poses: np.ndarray, controls: np.ndarray, *, barrier_gain: f
                      magnitude_limit: float = 0.2,
                      boundary: Sequence[float] = (-1.6, 1.6, -1.0, 1.0),
                      obstacles: np.ndarray | None = None,
-                     obstacle_clearance: float = 0.0) -> np.ndarray:
+                     obstacle_clearance: float = 0.0,
+                     disturbance_bound: float = 0.0) -> np.ndarray:
     """The controls closest to ``controls`` that the barrier certificate allows.
 
     Args:
@@ -501,6 +515,10 @@ def unicycle_barrier(poses: np.ndarray, controls: np.ndarray, *, barrier_gain: f
             ``None``: none, rps's certificate.
         obstacle_clearance: How far each robot's centre keeps off every obstacle's edge
             [m], in [0, 10]: its body radius plus a margin.
+        disturbance_bound: ``w`` [m/s] in [0, 1], a bound on how fast each point moves
+            beyond what its controls command (drift, actuation noise); every row is
+            tightened so that the barrier holds under any such motion (module docstring).
+            0: rps's rows.
 
     Returns:
         New ``(m, 2)`` float64 controls (v, omega), omega clipped to ``[-pi, pi]``. Where the
@@ -512,7 +530,8 @@ def unicycle_barrier(poses: np.ndarray, controls: np.ndarray, *, barrier_gain: f
     params = barrier_params(barrier_gain=barrier_gain, safety_radius=safety_radius,
                             projection_distance=projection_distance,
                             magnitude_limit=magnitude_limit, boundary=boundary,
-                            obstacle_clearance=obstacle_clearance)
+                            obstacle_clearance=obstacle_clearance,
+                            disturbance_bound=disturbance_bound)
     pose = np.ascontiguousarray(array("poses", poses, (None, 3)))
     m = pose.shape[0]
     if m < 1:

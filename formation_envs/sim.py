@@ -62,6 +62,7 @@ from .safety import (
     N_PARAMS as N_BARRIER_PARAMS,
 )
 from .safety import (
+    P_DISTURBANCE,
     P_GAIN,
     P_MAGNITUDE,
     P_OBSTACLE_CLEARANCE,
@@ -89,9 +90,9 @@ MODEL = np.dtype([
     ("arena_y0", "f8"), ("arena_y1", "f8"),
     # the barrier certificate (safety = "barrier"): gain, safety radius, projection
     # distance [m], magnitude limit [m/s], how far a robot's centre keeps off an obstacle's
-    # edge [m] (formation_envs.safety)
+    # edge [m], the bound on unmodelled motion [m/s] (formation_envs.safety)
     ("barrier_gain", "f8"), ("barrier_radius", "f8"), ("barrier_projection", "f8"),
-    ("barrier_magnitude", "f8"), ("barrier_clearance", "f8"),
+    ("barrier_magnitude", "f8"), ("barrier_clearance", "f8"), ("barrier_disturbance", "f8"),
     # observation clips and the last action's bounds
     ("position_clip", "f8"), ("velocity_clip", "f8"), ("acceleration_clip", "f8"),
     ("v_bound", "f8"), ("omega_bound", "f8"),
@@ -214,6 +215,7 @@ def pack(config: ScenarioConfig, layout: ObservationLayout,
         "barrier_magnitude": config.barrier.magnitude_limit,
         "barrier_obstacles": int(config.barrier.obstacles),
         "barrier_clearance": config.robot_radius + config.barrier.obstacle_margin,
+        "barrier_disturbance": config.barrier.disturbance_bound,
         "path_kind": path_kind, "path_f0": starts[0], "path_f1": starts[1],
         "path_i0": istarts[0], "path_i1": istarts[1],
         "form_kind": form_kind, "form_f0": starts[1], "form_f1": starts[2],
@@ -345,6 +347,7 @@ def _barrier(task: Task, pose: np.ndarray, controls: np.ndarray, ws: Workspace) 
     bp[P_Y_MAX] = min(p.arena_y1, OPEN_BOUNDARY)
     bp[P_OMEGA_LIMIT] = math.pi  # rps's si-to-unicycle map clamps omega to pi
     bp[P_OBSTACLE_CLEARANCE] = p.barrier_clearance
+    bp[P_DISTURBANCE] = p.barrier_disturbance
     obstacles = task.obstacles if p.barrier_obstacles != 0 else task.obstacles[:0]
     barrier_kernel(pose, controls, bp, obstacles, ws.barrier_scratch)
     for i in range(controls.shape[0]):

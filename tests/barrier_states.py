@@ -53,9 +53,12 @@ def random_states(seed: int, count: int, m_range: tuple[int, int] = (2, 9)):
 
 
 def rps_qp(pose: np.ndarray, controls: np.ndarray, gain: float = GAIN, safety: float = SAFETY,
-           ell: float = ELL, limit: float = LIMIT, box=BOX):
+           ell: float = ELL, limit: float = LIMIT, box=BOX, push: float = 0.0):
     """``(A, b, d)`` of the QP ``min |u - d|^2, A u <= b``, written out from rps's
-    ``create_unicycle_barrier_certificate_with_boundary`` (its rows, its order, its clamp)."""
+    ``create_unicycle_barrier_certificate_with_boundary`` (its rows, its order, its clamp);
+    ``push`` > 0 (not in rps): each bound lowered by the most a disturbance of each point's
+    velocity up to ``push`` [m/s] can add to its row's left side (``4 |e| push`` for a pair,
+    ``push`` for a wall)."""
     m = pose.shape[0]
     c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
     pts = np.column_stack([pose[:, 0] + ell * c, pose[:, 1] + ell * s])
@@ -73,7 +76,7 @@ def rps_qp(pose: np.ndarray, controls: np.ndarray, gain: float = GAIN, safety: f
             row[2 * i:2 * i + 2] = -2 * e
             row[2 * j:2 * j + 2] = 2 * e
             rows.append(row)
-            rhs.append(gain * (e @ e - r**2) ** 3)
+            rhs.append(gain * (e @ e - r**2) ** 3 - 4 * np.linalg.norm(e) * push)
     for k in range(m):
         x, y = pts[k]
         for axis, sign, value in ((1, 1, box[3] - r / 2 - y), (1, -1, -box[2] - r / 2 + y),
@@ -81,7 +84,7 @@ def rps_qp(pose: np.ndarray, controls: np.ndarray, gain: float = GAIN, safety: f
             row = np.zeros(2 * m)
             row[2 * k + axis] = sign
             rows.append(row)
-            rhs.append(0.4 * gain * value**3)
+            rhs.append(0.4 * gain * value**3 - push)
     return np.array(rows), np.array(rhs), d.reshape(-1)
 
 
@@ -115,9 +118,10 @@ def random_obstacle_state(rng: np.random.Generator, m: int, k: int, clearance: f
 
 
 def obstacle_rows(pose: np.ndarray, obstacles: np.ndarray, clearance: float,
-                  gain: float = GAIN, ell: float = ELL) -> tuple[np.ndarray, np.ndarray]:
+                  gain: float = GAIN, ell: float = ELL, push: float = 0.0
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """``(A, b)`` of the obstacle rows, written out from docs/method.md §17: for robot i (outer)
-    and disc k (inner), ``-2 (p_i - c_k)' u_i <= gain h^3`` with
+    and disc k (inner), ``-2 (p_i - c_k)' u_i <= gain h^3 - 2 |p_i - c_k| push`` with
     ``h = |p_i - c_k|^2 - (R_k + clearance + ell)^2``."""
     m = pose.shape[0]
     pts = pose[:, :2] + ell * np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
@@ -128,5 +132,6 @@ def obstacle_rows(pose: np.ndarray, obstacles: np.ndarray, clearance: float,
             row = np.zeros(2 * m)
             row[2 * i:2 * i + 2] = -2 * e
             rows.append(row)
-            rhs.append(gain * (e @ e - (radius + clearance + ell) ** 2) ** 3)
+            rhs.append(gain * (e @ e - (radius + clearance + ell) ** 2) ** 3
+                       - 2 * np.linalg.norm(e) * push)
     return np.array(rows).reshape(-1, 2 * m), np.array(rhs)

@@ -57,6 +57,7 @@ def test_override_example_from_the_docs():
     ({"barrier": {"obstacles": "yes"}}, "barrier.obstacles"),
     ({"barrier": {"obstacle_margin": -0.01}}, "barrier.obstacle_margin"),
     ({"barrier": {"obstacle_margin": 1.5}}, "barrier.obstacle_margin"),
+    ({"barrier": {"disturbance_bound": -0.1}}, "barrier.disturbance_bound"),
 ])
 def test_invalid_configuration_names_the_field(overrides, field):
     with pytest.raises(ValueError) as info:

@@ -184,14 +184,16 @@ def test_the_barrier_keeps_a_head_on_pair_apart():
 # -- the barrier with obstacle rows (barrier.obstacles) ---------------------------------------
 
 OBSTACLE_BARRIER = {"safety": "barrier",
-                    "barrier": {"obstacles": True, "magnitude_limit": 2.0, "obstacle_margin": 0.02}}
+                    "barrier": {"obstacles": True, "magnitude_limit": 2.0, "obstacle_margin": 0.02,
+                                "disturbance_bound": 0.01}}
 
 
 @pytest.mark.parametrize("name", ["triangle_obstacle", "procedural"])
 def test_the_barrier_with_obstacles_in_the_step_is_unicycle_barrier(name):
     """barrier.obstacles: the step's commanded controls are unicycle_barrier's output with
     each env's own obstacles (procedural: every env its drawn ones), the body radius plus
-    the margin as clearance and no walls, saturated to the box again."""
+    the margin as clearance, the disturbance bound and no walls, saturated to the box
+    again."""
     cfg = scenarios.get(name, **OBSTACLE_BARRIER)
     assert cfg.arena is None and cfg.wheel_limit == math.inf  # box saturation only
     sim = make_sim(cfg, num_envs=4)
@@ -209,7 +211,8 @@ def test_the_barrier_with_obstacles_in_the_step_is_unicycle_barrier(name):
             want = unicycle_barrier(pose[b], sat, magnitude_limit=2.0,
                                     boundary=(-1e6, 1e6, -1e6, 1e6),
                                     obstacles=np.array(tasks[b].obstacles).reshape(-1, 3),
-                                    obstacle_clearance=cfg.robot_radius + 0.02)
+                                    obstacle_clearance=cfg.robot_radius + 0.02,
+                                    disturbance_bound=0.01)
             np.testing.assert_allclose(sim.controls[b], np.clip(want, -limits, limits),
                                        rtol=0, atol=1e-12)
 

@@ -131,17 +131,19 @@ def test_obstacle_rows_match_quadprog_and_kkt():
 
 
 def _drive(pose: np.ndarray, desired, discs: np.ndarray, seconds: float,
-           dt: float = 1e-3, filtered: bool = True) -> tuple[float, np.ndarray]:
+           dt: float = 1e-3, filtered: bool = True, drift=(0.0, 0.0),
+           push: float = 0.0) -> tuple[float, np.ndarray]:
     """Integrate unicycles (exact arcs over ``dt`` [s]) under ``desired`` controls ((m, 2), or
-    a function of the poses giving them), filtered by the certificate with ``discs`` at
-    every step: ``(the smallest gap between a body (radius 0.05 m) and an obstacle's edge
-    over the run [m], the final poses)``."""
+    a function of the poses giving them), filtered by the certificate with ``discs`` (and
+    ``disturbance_bound=push``) at every step, every robot also carried by ``drift``
+    [m/s]: ``(the smallest gap between a body (radius 0.05 m) and an obstacle's edge over
+    the run [m], the final poses)``."""
     pose = pose.copy()
     smallest = np.inf
     for _ in range(round(seconds / dt)):
         want = desired(pose) if callable(desired) else desired
         u = (safety.unicycle_barrier(pose, want, obstacles=discs, obstacle_clearance=CLEARANCE,
-                                     boundary=(-5.0, 5.0, -5.0, 5.0))
+                                     boundary=(-5.0, 5.0, -5.0, 5.0), disturbance_bound=push)
              if filtered else want)
         v, w = u[:, 0], u[:, 1]
         th = pose[:, 2]
@@ -149,8 +151,8 @@ def _drive(pose: np.ndarray, desired, discs: np.ndarray, seconds: float,
         ws = np.where(turning, w, 1.0)
         dx = np.where(turning, v / ws * (np.sin(th + w * dt) - np.sin(th)), v * np.cos(th) * dt)
         dy = np.where(turning, -v / ws * (np.cos(th + w * dt) - np.cos(th)), v * np.sin(th) * dt)
-        pose[:, 0] += dx
-        pose[:, 1] += dy
+        pose[:, 0] += dx + drift[0] * dt
+        pose[:, 1] += dy + drift[1] * dt
         pose[:, 2] += w * dt
         centres = np.linalg.norm(pose[:, None, :2] - discs[None, :, :2], axis=2)
         smallest = min(smallest, float((centres - discs[None, :, 2]).min() - 0.05))
@@ -177,6 +179,44 @@ def test_a_robot_driven_at_an_obstacle_keeps_its_margin():
     gap, end = _drive(pose, to_goal, disc, 12.0)
     assert gap >= CLEARANCE - 0.05 - 1e-3
     assert end[0, 0] > 0.5 and abs(end[0, 1]) < 0.1  # round the disc, near the goal
+
+
+def test_the_disturbance_bound_holds_the_margin_against_a_drift():
+    """A robot pushing at a disc while a 0.1 m/s drift carries it towards the disc: the
+    plain rows let the drift press it in (the barrier only pushes back once inside); with
+    disturbance_bound = 0.11 m/s it keeps its margin."""
+    disc = np.array([[0.0, 0.0, 0.2]])
+    pose = np.array([[-0.6, 0.0, 0.0]])
+    desired = np.array([[0.2, 0.0]])
+    gap, _ = _drive(pose, desired, disc, 10.0, dt=2e-3, drift=(0.1, 0.0))
+    assert gap < 0.0  # body inside the disc
+    gap, _ = _drive(pose, desired, disc, 10.0, dt=2e-3, drift=(0.1, 0.0), push=0.11)
+    assert gap >= CLEARANCE - 0.05 - 1e-3
+
+
+def test_disturbance_rows_match_quadprog():
+    """disturbance_bound > 0: every row tightened as barrier_states writes it out from the
+    docs, solved by quadprog (or found infeasible by both) on 120 random states."""
+    rng = np.random.default_rng(99)
+    push = 0.01
+    params = safety.barrier_params(obstacle_clearance=CLEARANCE, disturbance_bound=push)
+    solved = infeasible = 0
+    for t in range(120):
+        pose, controls, discs = random_obstacle_state(rng, 2 + t % 4, 1 + t % 2, CLEARANCE)
+        status, _, u = run_kernel(pose, controls, params, discs)
+        a0, b0, d = rps_qp(pose, controls, push=push)
+        a1, b1 = obstacle_rows(pose, discs, CLEARANCE, push=push)
+        a, b = np.vstack([a0, a1]), np.concatenate([b0, b1])
+        try:
+            x = quadprog_u(a, b, d)
+        except ValueError:  # quadprog: "constraints are inconsistent, no solution"
+            assert status == safety.INFEASIBLE
+            infeasible += 1
+            continue
+        assert status >= 0
+        np.testing.assert_allclose(u, x, rtol=0, atol=1e-6)
+        solved += 1
+    assert solved >= 100
 
 
 def test_random_runs_never_enter_the_obstacles():
@@ -288,6 +328,7 @@ GOOD_CONTROLS = np.zeros((2, 2))
     ({"obstacles": np.array([[0.0, 0.0, -0.1]])}, "obstacles"),
     ({"obstacles": np.array([[0.0, np.nan, 0.1]])}, "obstacles"),
     ({"obstacle_clearance": -0.01}, "obstacle_clearance"),
+    ({"disturbance_bound": 1.5}, "disturbance_bound"),
     ({"boundary": (1.0, -1.0, -1.0, 1.0)}, "boundary"),
     ({"boundary": (-1.0, 1.0, 1.0, 1.0)}, "boundary"),
     ({"boundary": (-1.0, 1.0, 1.0)}, "boundary"),
