@@ -42,6 +42,10 @@ GENERALIST="--set init_position_noise=0.05 --set rewards.tracking_scale=1.0 \
 # (3 scenario copies each, 126 rows) in one batch.
 MIX="-o team_sizes=[3,4,5,6,7,8,9] --n-envs 3"
 
+# The barrier certificate with obstacle rows (docs/method.md §17), its point-speed clamp above
+# the scenarios' speeds: the generalist_shield rows train (and are evaluated) through it.
+SHIELD="--set safety=barrier --set barrier.obstacles=true --set barrier.magnitude_limit=2.5"
+
 # The test split's sensor and actuation noise (the scenarios' TEST_CONDITIONS), in training:
 # the ppo_noise rows.
 NOISE="--set noise.position=0.01 --set noise.heading=0.02 --set noise.speed=0.02 \
@@ -67,6 +71,10 @@ train_jobs() {
   # ... in the residual action mode (a bounded correction of Algorithm III.1's controls)
   for s in 0 1 2; do echo "procedural generalist_residual 30 $GENERALIST $MIX $PLAIN --set action_mode=residual"; done
   for s in 0 1 2; do echo "procedural generalist_mix 35 $GENERALIST $MIX $PLAIN"; done
+  # ... trained through the certificate, 30 % of the drawn obstacles across a track
+  for s in 0 1 2; do
+    echo "procedural generalist_shield 35 $GENERALIST $MIX $PLAIN $SHIELD --set procedural.blocking_obstacles=0.3"
+  done
   for s in 0 1 2; do echo "procedural generalist 25 $GENERALIST $PLAIN"; done
   for s in 0 1 2; do echo "triangle_obstacle ppo_fast 12 $FAST"; done
   for s in 0 1 2; do echo "triangle ppo_fast 12 $FAST"; done
@@ -129,9 +137,16 @@ case ${1:-} in
     ;;
   generalist)
     # every generalist run zero-shot on every scenario, beside the expert (same layout)
-    for row in generalist generalist_mix generalist_residual; do
+    for row in generalist generalist_mix generalist_residual generalist_shield; do
       for split in train test; do
         python results/generalist_table.py --row "$row" --split "$split" --out "$OUT/procedural"
+      done
+    done
+    # ... and every policy through the certificate with obstacle rows (--barrier)
+    for row in generalist_mix generalist_residual generalist_shield; do
+      for split in train test; do
+        python results/generalist_table.py --row "$row" --split "$split" --barrier \
+            --out "$OUT/procedural"
       done
     done
     ;;
