@@ -26,6 +26,7 @@ import numpy as np
 from . import validation as val
 from .formations import Formation, shape_points
 from .paths import Path
+from .safety import MAX_DISTURBANCE, MAX_MAGNITUDE
 
 
 @dataclass(frozen=True)
@@ -451,12 +452,14 @@ class BarrierConfig:
             "barrier.projection_distance", self.projection_distance, low=0.0, high=0.5,
             low_inclusive=False))
         set_(self, "magnitude_limit", val.real("barrier.magnitude_limit", self.magnitude_limit,
-                                               low=0.0, high=10.0, low_inclusive=False))
+                                               low=0.0, high=MAX_MAGNITUDE,
+                                               low_inclusive=False))
         set_(self, "obstacles", val.boolean("barrier.obstacles", self.obstacles))
         set_(self, "obstacle_margin", val.real("barrier.obstacle_margin", self.obstacle_margin,
                                                low=0.0, high=1.0))
         set_(self, "disturbance_bound", val.real(
-            "barrier.disturbance_bound", self.disturbance_bound, low=0.0, high=1.0))
+            "barrier.disturbance_bound", self.disturbance_bound, low=0.0,
+            high=MAX_DISTURBANCE))
 
 
 def _arena(value: Any) -> tuple[float, float, float, float] | None:

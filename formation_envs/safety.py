@@ -145,6 +145,8 @@ P_DISTURBANCE = 10  #: bound on each point's unmodelled speed [m/s] (rps: 0)
 N_PARAMS = 11  #: length of the packed parameter array
 #: Largest ``magnitude_limit`` accepted [m/s] (the Robotarium's is 0.2).
 MAX_MAGNITUDE = 10.0
+#: Largest ``disturbance_bound`` accepted [m/s].
+MAX_DISTURBANCE = 1.0
 
 # Status codes (negative: failure; the controls are then zero).
 INFEASIBLE = -1  #: no velocity satisfies every constraint
@@ -475,7 +477,7 @@ def barrier_params(*, barrier_gain: float = 100.0, safety_radius: float = 0.12,
                  high=MAX_MAGNITUDE)
     omega_limit = positive("angular_velocity_limit", angular_velocity_limit, allow_inf=True)
     clearance = real("obstacle_clearance", obstacle_clearance, low=0.0, high=10.0)
-    push = real("disturbance_bound", disturbance_bound, low=0.0, high=1.0)
+    push = real("disturbance_bound", disturbance_bound, low=0.0, high=MAX_DISTURBANCE)
     box = array("boundary", boundary, (4,))
     if not box[0] < box[1]:
         raise ValueError(f"boundary: expected x_min < x_max, got x_min={box[0]:g}, x_max={box[1]:g}")

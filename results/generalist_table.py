@@ -52,7 +52,7 @@ def _cell(name: str, policy: str, episodes: int, split: str,
                             overrides={"observation": observation, **extra})
     agg = result["aggregate"]
     per = result["per_episode"]
-    return {**{k: (agg[k] or {}).get("mean") if k in agg else None for k in METRICS},
+    return {**{k: agg[k]["mean"] for k in METRICS},
             "min_robot_separation": min(ep["min_robot_separation"] for ep in per),
             "wall_s": time.perf_counter() - start}
 

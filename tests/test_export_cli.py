@@ -161,7 +161,7 @@ def test_robotarium_refusals(tmp_path, capsys):
     config = scenarios.get("triangle", preset="robotarium")
     with pytest.raises(ValueError, match="exports 'expert' or an SB3 PPO/A2C MlpPolicy run"):
         export.export_robotarium("random", config, out)
-    # rps's certificate has no obstacle rows and clamps at 0.2 m/s
+    # rps's certificate has no obstacle rows, no disturbance bound, and clamps at 0.2 m/s
     for barrier in ({"obstacles": True}, {"magnitude_limit": 0.15}, {"disturbance_bound": 0.01}):
         with pytest.raises(ValueError, match="^barrier: the script filters through rps"):
             export.export_robotarium("expert", scenarios.get(
