@@ -4,14 +4,18 @@ freshly drawn ``procedural`` tasks; ``--row generalist``, the default, or
 scenario's split, beside the expert on the same episodes (issue 18, item 3).
 
     python results/generalist_table.py [--row generalist] [--episodes 20] [--split test]
-        [--dir results/procedural] [--out results/procedural] [--barrier]
+        [--dir results/procedural] [--out results/procedural] [--barrier] [--seed 1000]
+        [--scenarios triangle_obstacle,column_obstacles] [--procedural-sizes 3,4,5,6,7,8,9]
 
 Every policy, the expert included, runs with the observation layout the runs were trained
 with (``observation.n_neighbors = 8`` with ``neighbor_mask``, ``n_obstacles = 3``: one
 vector for 2 to 9 robots and 0 to 3 obstacles; the expert reads only its own slots, so the
-padding does not change it). Seeds are 1000 + episode, as in results/regenerate.sh. Writes
-``<row>_<split>.json`` (every cell's aggregate, the settings, the wall time) and
-``<row>_<split>.md`` (the table results/README.md quotes).
+padding does not change it). Seeds are 1000 + episode, as in results/regenerate.sh
+(``--seed S``: S + episode, written as ``<row>_<split>_seed<S>.*``, for a check on episodes
+the runs' own evaluations never saw; ``--procedural-sizes``: ``procedural`` at those team
+sizes too, in ``<row>_<split>..._sizes.*``). Writes ``<row>_<split>.json`` (every cell's
+aggregate, the settings, the wall time) and ``<row>_<split>.md`` (the table
+results/README.md quotes).
 
 ``--barrier`` runs every policy, the expert included, through the barrier certificate
 with its obstacle rows (:data:`BARRIER`: ``safety="barrier"``, ``barrier.obstacles``, a
@@ -46,10 +50,10 @@ BARRIER = {"safety": "barrier",
 
 
 def _cell(name: str, policy: str, episodes: int, split: str,
-          observation: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+          overrides: dict[str, Any], seed: int) -> dict[str, Any]:
     start = time.perf_counter()
-    _, result, _ = evaluate(name, policy, episodes=episodes, seed=SEED, split=split,
-                            overrides={"observation": observation, **extra})
+    _, result, _ = evaluate(name, policy, episodes=episodes, seed=seed, split=split,
+                            overrides=overrides)
     agg = result["aggregate"]
     per = result["per_episode"]
     return {**{k: agg[k]["mean"] for k in METRICS},
@@ -58,8 +62,11 @@ def _cell(name: str, policy: str, episodes: int, split: str,
 
 
 def rows(episodes: int, split: str, row: str = "generalist",
-         folder: str = os.path.join(ROOT, "procedural"), extra: dict[str, Any] | None = None
+         folder: str = os.path.join(ROOT, "procedural"), extra: dict[str, Any] | None = None,
+         seed: int = SEED, names: list[str] | None = None, sizes: list[int] | None = None
          ) -> tuple[list[str], list[dict[str, Any]]]:
+    """Every scenario of ``names`` (default: all), then ``procedural`` with
+    ``procedural.m`` at each of ``sizes``: one row each, the expert and every run."""
     extra = extra or {}
     runs = []
     for path in sorted(glob.glob(os.path.join(folder, f"{row}_s*", "run.json"))):
@@ -73,15 +80,18 @@ def rows(episodes: int, split: str, row: str = "generalist",
     observation = read_run_file(runs[0])["overrides"]["observation"]
     labels = [os.path.relpath(r, os.path.dirname(ROOT)) for r in runs]
     out = []
-    for name in scenarios.names():
-        row = {"scenario": name, "m": scenarios.get(name).m,
-               "expert": _cell(name, "expert", episodes, split, observation, extra)}
+    cases = [(name, scenarios.get(name).m, {}) for name in (scenarios.names() if names is None else names)]
+    cases += [("procedural", m, {"procedural": {"m": m}}) for m in sizes or ()]
+    for name, m, team in cases:
+        overrides = {"observation": observation, **extra, **team}
+        row = {"scenario": name, "m": m,
+               "expert": _cell(name, "expert", episodes, split, overrides, seed)}
         for label, run in zip(labels, runs, strict=True):
-            row[label] = _cell(name, run, episodes, split, observation, extra)
+            row[label] = _cell(name, run, episodes, split, overrides, seed)
         out.append(row)
         cells = " ".join(f"{row[k]['finish_rate']:.2f}/{row[k]['tail_tracking_error']:.3f}"
                          for k in ["expert", *labels])
-        print(f"{name:22s} m={row['m']} finish/tail: {cells}", flush=True)
+        print(f"{name:22s} m={m} finish/tail: {cells}", flush=True)
     return labels, out
 
 
@@ -114,14 +124,29 @@ def main() -> None:
     parser.add_argument("--out", default=os.path.join(ROOT, "procedural"))
     parser.add_argument("--barrier", action="store_true",
                         help="every policy through the barrier certificate with obstacle rows")
+    parser.add_argument("--seed", type=int, default=SEED,
+                        help=f"episode e uses seed SEED + e (default {SEED})")
+    parser.add_argument("--scenarios", type=lambda s: [n for n in s.split(",") if n],
+                        default=None, help="comma-separated scenario names (default: every "
+                        "scenario; '' for none, with --procedural-sizes)")
+    parser.add_argument("--procedural-sizes", type=lambda s: [int(m) for m in s.split(",")],
+                        default=None, help="also procedural with procedural.m at each of "
+                        "these comma-separated team sizes (e.g. 3,4,5,6,7,8,9)")
     args = parser.parse_args()
+    unknown = sorted(set(args.scenarios or ()) - set(scenarios.names()))
+    if unknown:
+        parser.error(f"--scenarios: unknown {unknown}; allowed: {list(scenarios.names())}")
     start = time.perf_counter()
     extra = BARRIER if args.barrier else {}
-    labels, table = rows(args.episodes, args.split, args.row, args.dir, extra)
-    doc = {"split": args.split, "seeds": [SEED, SEED + args.episodes - 1], "runs": labels,
+    labels, table = rows(args.episodes, args.split, args.row, args.dir, extra, args.seed,
+                         args.scenarios, args.procedural_sizes)
+    doc = {"split": args.split, "seeds": [args.seed, args.seed + args.episodes - 1],
+           "runs": labels,
            "overrides": extra, "wall_s": time.perf_counter() - start, "rows": table}
     os.makedirs(args.out, exist_ok=True)
-    stem = f"{args.row}_{args.split}" + ("_barrier" if args.barrier else "")
+    stem = (f"{args.row}_{args.split}" + ("_barrier" if args.barrier else "")
+            + (f"_seed{args.seed}" if args.seed != SEED else "")
+            + ("_sizes" if args.procedural_sizes else ""))
     with open(os.path.join(args.out, f"{stem}.json"), "w", encoding="utf-8") as fh:
         json.dump(doc, fh, indent=1)
     text = markdown(labels, table)

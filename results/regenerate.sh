@@ -149,6 +149,14 @@ case ${1:-} in
             --out "$OUT/procedural"
       done
     done
+    # generalist_shield on episodes its own evaluation never saw (seeds 424242+), and on
+    # procedural's draws at every team size from 3 to 9
+    for split in train test; do
+      python results/generalist_table.py --row generalist_shield --split "$split" --barrier \
+          --seed 424242 --out "$OUT/procedural"
+      python results/generalist_table.py --row generalist_shield --split "$split" --barrier \
+          --scenarios '' --procedural-sizes 3,4,5,6,7,8,9 --out "$OUT/procedural"
+    done
     ;;
   compare)
     for split in train test; do
