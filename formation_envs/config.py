@@ -91,6 +91,9 @@ class RewardWeights:
     ``obstacle_collision``  :math:`-w` while robot :math:`i` overlaps an         {-w, 0}  10
                             obstacle
     ``robot_collision``     :math:`-w` while it overlaps another robot           {-w, 0}  10
+    ``intervention``        :math:`-w\,\min(1, \lVert\hat u_{cmd} - \hat u\rVert      [-w, 0]  0
+                            /2\sqrt 2)`, how far the safety filter moved the
+                            normalised commanded controls (0 without a filter)
     ======================  ===================================================  =======  ======
 
     Attributes:
@@ -112,6 +115,7 @@ class RewardWeights:
     robot_margin: float = 2.0
     obstacle_collision: float = 10.0
     robot_collision: float = 10.0
+    intervention: float = 0.0
     tracking_scale: float = 0.1
     formation_scale: float = 0.1
     safety_distance: float = 0.1

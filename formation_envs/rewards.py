@@ -32,6 +32,7 @@ REWARD_TERMS: tuple[str, ...] = (
     "robot_margin",
     "obstacle_collision",
     "robot_collision",
+    "intervention",
 )
 
 #: The scales packed after the weights (:func:`packed_weights`).
@@ -49,7 +50,7 @@ def effort_scale(config: ScenarioConfig) -> np.ndarray:
 
 
 def packed_weights(weights: RewardWeights) -> np.ndarray:
-    """The kernel's ``(11,)`` array, laid out as :data:`W`: the weights in
+    """The kernel's ``(12,)`` array, laid out as :data:`W`: the weights in
     :data:`REWARD_TERMS` order, then the scales :data:`REWARD_SCALES`."""
     values = {**weights.weights, **{k: getattr(weights, k) for k in REWARD_SCALES}}
     return np.array([values[name] for name in W._fields])
@@ -61,6 +62,11 @@ def saturate(x: float) -> float:
     return x / (1.0 + x)
 
 
+#: :math:`1/(2\sqrt 2)`: the ``intervention`` term's value per unit of change of the
+#: normalised controls; both reversed in full (a change of :math:`2\sqrt 2`) cost its weight.
+INTERVENTION_UNIT = 1.0 / (2.0 * math.sqrt(2.0))
+
+
 @kernel(inline=True)
 def margin_violation(gap: float, safety_distance: float) -> float:
     r""":math:`\min(1, \max(0, 1 - g/d_s))`: 0 beyond the safety distance, 1 at contact."""
@@ -70,8 +76,8 @@ def margin_violation(gap: float, safety_distance: float) -> float:
 @kernel(inline=True)
 def robot_terms(w: np.ndarray, rho: float, formation_error: float, progress: float, u0: float,
                 u1: float, prev0: float, prev1: float, obstacle_gap: float,
-                robot_gap: float) -> tuple:
-    r"""The nine terms of one robot, in :data:`REWARD_TERMS` order.
+                robot_gap: float, intervention: float) -> tuple:
+    r"""The ten terms of one robot, in :data:`REWARD_TERMS` order.
 
     Args:
         w: :func:`packed_weights`.
@@ -85,6 +91,8 @@ def robot_terms(w: np.ndarray, rho: float, formation_error: float, progress: flo
             robot's body [m] (``nan``: none; the terms are then 0). Bodies in contact
             (``robot_gap <= 0``, centres at most a diameter apart, as the Robotarium counts
             a collision) or a centre past a wall or inside an obstacle (``< 0``) collide.
+        intervention: :math:`\lVert\hat u_{cmd} - \hat u\rVert`, how far the safety
+            filter moved its normalised controls this step (0 without a filter).
     """
     a0, a1 = min(max(u0, -1.0), 1.0), min(max(u1, -1.0), 1.0)
     d0, d1 = a0 - min(max(prev0, -1.0), 1.0), a1 - min(max(prev1, -1.0), 1.0)
@@ -103,19 +111,20 @@ def robot_terms(w: np.ndarray, rho: float, formation_error: float, progress: flo
             w[W.progress] * min(max(progress, 0.0), 1.0),
             -w[W.control] * effort,
             -w[W.smoothness] * jerk,
-            obstacle_margin, robot_margin, obstacle_collision, robot_collision)
+            obstacle_margin, robot_margin, obstacle_collision, robot_collision,
+            -w[W.intervention] * min(intervention * INTERVENTION_UNIT, 1.0))
 
 
 @kernel
 def _terms_all(w: np.ndarray, rho: np.ndarray, formation_error: np.ndarray,
                progress: np.ndarray, u: np.ndarray, prev: np.ndarray, obstacle_gap: np.ndarray,
-               robot_gap: np.ndarray, out: np.ndarray) -> None:
+               robot_gap: np.ndarray, intervention: np.ndarray, out: np.ndarray) -> None:
     for b in range(rho.shape[0]):
         for i in range(rho.shape[1]):
             terms = robot_terms(w, rho[b, i], formation_error[b], progress[b], u[b, i, 0],
                                 u[b, i, 1], prev[b, i, 0], prev[b, i, 1], obstacle_gap[b, i],
-                                robot_gap[b, i])
-            for k in range(9):
+                                robot_gap[b, i], intervention[b, i])
+            for k in range(len(terms)):
                 out[k, b, i] = terms[k]
 
 
@@ -149,6 +158,7 @@ def reward_terms(
     previous_controls: np.ndarray,
     obstacle_gap: np.ndarray | None,
     robot_gap: np.ndarray | None,
+    intervention: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """Every reward term, each ``(B, m)``, in the order of :data:`REWARD_TERMS`
     (:func:`robot_terms` per robot).
@@ -165,6 +175,8 @@ def reward_terms(
             obstacle's surface [m] (negative: overlap), or ``None`` without obstacles.
         robot_gap: ``(B, m)`` gap between each robot's body and the nearest other
             robot's body [m], or ``None`` for a single robot.
+        intervention: ``(B, m)`` norm of the safety filter's change to each robot's
+            normalised controls, or ``None`` without a filter (0).
     """
     rho = np.asarray(rho)
     b, m = rho.shape
@@ -178,5 +190,6 @@ def reward_terms(
     _terms_all(packed_weights(weights), f64(rho, (b, m)), f64(formation_error, (b,)),
                f64(progress, (b,)), f64(controls, (b, m, 2)), f64(previous_controls, (b, m, 2)),
                none if obstacle_gap is None else f64(obstacle_gap, (b, m)),
-               none if robot_gap is None else f64(robot_gap, (b, m)), out)
+               none if robot_gap is None else f64(robot_gap, (b, m)),
+               f64(0.0 if intervention is None else intervention, (b, m)), out)
     return {name: out[k].astype(dtype, copy=False) for k, name in enumerate(REWARD_TERMS)}

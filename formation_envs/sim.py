@@ -433,10 +433,17 @@ def _step_chunk(lo: int, hi: int, tables: Tables, state: SimState, inputs: StepI
                 outside = outside or wall_gap < 0.0
                 obstacle_gap = wall_gap if math.isnan(obstacle_gap) else min(obstacle_gap,
                                                                              wall_gap)
+            intervention = 0.0
+            if p.barrier != 0:  # how far the certificate moved the saturated command
+                c0, c1 = saturate_controls(inputs.controls[b, i, 0], inputs.controls[b, i, 1],
+                                           p.v_max, p.omega_max, p.wheel_limit, p.half_base)
+                d0 = (c0 - controls[b, i, 0]) / p.effort_v
+                d1 = (c1 - controls[b, i, 1]) / p.effort_w
+                intervention = math.sqrt(d0 * d0 + d1 * d1)
             terms = robot_terms(task.weights, robot_d[b, i, ROBOT.rho], formation_error, progress,
                                 controls[b, i, 0] / p.effort_v, controls[b, i, 1] / p.effort_w,
                                 previous[b, i, 0] / p.effort_v, previous[b, i, 1] / p.effort_w,
-                                obstacle_gap, robot_gap)
+                                obstacle_gap, robot_gap, intervention)
             total = 0.0
             for t in range(N_TERMS):
                 out[t, b, i] = terms[t]

@@ -33,6 +33,11 @@ sys.path.insert(0, str(DATA))
 import make_golden_views as mgv  # noqa: E402
 
 FILES = sorted((DATA / "views").glob("*.npz"))
+#: Reward terms added after the goldens were recorded. Their default weight is 0 and no
+#: recorded case sets it, so a replay must report them as exactly 0 where the recording
+#: has no key (tests/test_presets.py checks the ``intervention`` term against the
+#: standalone certificate).
+ADDED_TERMS = ("intervention",)
 
 
 def _load(path: pathlib.Path) -> tuple[dict, dict[str, np.ndarray]]:
@@ -122,7 +127,7 @@ def test_view_goldens_exercise_every_term_and_episode_end():
                 truncated += int(v.sum())
             if key.startswith("terminal_"):
                 terminal += int(np.isfinite(v).all(axis=-1).sum())
-    assert live == set(REWARD_TERMS)
+    assert live == set(REWARD_TERMS) - set(ADDED_TERMS)
     assert terminated > 0 and truncated > 0 and terminal > 0
 
 
@@ -137,7 +142,12 @@ def test_view_golden_replays(path):
         for k, seed in enumerate(case.seeds):
             got = mgv.run_episode(case, env, seed, rng, actions_in=g[f"actions_{k}"])
             want = {key[: -len(f"_{k}")]: v for key, v in g.items() if key.endswith(f"_{k}")}
-            assert set(got) == set(want), f"{case.name}: keys {sorted(set(got) ^ set(want))}"
+            added = {key for key in set(got) - set(want)
+                     if any(key.startswith(f"info_reward_{t}") for t in ADDED_TERMS)}
+            for key in added:
+                assert not np.any(got[key]), f"{case.name}/{k}: {key} is not 0"
+            assert set(got) - added == set(want), \
+                f"{case.name}: keys {sorted((set(got) - added) ^ set(want))}"
             for key in want:
                 if key == "task":
                     _numbers_close(json.loads(str(got[key])), json.loads(str(want[key])))

@@ -194,7 +194,7 @@ def test_the_barrier_with_obstacles_in_the_step_is_unicycle_barrier(name):
     each env's own obstacles (procedural: every env its drawn ones), the body radius plus
     the margin as clearance, the disturbance bound and no walls, saturated to the box
     again."""
-    cfg = scenarios.get(name, **OBSTACLE_BARRIER)
+    cfg = scenarios.get(name, **OBSTACLE_BARRIER, rewards={"intervention": 3.0})
     assert cfg.arena is None and cfg.wheel_limit == math.inf  # box saturation only
     sim = make_sim(cfg, num_envs=4)
     sim.reset(seeds=[3, 4, 5, 6])
@@ -202,10 +202,11 @@ def test_the_barrier_with_obstacles_in_the_step_is_unicycle_barrier(name):
     assert any(len(t.obstacles) > 0 for t in tasks)
     rng = np.random.default_rng(1)
     limits = np.array([cfg.v_max, cfg.omega_max])
-    for _ in range(30):
+    moved = 0
+    for t in range(30):  # turn rates up to 4 rad/s on odd steps: past the filter's pi clip
         pose = sim.pose.copy()
-        u = rng.uniform(-1, 1, size=(4, cfg.m, 2)) * [1.0, 2.0]
-        sim.step(u)
+        u = rng.uniform(-1, 1, size=(4, cfg.m, 2)) * [1.0, 4.0 if t % 2 else 2.0]
+        result = sim.step(u)
         for b in range(4):
             sat = np.clip(u[b], -limits, limits)
             want = unicycle_barrier(pose[b], sat, magnitude_limit=2.0,
@@ -213,8 +214,15 @@ def test_the_barrier_with_obstacles_in_the_step_is_unicycle_barrier(name):
                                     obstacles=np.array(tasks[b].obstacles).reshape(-1, 3),
                                     obstacle_clearance=cfg.robot_radius + 0.02,
                                     disturbance_bound=0.01)
-            np.testing.assert_allclose(sim.controls[b], np.clip(want, -limits, limits),
-                                       rtol=0, atol=1e-12)
+            want = np.clip(want, -limits, limits)
+            np.testing.assert_allclose(sim.controls[b], want, rtol=0, atol=1e-12)
+            # the intervention term: -w min(1, |(u_cmd - u_safe) / limits| / (2 sqrt 2))
+            change = np.linalg.norm((sat - want) / limits, axis=1)
+            np.testing.assert_allclose(result.terms["intervention"][b],
+                                       -3.0 * np.minimum(change / (2 * math.sqrt(2)), 1.0),
+                                       rtol=0, atol=1e-9)
+            moved += int(np.sum(change > 1e-6))
+    assert moved > 0  # the certificate acted, so the term was checked off zero
 
 
 @pytest.mark.parametrize("name", ["triangle_obstacle", "column_obstacles"])

@@ -181,3 +181,28 @@ def test_expert_scores_far_above_random_zero_and_lagging(name):
         # at least 0.15 per step of the expert's episode ahead (measured: 0.25 to 0.42)
         assert expert - ret[other][0] > 0.15 * steps, (other, ret)
     assert not math.isclose(ret["lagging"][0], ret["zero"][0])
+
+
+def test_intervention_term_is_the_filters_change_over_its_full_scale():
+    """``intervention``: -w min(1, |change| / (2 sqrt 2)), so both normalised controls
+    reversed in full cost the weight; 0 when no filter reports a change."""
+    weights = RewardWeights(intervention=3.0)
+    change = np.array([[0.0, math.sqrt(2.0), 2.0 * math.sqrt(2.0), 10.0]])
+    common = dict(rho=np.zeros((1, 4)), formation_error=np.zeros(1), progress=np.zeros(1),
+                  controls=np.zeros((1, 4, 2)), previous_controls=np.zeros((1, 4, 2)),
+                  obstacle_gap=None, robot_gap=None)
+    terms = reward_terms(weights, **common, intervention=change)
+    np.testing.assert_allclose(terms["intervention"], [[0.0, -1.5, -3.0, -3.0]])
+    assert not np.any(reward_terms(weights, **common)["intervention"])
+
+
+def test_intervention_is_zero_without_the_filter():
+    """Without ``safety="barrier"`` nothing moves the commanded controls: the term is 0
+    even with a weight and controls beyond the limits."""
+    cfg = scenarios.get("triangle_obstacle", rewards={"intervention": 5.0})
+    sim = make_sim(cfg, num_envs=2)
+    sim.reset(seeds=[0, 1])
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        result = sim.step(rng.uniform(-3, 3, size=(2, cfg.m, 2)))
+        assert not np.any(result.terms["intervention"])

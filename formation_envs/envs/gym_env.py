@@ -112,9 +112,9 @@ class FormationGymEnv(SimView, gym.Env):
 
     ## Rewards
 
-    The mean over robots of the per-robot reward: nine named, bounded terms
+    The mean over robots of the per-robot reward: ten named, bounded terms
     (tracking, formation, progress, control, smoothness, obstacle and robot margins
-    and collisions; the table with formulas, ranges and weights is in the
+    and collisions, the safety filter's intervention; the table with formulas, ranges and weights is in the
     ParallelEnv's docstring), so every step's reward lies in
     ``config.rewards.bounds()`` ([-26.6, 1] by default).
     ``info["reward_<term>"]`` (e.g. ``reward_tracking``) holds each term's mean over

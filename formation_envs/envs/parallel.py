@@ -69,7 +69,7 @@ class FormationParallelEnv(SimView, ParallelEnv):
 
     ## Rewards
 
-    Per robot and step, the sum of nine named, bounded terms (weights and scales in
+    Per robot and step, the sum of ten named, bounded terms (weights and scales in
     ``config.rewards``; the total lies in ``config.rewards.bounds()``, [-26.6, 1] with
     the defaults, for every state and action). Each term is reported as
     ``infos[agent]["reward_<term>"]``. ρ̂ = ρ_i / 0.1 m, e = sqrt(F(x - x0) / F_s)
@@ -85,11 +85,16 @@ class FormationParallelEnv(SimView, ParallelEnv):
     ``progress``            +w Δℓ0 / (c0 dt)  (shared)      [0, w]    1
     ``control``             -w (â0² + â1²) / 2              [-w, 0]   0.1
     ``smoothness``          -w |â_t - â_{t-1}|² / 8         [-w, 0]   0.5
-    ``obstacle_margin``     -w clip(1 - c / d_s, 0, 1)      [-w, 0]   1
-    ``robot_margin``        -w clip(1 - g / d_s, 0, 1)      [-w, 0]   1
-    ``obstacle_collision``  -w while c < 0                  {-w, 0}   2
-    ``robot_collision``     -w while g < 0                  {-w, 0}   2
+    ``obstacle_margin``     -w clip(1 - c / d_s, 0, 1)      [-w, 0]   2
+    ``robot_margin``        -w clip(1 - g / d_s, 0, 1)      [-w, 0]   2
+    ``obstacle_collision``  -w while c < 0                  {-w, 0}   10
+    ``robot_collision``     -w while g <= 0                 {-w, 0}   10
+    ``intervention``        -w min(1, |â - â_safe| / 2√2)   [-w, 0]   0
     ======================  ==============================  ========  ======
+
+    With ``safety="barrier"``, ``control`` and ``smoothness`` read the certificate's
+    controls â_safe, and ``intervention`` how far it moved the commanded â (0 without
+    the certificate).
 
     ``infos[agent]`` also carries ``rho``, ``F_refs``, ``F_robots``, ``leader_s``,
     ``path_progress``, ``clearance`` (if obstacles), ``separation`` (if m > 1),
@@ -128,7 +133,9 @@ class FormationParallelEnv(SimView, ParallelEnv):
     ## Version History
 
     * v1: bounded, scale-free reward (nine named terms, see Rewards); measurement and
-      actuation noise, drift and the test split; flat info entries.
+      actuation noise, drift and the test split; flat info entries. Since then a tenth
+      term, ``intervention``, with weight 0 by default (every v1 reward unchanged; one
+      more info entry, ``reward_intervention``).
     * v0: initial release.
     """
 
