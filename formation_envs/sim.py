@@ -161,7 +161,8 @@ PLANAR_SLOTS: tuple[str, ...] = (
     "x0", "x_new", "k1_xt_dot", "u", "xy", "stage", "k", "acc1", "acc23", "grad", "turn1",
     "turn", "refs", "robot_vel", "vel", "acc", "rel", "xt_dot", "hv", "shifted", "g_plus")
 #: The ``(m,)`` scratch arrays of one chunk, by name.
-PER_ROBOT_SLOTS: tuple[str, ...] = ("rho", "wait", "rho_dot", "clearance", "separation")
+PER_ROBOT_SLOTS: tuple[str, ...] = ("rho", "wait", "rho_dot", "clearance", "separation",
+                                     "intervention")
 PLANAR = namedtuple("PlanarSlots", PLANAR_SLOTS)(*range(len(PLANAR_SLOTS)))
 PER_ROBOT = namedtuple("PerRobotSlots", PER_ROBOT_SLOTS)(*range(len(PER_ROBOT_SLOTS)))
 N_PLANAR, N_PER_ROBOT = len(PLANAR_SLOTS), len(PER_ROBOT_SLOTS)
@@ -169,7 +170,7 @@ N_PLANAR, N_PER_ROBOT = len(PLANAR_SLOTS), len(PER_ROBOT_SLOTS)
 #: (x, y, cos phi, sin phi of the robots now).
 Workspace = namedtuple("Workspace", (
     "step", "kin", "x0", "x_new", "k1_xt_dot", "u", "refs", "robot_vel", "vel", "acc", "rel",
-    "clearance", "separation", "pose", "barrier_params", "barrier_scratch"))
+    "clearance", "separation", "intervention", "pose", "barrier_params", "barrier_scratch"))
 #: The barrier's boundary where a task has no arena [m] (finite: the certificate refuses
 #: infinite parameters; far enough that its wall rows never bind).
 OPEN_BOUNDARY = 1e6
@@ -282,7 +283,7 @@ def _workspace(row: np.ndarray, m: int) -> Workspace:
         k1_xt_dot=planar[PLANAR.k1_xt_dot], u=planar[PLANAR.u], refs=planar[PLANAR.refs],
         robot_vel=planar[PLANAR.robot_vel], vel=planar[PLANAR.vel], acc=planar[PLANAR.acc],
         rel=planar[PLANAR.rel], clearance=per[PER_ROBOT.clearance],
-        separation=per[PER_ROBOT.separation],
+        separation=per[PER_ROBOT.separation], intervention=per[PER_ROBOT.intervention],
         pose=row[end_robot:end_robot + 4 * m].reshape((m, 4)),
         barrier_params=row[end_robot + 4 * m + 6:end_robot + 4 * m + 6 + N_BARRIER_PARAMS],
         barrier_scratch=row[end_robot + 4 * m + 6 + N_BARRIER_PARAMS:])
@@ -336,7 +337,10 @@ def _derive_env(task: Task, b: int, ws: Workspace, xt: np.ndarray, s0: np.ndarra
 def _barrier(task: Task, pose: np.ndarray, controls: np.ndarray, ws: Workspace) -> None:
     """The env's saturated ``controls (m, 2)`` through the unicycle barrier certificate at
     ``pose (m, 3)``, with the arena's walls as its boundary (and the task's obstacles when
-    ``barrier.obstacles`` is on), then saturated again."""
+    ``barrier.obstacles`` is on), then saturated again; ``ws.intervention``: how far that
+    moved each robot's controls, ``|u_cmd - u|`` over the
+    effort scales (the ``intervention`` reward term). ``ws.u`` holds the commands meanwhile
+    (the step fills it with the applied controls after)."""
     p = task.p
     bp = ws.barrier_params
     bp[P_GAIN], bp[P_SAFETY_RADIUS] = p.barrier_gain, p.barrier_radius
@@ -349,10 +353,16 @@ def _barrier(task: Task, pose: np.ndarray, controls: np.ndarray, ws: Workspace) 
     bp[P_OBSTACLE_CLEARANCE] = p.barrier_clearance
     bp[P_DISTURBANCE] = p.barrier_disturbance
     obstacles = task.obstacles if p.barrier_obstacles != 0 else task.obstacles[:0]
+    command = ws.u
+    for i in range(controls.shape[0]):
+        command[i, 0], command[i, 1] = controls[i, 0], controls[i, 1]
     barrier_kernel(pose, controls, bp, obstacles, ws.barrier_scratch)
     for i in range(controls.shape[0]):
         controls[i, 0], controls[i, 1] = saturate_controls(
             controls[i, 0], controls[i, 1], p.v_max, p.omega_max, p.wheel_limit, p.half_base)
+        d0 = (command[i, 0] - controls[i, 0]) / p.effort_v
+        d1 = (command[i, 1] - controls[i, 1]) / p.effort_w
+        ws.intervention[i] = math.sqrt(d0 * d0 + d1 * d1)
 
 
 @kernel
@@ -433,13 +443,7 @@ def _step_chunk(lo: int, hi: int, tables: Tables, state: SimState, inputs: StepI
                 outside = outside or wall_gap < 0.0
                 obstacle_gap = wall_gap if math.isnan(obstacle_gap) else min(obstacle_gap,
                                                                              wall_gap)
-            intervention = 0.0
-            if p.barrier != 0:  # how far the certificate moved the saturated command
-                c0, c1 = saturate_controls(inputs.controls[b, i, 0], inputs.controls[b, i, 1],
-                                           p.v_max, p.omega_max, p.wheel_limit, p.half_base)
-                d0 = (c0 - controls[b, i, 0]) / p.effort_v
-                d1 = (c1 - controls[b, i, 1]) / p.effort_w
-                intervention = math.sqrt(d0 * d0 + d1 * d1)
+            intervention = ws.intervention[i] if p.barrier != 0 else 0.0  # (_barrier)
             terms = robot_terms(task.weights, robot_d[b, i, ROBOT.rho], formation_error, progress,
                                 controls[b, i, 0] / p.effort_v, controls[b, i, 1] / p.effort_w,
                                 previous[b, i, 0] / p.effort_v, previous[b, i, 1] / p.effort_w,
