@@ -11,10 +11,15 @@ evaluates each policy (a run directory, or ``expert`` / ``random``) on the resul
 
 The conditions are the scenario's own (:func:`formation_envs.scenarios.test_conditions`:
 :data:`~formation_envs.config.TEST_CONDITIONS` and its path perturbation), so the cases
-change with the scenario. Per case it prints the tail tracking error (mean and largest over
-the episodes) [m], the share of episodes with a contact (an obstacle or another robot, as
-the results' tables count it), the smallest obstacle clearance [m] and, with ``--show K``,
-that of the first K episodes and the robot that had it.
+change with the scenario. ``procedural`` draws its test split from ranges that may not
+overlap the train split's (formation spacing, path curvature, obstacle radius): each of
+them is only added to the train split (its test range moved just above, out of the way),
+never taken back from the test split. ``--set KEY=VALUE`` applies to every case (say
+``procedural.m=9``, or the barrier certificate). Per case it prints the tail tracking
+error (mean and largest over the episodes) [m], the share of episodes with a contact (an
+obstacle or another robot, as the results' tables count it), the smallest obstacle
+clearance [m] and, with ``--show K``, that of the first K episodes and the robot that had
+it.
 """
 
 from __future__ import annotations
@@ -25,12 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from baselines.overrides import make_config
+from baselines.overrides import make_config, merge_overrides, parse_overrides
 from baselines.policies import load_actor, policy_config
 from baselines.rollout import run_episodes
 from baselines.stats import metric_values
 from formation_envs import scenarios
-from formation_envs.config import ScenarioConfig
+from formation_envs.config import RANGE_LIMITS, TEST_CONDITIONS, ScenarioConfig
 
 #: Names of the test conditions in the table (the config field they set); the start
 #: spread and headings go together as "starts".
@@ -45,11 +50,29 @@ def _value_of(config: ScenarioConfig, key: str, test_value: Any) -> Any:
     return value
 
 
-def cases(scenario: str) -> list[tuple[str, str, dict[str, Any]]]:
+def _procedural_geometry(train: ScenarioConfig) -> list[tuple[str, str, dict[str, Any]]]:
+    """``procedural``'s "train, test X" cases for its drawn ranges: the train split drawing X
+    from the test split's range, the test range moved just above it (the splits' ranges
+    may not overlap; the test split is not drawn in these cases)."""
+    spec = train.procedural
+    out = []
+    for name in RANGE_LIMITS:
+        low, high = getattr(spec.test, name)
+        step = 0.01 * max(high, 1.0)
+        out.append((f"train, test {name.replace('_', ' ')}", "train", {"procedural": {
+            "train": {name: (low, high)}, "test": {name: (high + step, high + 2 * step)}}}))
+    return out
+
+
+def cases(scenario: str, base: Mapping[str, Any] | None = None
+          ) -> list[tuple[str, str, dict[str, Any]]]:
     """``(label, split, overrides)``: both splits, the test split without each of its
-    conditions, the train split with each of them (start headings and spread together)."""
-    conditions = scenarios.test_conditions(scenario)
-    train = make_config(scenario)
+    conditions, the train split with each of them (start headings and spread together);
+    for ``procedural`` also the train split with each of its test split's ranges. ``base``:
+    overrides under every case (not part of the returned ones)."""
+    procedural = scenario == "procedural"
+    conditions = dict(TEST_CONDITIONS) if procedural else scenarios.test_conditions(scenario)
+    train = make_config(scenario, base)
     groups: list[tuple[str, tuple[str, ...]]] = [
         ("starts", ("init_position_noise", "init_heading_noise"))]
     groups += [(LABELS.get(k, k), (k,)) for k in conditions if not k.startswith("init_")]
@@ -59,6 +82,8 @@ def cases(scenario: str) -> list[tuple[str, str, dict[str, Any]]]:
                     {k: _value_of(train, k, conditions[k]) for k in keys}))
     for label, keys in groups:
         out.append((f"train, test {label}", "train", {k: conditions[k] for k in keys}))
+    if procedural:
+        out += _procedural_geometry(train)
     return out
 
 
@@ -69,14 +94,19 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1000, help="seed of episode 0")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--show", type=int, default=0, help="episodes listed per case")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="an override under every case (repeatable)")
     args = parser.parse_args()
+    base = parse_overrides(args.set)
     seeds = list(range(args.seed, args.seed + args.episodes))
     for run in args.runs:
-        print(f"## {run} on {args.scenario}, seeds {seeds[0]}-{seeds[-1]}\n")
+        shown = f" with {', '.join(args.set)}" if args.set else ""
+        print(f"## {run} on {args.scenario}{shown}, seeds {seeds[0]}-{seeds[-1]}\n")
         print("| case | tail mean [m] | tail max [m] | contact share | smallest clearance [m] |")
         print("|---|---:|---:|---:|---:|")
-        for label, split, overrides in cases(args.scenario):
-            config = make_config(args.scenario, {**overrides, "split": split})
+        for label, split, overrides in cases(args.scenario, base):
+            config = make_config(args.scenario,
+                                 merge_overrides(base, overrides, {"split": split}))
             actor, info = load_actor(run, config)
             rollout = run_episodes(policy_config(config, info), actor, args.episodes, args.seed)
             per_episode = rollout.metrics()

@@ -11,10 +11,11 @@ import dataclasses
 import importlib.util
 import pathlib
 
+import numpy as np
 import pytest
 
 from baselines.overrides import make_config
-from formation_envs import scenarios
+from formation_envs import procedural, scenarios
 
 SCRIPT = pathlib.Path(__file__).resolve().parents[1] / "results" / "condition_causes.py"
 spec = importlib.util.spec_from_file_location("condition_causes", SCRIPT)
@@ -51,3 +52,41 @@ def test_each_case_changes_its_own_fields(name):
         changed = {f for f in type(config).__dataclass_fields__
                    if getattr(config, f) != getattr(base[split], f)}
         assert changed == set(overrides), label
+
+
+def test_procedural_cases_split_the_test_conditions_from_the_drawn_ranges():
+    """procedural: the "test, train X" cases together take every held-out condition back
+    to the train split's value on the test split (its drawn ranges stay the test split's),
+    and the "train, test X" cases together add them to the train split."""
+    cases = causes.cases("procedural")
+    train, test = scenarios.get("procedural"), scenarios.get("procedural", split="test")
+    conditions = ("init_position_noise", "init_heading_noise", "noise", "disturbance")
+    built = make_config("procedural", {**_merged(cases, "test"), "split": "test"})
+    assert built == dataclasses.replace(test, **{k: getattr(train, k) for k in conditions})
+    added = {k: v for k, v in _merged(cases, "train").items() if k != "procedural"}
+    built = make_config("procedural", {**added, "split": "train"})
+    assert built == dataclasses.replace(train, **{k: getattr(test, k) for k in conditions})
+
+
+@pytest.mark.parametrize("name", ["spacing", "curvature", "obstacle_radius"])
+def test_procedural_range_cases_draw_from_the_test_range(name):
+    """A "train, test <range>" case draws train-split tasks whose spacing, measured path
+    curvature or obstacle radii lie in the test split's range, the other two in the train
+    split's (the drawn task parameters, procedural.draw_task)."""
+    label = f"train, test {name.replace('_', ' ')}"
+    (overrides,) = [o for lab, _, o in causes.cases("procedural") if lab == label]
+    config = make_config("procedural", {**overrides, "split": "train"})
+    assert config.split == "train"
+    train, test = config.procedural.train, scenarios.get("procedural", split="test").procedural.test
+    assert getattr(train, name) == getattr(test, name)
+    rng = np.random.default_rng(7)
+    drawn = [procedural.draw_task(config, rng)[1] for _ in range(12)]
+    values = {"spacing": [d.spacing for d in drawn],
+              "curvature": [d.curvature for d in drawn],
+              "obstacle_radius": [r for d in drawn for r in d.obstacle_radii]}
+    scales = scenarios.get("procedural").procedural.train
+    for field, got in values.items():
+        low, high = getattr(test if field == name else scales, field)
+        if field == "curvature":  # measured on the sampled path: within a small tolerance
+            low, high = low * 0.97, high * 1.03
+        assert got and all(low <= v <= high for v in got), (field, got)
