@@ -87,6 +87,33 @@ def cases(scenario: str, base: Mapping[str, Any] | None = None
     return out
 
 
+def case_row(run: str, scenario: str, label: str, split: str, overrides: Mapping[str, Any],
+             episodes: int, seed: int, show: int = 0) -> str:
+    """One table row: ``run`` on ``episodes`` episodes from ``seed`` of the case ``label``
+    (``split`` and ``overrides``). A case that cannot be built, say ``procedural`` whose
+    draws the rejection rules all refuse, gets a row that says why (the config's
+    ``ValueError``) instead of stopping the table."""
+    try:
+        config = make_config(scenario, merge_overrides(overrides, {"split": split}))
+        actor, info = load_actor(run, config)
+        rollout = run_episodes(policy_config(config, info), actor, episodes, seed)
+    except ValueError as error:
+        return f"| {label} | not drawn: {error} | | | |"
+    per_episode = rollout.metrics()
+    tail = np.asarray(metric_values(per_episode, "tail_tracking_error"))
+    contact = np.mean(metric_values(per_episode, "contact_share"))
+    row = f"| {label} | {tail.mean():.3f} | {tail.max():.3f} | {contact:.2f} |"
+    if "clearance" not in rollout.arrays:
+        return row + " n/a |"
+    per_robot = np.nanmin(rollout.arrays["clearance"], axis=1)  # (episodes, robots)
+    smallest = per_robot.min(axis=1)
+    row += f" {smallest.min():.3f} |"
+    if show:
+        row += (f" first {show}: {np.round(smallest[:show], 3).tolist()},"
+                f" robots {per_robot.argmin(axis=1)[:show].tolist()} |")
+    return row
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", help="policies: expert, random or SB3 run directories")
@@ -105,24 +132,8 @@ def main() -> None:
         print("| case | tail mean [m] | tail max [m] | contact share | smallest clearance [m] |")
         print("|---|---:|---:|---:|---:|")
         for label, split, overrides in cases(args.scenario, base):
-            config = make_config(args.scenario,
-                                 merge_overrides(base, overrides, {"split": split}))
-            actor, info = load_actor(run, config)
-            rollout = run_episodes(policy_config(config, info), actor, args.episodes, args.seed)
-            per_episode = rollout.metrics()
-            tail = np.asarray(metric_values(per_episode, "tail_tracking_error"))
-            contact = np.mean(metric_values(per_episode, "contact_share"))
-            row = f"| {label} | {tail.mean():.3f} | {tail.max():.3f} | {contact:.2f} |"
-            if "clearance" in rollout.arrays:
-                per_robot = np.nanmin(rollout.arrays["clearance"], axis=1)  # (episodes, robots)
-                smallest = per_robot.min(axis=1)
-                row += f" {smallest.min():.3f} |"
-                if args.show:
-                    row += (f" first {args.show}: {np.round(smallest[:args.show], 3).tolist()},"
-                            f" robots {per_robot.argmin(axis=1)[:args.show].tolist()} |")
-            else:
-                row += " n/a |"
-            print(row, flush=True)
+            print(case_row(run, args.scenario, label, split, merge_overrides(base, overrides),
+                           args.episodes, args.seed, args.show), flush=True)
         print()
 
 
