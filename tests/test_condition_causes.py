@@ -94,15 +94,16 @@ def test_procedural_range_cases_draw_from_the_test_range(name):
 
 def test_a_case_without_drawable_tasks_gets_a_row_that_says_why():
     """A case whose draws the rejection rules all refuse (nine robots at the train split's
-    spacing, starts spread as widely as the test split's: the robots start too close) is a
-    row naming the rule, and the table goes on; a drawable case is a row of numbers."""
+    spacing, starts spread as widely as the test split's: the robots mostly start too close)
+    is a row naming the last try's rule, and the table goes on; a drawable case is a row of
+    numbers."""
     base = {"procedural": {"m": 9}}
     by_label = {lab: (split, o) for lab, split, o in causes.cases("procedural", base)}
     split, overrides = by_label["train, test starts"]
     row = causes.case_row("expert", "procedural", "train, test starts", split,
                           causes.merge_overrides(base, overrides), episodes=2, seed=1000)
     assert row.startswith("| train, test starts | not drawn: procedural: no task passed")
-    assert "robots start" in row
+    assert "(last: " in row  # the rule that refused the last try (the draws are unseeded)
     split, overrides = by_label["train split"]
     row = causes.case_row("expert", "procedural", "train split", split,
                           causes.merge_overrides(base, overrides), episodes=2, seed=1000)
