@@ -1057,7 +1057,12 @@ def draw_parameters(template: ScenarioConfig) -> tuple[np.ndarray, np.ndarray, n
             np.array([fm.SHAPE_CODES[s] for s in spec.shapes], dtype=np.int64))
 
 
-def rejection_error(template: ScenarioConfig, rule: int, number: float) -> ValueError:
+class TaskRejectedError(ValueError):
+    """No procedural draw passed the rejection rules within ``procedural.max_tries``: the
+    config is valid, but its ranges leave (almost) no task that can be built."""
+
+
+def rejection_error(template: ScenarioConfig, rule: int, number: float) -> TaskRejectedError:
     """The error of a reset whose ``spec.max_tries`` draws were all rejected, the last by
     ``rule`` (a ``*_RULE`` of :func:`draw_into`, ``number`` its measure)."""
     spec: ProceduralSpec = template.procedural
@@ -1072,7 +1077,7 @@ def rejection_error(template: ScenarioConfig, rule: int, number: float) -> Value
         ARENA_RULE: f"the task is {number:.3g} m too wide or tall for the arena "
                     f"{template.arena} less procedural.arena_margin = {spec.arena_margin:g} m",
     }[rule]
-    return ValueError(
+    return TaskRejectedError(
         f"procedural: no task passed the rejection rules in {spec.max_tries} draws (last: "
         f"{reason}); widen the ranges of procedural.{template.split}, lower "
         "procedural.max_obstacles or raise procedural.max_tries")
@@ -1283,6 +1288,7 @@ __all__ = [
     "ProceduralSpec",
     "SplitRanges",
     "TaskParams",
+    "TaskRejectedError",
     "check_template",
     "draw_into",
     "draw_parallel",

@@ -36,6 +36,7 @@ from baselines.rollout import run_episodes
 from baselines.stats import metric_values
 from formation_envs import scenarios
 from formation_envs.config import RANGE_LIMITS, TEST_CONDITIONS, ScenarioConfig
+from formation_envs.procedural import TaskRejectedError
 
 #: Names of the test conditions in the table (the config field they set); the start
 #: spread and headings go together as "starts".
@@ -90,14 +91,14 @@ def cases(scenario: str, base: Mapping[str, Any] | None = None
 def case_row(run: str, scenario: str, label: str, split: str, overrides: Mapping[str, Any],
              episodes: int, seed: int, show: int = 0) -> str:
     """One table row: ``run`` on ``episodes`` episodes from ``seed`` of the case ``label``
-    (``split`` and ``overrides``). A case that cannot be built, say ``procedural`` whose
-    draws the rejection rules all refuse, gets a row that says why (the config's
-    ``ValueError``) instead of stopping the table."""
+    (``split`` and ``overrides``). A ``procedural`` case whose draws the rejection rules
+    all refuse gets a row that says why (the :class:`TaskRejectedError`) instead of
+    stopping the table; any other error stops it."""
     try:
         config = make_config(scenario, merge_overrides(overrides, {"split": split}))
         actor, info = load_actor(run, config)
         rollout = run_episodes(policy_config(config, info), actor, episodes, seed)
-    except ValueError as error:
+    except TaskRejectedError as error:
         return f"| {label} | not drawn: {error} | | | |"
     per_episode = rollout.metrics()
     tail = np.asarray(metric_values(per_episode, "tail_tracking_error"))
