@@ -561,8 +561,9 @@ def load_rllib_predictor(module_dir: str, config: ScenarioConfig,
 
     Raises:
         ImportError: ray is not installed (with the install hint).
-        ValueError: a corrupt checkpoint, or modules for other observations or
-            another number of robots.
+        ValueError: a corrupt checkpoint, modules for other observations or another
+            number of robots, or a run that trained behind an observation filter
+            (``run.json``'s ``obs_filter``) whose filter file is missing.
     """
     import_ray()
     from ray.rllib.core.rl_module.rl_module import RLModule
@@ -594,6 +595,10 @@ def load_rllib_predictor(module_dir: str, config: ScenarioConfig,
             raise ValueError(f"model: {module_dir} acts in {modules[pid].action_space}, "
                              "expected 2 per robot")
     observation_filter = observation_filter_of(module_dir)
+    if observation_filter is None and (run or {}).get("obs_filter"):
+        raise ValueError(f"model: the run of {module_dir} trained behind an observation filter "
+                         f"(run.json: obs_filter true), but {RLLIB_FILTER_FILE} is missing "
+                         "there; without it the policy sees unnormalised observations")
     if observation_filter is not None and observation_filter.mean.shape[1] != size:
         raise ValueError(f"model: the observation filter of {module_dir} has "
                          f"{observation_filter.mean.shape[1]} entries per robot, the scenario "

@@ -396,7 +396,8 @@ def _start(run: Run, cfg: Mapping[str, Any], num_env_runners: int) -> dict[str, 
         cfg, config.name, json_safe(cfg["env"]), framework=FRAMEWORK, policies=cfg["policies"],
         policy_mapping=policy_mapping(cfg, config.m), num_env_runners=num_env_runners,
         num_envs_per_env_runner=cfg["num_envs_per_env_runner"], ray_version=ray.__version__,
-        num_env_steps=0, training_iteration=0, model=RLLIB_MODEL_DIR)
+        obs_filter=bool(cfg.get("obs_filter")), num_env_steps=0, training_iteration=0,
+        model=RLLIB_MODEL_DIR)
 
 
 def train(

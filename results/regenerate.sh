@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Regenerate results/: every training run, then the comparisons (see results/README.md).
 #
-#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the 60 runs, two at a time (one core
-#                                      # each), at most ~8 hours on 2 cores (the rows with a
-#                                      # 10 M step count end early); SCENARIO/ROW: only those
+#   bash results/regenerate.sh train [SCENARIO [ROW]]  # the 66 runs, two at a time (one core
+#                                      # each), at most 1041 run-minutes, ~8.7 hours on 2 cores
+#                                      # (the rows with a step count end early); SCENARIO/ROW:
+#                                      # only those
 #   bash results/regenerate.sh rllib     # the RLlib PPO run (run it with the rllib venv active)
 #   bash results/regenerate.sh compare   # the comparison tables and plots, both splits (in the
 #                                        # rllib venv where triangle/rllib_ppo_s0 exists)
@@ -54,6 +55,10 @@ NOISE="--set noise.position=0.01 --set noise.heading=0.02 --set noise.speed=0.02
 # The learning rate annealed linearly to 0 over 10 M robot-steps (the run ends there).
 ANNEAL="--hp learning_rate=linear:3.0e-4 --timesteps 10000000"
 
+# ppo_robust.yaml as it was before its epochs were cut (issue 18, item 1): 64 scenario
+# copies, 10 epochs, the schedule over 10 M robot-steps: the ppo_robust_e10 rows.
+E10="--n-envs 64 --hp n_epochs=10 --timesteps 10000000"
+
 train_jobs() {
   # scenario  row  minutes  [extra arguments]            (longest first, for the job queue)
   # ppo.yaml trained with the test split's sensor and actuation noise
@@ -62,7 +67,10 @@ train_jobs() {
   for s in 0 1 2; do echo "triangle ppo_noiselin 15 $NOISE $ANNEAL"; done
   # ... and with target_kl=0.02
   for s in 0 1 2; do echo "triangle ppo_noisekl 15 $NOISE $ANNEAL --hp target_kl=0.02"; done
-  # the shipped ppo_robust.yaml: the same with 64 copies and 64-step rollouts
+  # ... with 64 copies and 64-step rollouts (ppo_robust.yaml before issue 18's item 1 cut
+  # its epochs: 10 epochs, 10 M robot-steps)
+  for s in 0 1 2; do echo "triangle ppo_robust_e10 15 --config baselines/configs/ppo_robust.yaml $E10"; done
+  # the shipped ppo_robust.yaml: 128 copies, at most 3 epochs, 40 M robot-steps
   for s in 0 1 2; do echo "triangle ppo_robust 15 --config baselines/configs/ppo_robust.yaml"; done
   # ppo.yaml with the obstacle moved about at every reset (+-0.2 m, +-0.5 m per axis)
   for s in 0 1 2; do echo "triangle_obstacle ppo_jitter 15 --set obstacle_jitter=0.2"; done
@@ -171,6 +179,7 @@ case ${1:-} in
           --group ppo_noise="$OUT/triangle/ppo_noise_s*" \
           --group ppo_noiselin="$OUT/triangle/ppo_noiselin_s*" \
           --group ppo_noisekl="$OUT/triangle/ppo_noisekl_s*" \
+          --group ppo_robust_e10="$OUT/triangle/ppo_robust_e10_s*" \
           --group ppo_robust="$OUT/triangle/ppo_robust_s*" \
           "${rllib[@]}" --run random --out-dir "$OUT/triangle/compare_$split"
       python -m baselines.compare --scenario triangle_obstacle --split "$split" \

@@ -78,8 +78,8 @@ def test_ppo_from_scratch_reaches_the_expert_on_the_triangle(tmp_path):
 
 @pytest.mark.slow
 def test_ppo_robust_holds_on_both_splits_for_a_seed_results_did_not_use(tmp_path):
-    """Issue 18's item 2 on the triangle with the shipped ``ppo_robust.yaml`` (10 M
-    robot-steps, ~5 minutes on one core) and a training seed the committed rows do not use,
+    """Issue 18's item 2 on the triangle with the shipped ``ppo_robust.yaml`` (40 M
+    robot-steps, ~8 minutes on one core) and a training seed the committed rows do not use,
     against the expert on the same 20 episodes of each split: train split tail within 1.2x
     of the expert's, effort within 3x, no contact; test split tail within 1.5x, every
     episode finished (the expert finishes every one), no contact. Measured: see

@@ -91,7 +91,7 @@ def test_fresh_and_resumed_configs(tmp_path):
     # ... except where a schedule decays over the config's timesteps
     robust = tc.fresh_config(_args(config=os.path.join(tc.CONFIG_DIR, "ppo_robust.yaml"),
                                    max_minutes=15.0), "sb3")
-    assert robust["timesteps"] == 10_000_000
+    assert robust["timesteps"] == 40_000_000
     assert robust["hyperparams"]["learning_rate"] == "linear:3.0e-4"
     annealed = tc.fresh_config(_args(algo="ppo", hp=["learning_rate=linear:1.0e-3"],
                                      max_minutes=1.0), "sb3")
@@ -176,3 +176,20 @@ def test_committed_runs_stay_readable():
             assert runs.read_curve(curve)["timesteps"].size
         with open(path, encoding="utf-8") as fh:
             json.load(fh)
+
+
+def test_committed_rllib_runs_keep_their_observation_filter():
+    """A committed RLlib run trained behind ``obs_filter`` has the filter's statistics beside
+    its modules, so a clone evaluates the policy it trained. Checked on the files a clone
+    has: ``*.npz`` is ignored by git except where ``.gitignore`` says otherwise, and the
+    RLlib row's file once went missing that way, its policy then run on unnormalised
+    observations (tail error 1.03x the expert's where it had read 0.15x)."""
+    found = [os.path.dirname(p) for p in
+             glob.glob(os.path.join(ROOT, "results", "*", "*", runs.RUN_FILE))]
+    rllib_runs = [d for d in found if runs.framework_of_run(runs.read_run_file(d)) == "rllib"]
+    if not rllib_runs:
+        pytest.skip("no committed RLlib runs")
+    for run_dir in rllib_runs:
+        cfg = tc.load_config(os.path.join(run_dir, runs.CONFIG_COPY), "rllib")
+        if cfg.get("obs_filter"):
+            assert os.path.isfile(os.path.join(run_dir, "model", runs.RLLIB_FILTER_FILE)), run_dir

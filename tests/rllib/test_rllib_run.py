@@ -197,12 +197,29 @@ def test_per_robot_policies_and_time_limit(ray_local, tmp_path):
                                rtol=1e-5, atol=1e-6)
 
 
+def test_a_run_trained_behind_the_filter_refuses_to_load_without_its_file(trained, tmp_path,
+                                                                          capsys):
+    """Without ``model/observation_filter.npz`` the modules would see unnormalised
+    observations and act on them without complaint (the committed RLlib row did, from a
+    clone where git had ignored the file): the run's ``obs_filter`` makes it an error."""
+    assert _info(trained)["obs_filter"] is True
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    os.remove(run / "model" / "observation_filter.npz")
+    capsys.readouterr()
+    assert evaluate.main(["--policy", str(run), "--episodes", "1", "--set", "max_cycles=50",
+                          "--out", str(tmp_path / "eval.json"), "--quiet"]) == 2
+    assert "obs_filter true), but observation_filter.npz is missing" in _error(capsys)
+    assert not (tmp_path / "eval.json").exists()
+
+
 def test_run_without_observation_filter(ray_local, tmp_path):
     """``obs_filter: false``: no filter file, and the modules see the raw observations."""
     run = tmp_path / "raw"
     assert _train(run, "-o", "obs_filter=false", "--timesteps", str(STEPS_PER_ITER),
                   "--eval-episodes", "0", "--num-env-runners", "0") == 0
     assert "observation_filter.npz" not in os.listdir(run / "model")
+    assert _info(run)["obs_filter"] is False
     last = list_checkpoints(str(run / "checkpoints"))[-1][1]
     assert not os.path.exists(os.path.join(last, FILTER_STATE_PATH))
     out = tmp_path / "eval.json"

@@ -6,13 +6,13 @@ env:
   init_heading_noise: 3.141592653589793
   init_position_noise: 0.25
   noise: {position: 0.01, heading: 0.02, speed: 0.02, turn_rate: 0.05}
-timesteps: 10000000
+timesteps: 40000000
 seed: 2
 torch_threads: 1
 hyperparams:
   n_steps: 64
   batch_size: 1024
-  n_epochs: 10
+  n_epochs: 3
   learning_rate: linear:3.0e-4
   gamma: 0.99
   gae_lambda: 0.95
@@ -34,7 +34,7 @@ hyperparams:
 checkpoint: {every: 500000, keep: 3, replay_buffer: false}
 log: {every: 20000}
 eval: {episodes: 20, seed: 1000}
-n_envs: 64
+n_envs: 128
 vecnormalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 10.0}
 bc: {}
 team_sizes: []
