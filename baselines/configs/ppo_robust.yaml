@@ -11,12 +11,13 @@
 #     policy, and each sample is reused at most 3 times (ppo.yaml: 10). That samples at
 #     77-84 k robot-steps/s on one core, 4.8x the v1 runs' code run beside it; with 64
 #     copies and 10 epochs (the ppo_robust_e10 rows) it was 33-36 k/s, with the same
-#     quality on every seed (results/README.md, "Sampling rate").
+#     quality on every seed (results/README.md, "128 copies and at most 3 epochs").
 # Rows trained with it: results/triangle/ppo_robust_s* (results/README.md).
 # Use it with --config baselines/configs/ppo_robust.yaml. What it is for: measured on
 # triangle (3 seeds); its 10-epoch predecessor also on line_sine (1 seed), both without
 # obstacles; with 8 robots (octagon_circle) that one learned nothing in 10 M robot-steps.
-# Around an obstacle (triangle_obstacle) it learned nothing within 15 minutes
+# Around an obstacle (triangle_obstacle) that one learned nothing within 15 minutes, and
+# this file's copies and epochs on ppo.yaml there controlled bang-bang
 # (results/probes/README.md): use ppo.yaml there. On procedural its +-0.25 m starts are
 # refused before training, as ppo.yaml's are.
 # The schedule decays over `timesteps`: --max-minutes does not lift it here (it does for
