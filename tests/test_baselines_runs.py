@@ -161,12 +161,18 @@ def test_learning_curve_continues_and_truncates(tmp_path):
         assert fh.readline().strip() == ",".join(runs.CURVE_COLUMNS)
 
 
+def _committed_run_dirs() -> list[str]:
+    """The run folders under results/ (each holds a run.json)."""
+    return [os.path.dirname(p)
+            for p in glob.glob(os.path.join(ROOT, "results", "*", "*", runs.RUN_FILE))]
+
+
 def test_committed_runs_stay_readable():
-    found = glob.glob(os.path.join(ROOT, "results", "*", "*", runs.RUN_FILE))
+    found = _committed_run_dirs()
     if not found:
         pytest.skip("no committed runs")
-    for path in found:
-        run_dir = os.path.dirname(path)
+    for run_dir in found:
+        path = os.path.join(run_dir, runs.RUN_FILE)
         info = runs.read_run_file(run_dir)
         framework = runs.framework_of_run(info)
         cfg = tc.load_config(os.path.join(run_dir, runs.CONFIG_COPY), framework)
@@ -184,12 +190,12 @@ def test_committed_rllib_runs_keep_their_observation_filter():
     has: ``*.npz`` is ignored by git except where ``.gitignore`` says otherwise, and the
     RLlib row's file once went missing that way, its policy then run on unnormalised
     observations (tail error 1.03x the expert's where it had read 0.15x)."""
-    found = [os.path.dirname(p) for p in
-             glob.glob(os.path.join(ROOT, "results", "*", "*", runs.RUN_FILE))]
-    rllib_runs = [d for d in found if runs.framework_of_run(runs.read_run_file(d)) == "rllib"]
+    rllib_runs = [d for d in _committed_run_dirs()
+                  if runs.framework_of_run(runs.read_run_file(d)) == "rllib"]
     if not rllib_runs:
         pytest.skip("no committed RLlib runs")
     for run_dir in rllib_runs:
         cfg = tc.load_config(os.path.join(run_dir, runs.CONFIG_COPY), "rllib")
         if cfg.get("obs_filter"):
-            assert os.path.isfile(os.path.join(run_dir, "model", runs.RLLIB_FILTER_FILE)), run_dir
+            assert os.path.isfile(os.path.join(run_dir, runs.RLLIB_MODEL_DIR,
+                                               runs.RLLIB_FILTER_FILE)), run_dir
