@@ -1,7 +1,8 @@
 """The RL algorithms ``train`` knows, and turning YAML hyperparameters into SB3 arguments.
 
-Names are lower case: ``ppo``, ``a2c``, ``sac``, ``td3`` (stable-baselines3) and
-``tqc``, ``trpo``, ``crossq`` (sb3-contrib). ``bc`` (behaviour cloning, see
+Names are lower case: ``ppo``, ``a2c``, ``sac``, ``td3`` (stable-baselines3),
+``tqc``, ``trpo``, ``crossq`` (sb3-contrib) and ``ppo_caps`` (PPO with a smoothness
+penalty on its action map, :mod:`baselines.caps_ppo`). ``bc`` (behaviour cloning, see
 :mod:`baselines.bc`) produces a PPO model. Libraries are imported only when an
 algorithm is used.
 """
@@ -25,9 +26,10 @@ ALGOS: dict[str, tuple[str, str]] = {
     "tqc": ("sb3_contrib", "TQC"),
     "trpo": ("sb3_contrib", "TRPO"),
     "crossq": ("sb3_contrib", "CrossQ"),
+    "ppo_caps": ("baselines.caps_ppo", "CAPSPPO"),
 }
 #: Algorithms whose policy is an ``ActorCriticPolicy`` (Gaussian head, value function).
-ON_POLICY = frozenset({"ppo", "a2c", "trpo"})
+ON_POLICY = frozenset({"ppo", "a2c", "trpo", "ppo_caps"})
 #: The algorithm a behaviour-cloned (``bc``) model is saved as.
 BC_MODEL_ALGO = "ppo"
 
@@ -60,7 +62,7 @@ def algo_class(name: str) -> type:
         return getattr(importlib.import_module(module), cls)
     except ImportError as exc:
         raise ImportError(
-            f"algo {key}: needs {module}: pip install 'formation-envs[train]'"
+            f"algo {key}: needs {exc.name or module}: pip install 'formation-envs[train]'"
         ) from exc
 
 
@@ -134,6 +136,20 @@ def _action_noise(raw: Mapping[str, Any], n_envs: int) -> Any:
     return VectorizedActionNoise(base, n_envs) if n_envs > 1 else base
 
 
+def _init_parameters(cls: type) -> set[str]:
+    """The keyword names ``cls(...)`` takes: its own, and its bases' while each passes
+    ``**kwargs`` on (``CAPSPPO`` adds three to PPO's)."""
+    names: set[str] = set()
+    for klass in cls.__mro__:
+        if "__init__" not in vars(klass):
+            continue
+        params = inspect.signature(klass.__init__).parameters
+        names |= set(params)
+        if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+            break
+    return names
+
+
 def sb3_kwargs(algo: str, hyperparams: Mapping[str, Any], n_envs: int) -> dict[str, Any]:
     """Constructor keyword arguments of algorithm ``algo`` from YAML hyperparameters.
 
@@ -150,7 +166,7 @@ def sb3_kwargs(algo: str, hyperparams: Mapping[str, Any], n_envs: int) -> dict[s
         ValueError: a key the algorithm's constructor does not take.
     """
     cls = algo_class(algo)
-    allowed = set(inspect.signature(cls.__init__).parameters) - {"self", "env", "policy"}
+    allowed = _init_parameters(cls) - {"self", "env", "policy", "args", "kwargs"}
     out: dict[str, Any] = {}
     for key, value in hyperparams.items():
         if key not in allowed:

@@ -17,6 +17,8 @@ from baselines.training_config import CONFIG_DIR, load_config
 #: Per-algorithm overrides that make one update happen within 64 timesteps.
 TINY = {
     "ppo": ["--hp", "n_steps=32", "--hp", "batch_size=48"],
+    "ppo_caps": ["--hp", "n_steps=32", "--hp", "batch_size=48", "--hp", "caps_temporal=0.1",
+                 "--hp", "caps_spatial=0.1"],
     "a2c": ["--hp", "n_steps=8"],
     "trpo": ["--hp", "n_steps=32", "--hp", "batch_size=48"],
     "sac": ["--hp", "learning_starts=0", "--hp", "batch_size=32"],
@@ -41,9 +43,9 @@ def _sb3_leftovers(folder):
 def test_shipped_configs_are_valid_and_versioned():
     names = sorted(f[:-5] for f in os.listdir(CONFIG_DIR) if f.endswith(".yaml"))
     assert {"ppo", "sac", "td3", "bc", "tqc"} <= set(names)
-    for name in names:  # <algo>.yaml, or <algo>_<variant>.yaml (ppo_robust)
+    for name in names:  # <algo>.yaml (ppo_caps), or <algo>_<variant>.yaml (ppo_robust)
         cfg = load_config(os.path.join(CONFIG_DIR, f"{name}.yaml"))
-        assert cfg["version"] == 1 and name.split("_")[0] == cfg["algo"]
+        assert cfg["version"] == 1 and cfg["algo"] in (name, name.split("_")[0])
 
 
 @pytest.mark.parametrize("algo", sorted(TINY))
