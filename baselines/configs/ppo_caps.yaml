@@ -8,8 +8,9 @@
 # with --set obstacle_jitter=0.5 --max-minutes 15 on triangle_obstacle, seed 0; see
 # results/probes/README.md, "the fast settings around the obstacle"): 47.7 M robot-steps in
 # 15 minutes, no obstacle contact on either split, 4.3x the expert's control effort, but
-# 5.8x its train-split tail error. Measured on that one seed of one scenario only; not
-# tuned. At the other weightings tried (0.01-1.0, with or without the spatial term and
+# 5.8x its train-split tail error. Seeds 1 and 2 from this file (tobs_caps_yaml_s*) never
+# learned to finish an episode within 15 minutes: 1 seed of 3. Measured on that scenario
+# only; not tuned. At the other weightings tried (0.01-1.0, with or without the spatial term and
 # target_kl) it learned more slowly than the same PPO without CAPS. The extra actor passes
 # cost 40-50 % of the sampling rate. Use it with --algo ppo_caps.
 version: 1
