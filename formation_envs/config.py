@@ -72,8 +72,12 @@ class RewardWeights:
     ======================  ===================================================  =======  ======
     term                    value                                                range    weight
     ======================  ===================================================  =======  ======
-    ``tracking``            :math:`-w\,\hat\rho/(1+\hat\rho)`,                   [-w, 0]  1
-                            :math:`\hat\rho = \rho_i/\rho_s` (``tracking_scale``)
+    ``tracking``            :math:`-w\,[(1-\beta)\,S(\rho_i/\rho_s)`            [-w, 0]  1
+                            :math:`+\,\beta\,S(\rho_i/\rho_f)]`, :math:`S(x) =
+                            x/(1+x)`; :math:`\rho_s` = ``tracking_scale``,
+                            :math:`\rho_f` = ``tracking_far_scale``,
+                            :math:`\beta` = ``tracking_far_share`` (0: one
+                            scale, the v1 reward)
     ``formation``           :math:`-w\,e/(1+e)`, :math:`e=\sqrt{F(x-x_0)/F_s}`,  [-w, 0]  1
                             :math:`F_s` = F of the shape grown by
                             ``formation_scale`` (dimensionless; shared)
@@ -99,6 +103,13 @@ class RewardWeights:
     Attributes:
         tracking_scale: :math:`\rho_s`, the tracking error that costs half the
             tracking weight [m].
+        tracking_far_scale: :math:`\rho_f`, the second, coarser tracking scale [m]: the
+            error at which the far part costs half its share. With
+            :math:`\rho_s = 0.1` m alone the term is nearly flat beyond 0.5 m; a share
+            :math:`\beta` at :math:`\rho_f = 1` m keeps a slope out to a few metres while
+            :math:`1-\beta` of the weight keeps the precision near 0.
+        tracking_far_share: :math:`\beta \in [0, 1]`, the share of the tracking weight on
+            the far scale (default 0: the single-scale term).
         formation_scale: :math:`s`, relative growth of the shape that counts as
             formation error 1 (0.1: the shape 10 % too large) [1].
         safety_distance: :math:`d_s`, the margin below which approaching an obstacle
@@ -119,21 +130,32 @@ class RewardWeights:
     tracking_scale: float = 0.1
     formation_scale: float = 0.1
     safety_distance: float = 0.1
+    tracking_far_scale: float = 1.0
+    tracking_far_share: float = 0.0
 
-    #: The scale parameters (everything else is a weight).
-    SCALES: ClassVar[tuple[str, ...]] = ("tracking_scale", "formation_scale", "safety_distance")
+    #: The scale parameters (> 0) [m or 1].
+    SCALES: ClassVar[tuple[str, ...]] = ("tracking_scale", "formation_scale", "safety_distance",
+                                         "tracking_far_scale")
+    #: The shares (in [0, 1]) that split a term's weight.
+    SHARES: ClassVar[tuple[str, ...]] = ("tracking_far_share",)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             name = f"rewards.{f.name}"
-            check = val.positive if f.name in self.SCALES else val.nonnegative
-            object.__setattr__(self, f.name, check(name, getattr(self, f.name)))
+            value = getattr(self, f.name)
+            if f.name in self.SCALES:
+                value = val.positive(name, value)
+            elif f.name in self.SHARES:
+                value = val.real(name, value, low=0.0, high=1.0)
+            else:
+                value = val.nonnegative(name, value)
+            object.__setattr__(self, f.name, value)
 
     @property
     def weights(self) -> dict[str, float]:
         """Weight of every term, by term name."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                if f.name not in self.SCALES}
+                if f.name not in self.SCALES + self.SHARES}
 
     def bounds(self) -> tuple[float, float]:
         """``(low, high)`` of one robot's reward per step, for every state and action."""

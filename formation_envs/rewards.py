@@ -36,7 +36,8 @@ REWARD_TERMS: tuple[str, ...] = (
 )
 
 #: The scales packed after the weights (:func:`packed_weights`).
-REWARD_SCALES: tuple[str, ...] = ("tracking_scale", "safety_distance")
+REWARD_SCALES: tuple[str, ...] = ("tracking_scale", "safety_distance", "tracking_far_scale",
+                                   "tracking_far_share")
 #: Where each weight and scale sits in :func:`packed_weights`' array, by name: the kernels
 #: read ``w[W.obstacle_margin]``, ``w[W.tracking_scale]``; one table for both sides.
 W = namedtuple("RewardSlots", REWARD_TERMS + REWARD_SCALES)(*range(len(REWARD_TERMS)
@@ -50,7 +51,7 @@ def effort_scale(config: ScenarioConfig) -> np.ndarray:
 
 
 def packed_weights(weights: RewardWeights) -> np.ndarray:
-    """The kernel's ``(12,)`` array, laid out as :data:`W`: the weights in
+    """The kernel's ``(14,)`` array, laid out as :data:`W`: the weights in
     :data:`REWARD_TERMS` order, then the scales :data:`REWARD_SCALES`."""
     values = {**weights.weights, **{k: getattr(weights, k) for k in REWARD_SCALES}}
     return np.array([values[name] for name in W._fields])
@@ -106,7 +107,11 @@ def robot_terms(w: np.ndarray, rho: float, formation_error: float, progress: flo
     if not math.isnan(robot_gap):
         robot_margin = -w[W.robot_margin] * margin_violation(robot_gap, w[W.safety_distance])
         robot_collision = -w[W.robot_collision] if robot_gap <= 0.0 else 0.0  # as rps: <= 2r
-    return (-w[W.tracking] * saturate(rho * (1.0 / w[W.tracking_scale])),
+    far = w[W.tracking_far_share]
+    tracking = (1.0 - far) * saturate(rho * (1.0 / w[W.tracking_scale]))
+    if far > 0.0:
+        tracking += far * saturate(rho * (1.0 / w[W.tracking_far_scale]))
+    return (-w[W.tracking] * tracking,
             -w[W.formation] * saturate(formation_error),
             w[W.progress] * min(max(progress, 0.0), 1.0),
             -w[W.control] * effort,

@@ -46,6 +46,8 @@ def test_override_example_from_the_docs():
     ({"max_cycles": 0}, "max_cycles"),
     ({"init_heading_noise": 4.0}, "init_heading_noise"),
     ({"rewards": {"tracking": -1.0}}, "rewards.tracking"),
+    ({"rewards": {"tracking_far_share": 1.5}}, "rewards.tracking_far_share"),
+    ({"rewards": {"tracking_far_scale": 0.0}}, "rewards.tracking_far_scale"),
     ({"observation": {"n_neighbors": 5}}, "observation.n_neighbors"),
     ({"observation": {"dtype": "float16"}}, "observation.dtype"),
     ({"invalid_actions": "ignore"}, "invalid_actions"),

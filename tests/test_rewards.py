@@ -72,6 +72,28 @@ def test_tracking_term_saturates_and_keeps_small_errors_apart():
     assert t[4] > -1.0
 
 
+def test_two_scale_tracking_keeps_the_near_precision_and_a_far_slope():
+    """The table's two-scale formula, written out: (1 - b) S(rho/rho_s) + b S(rho/rho_f)."""
+    weights = RewardWeights(tracking_far_share=0.25, tracking_far_scale=1.0)
+    rho = np.array([[0.0, 0.01, 0.05, 0.5, 2.0, 1e6]])
+    zeros = np.zeros((1, 6, 2))
+    common = dict(formation_error=np.zeros(1), progress=np.ones(1), controls=zeros,
+                  previous_controls=zeros, obstacle_gap=None, robot_gap=None)
+    got = reward_terms(weights, rho=rho, **common)["tracking"][0]
+    near, far = rho[0] / (rho[0] + 0.1), rho[0] / (rho[0] + 1.0)
+    np.testing.assert_allclose(got, -(0.75 * near + 0.25 * far), rtol=1e-12)
+    assert got.min() >= -1.0 and got.max() == 0.0
+    # from 0.5 to 2 m the single-scale term costs only 0.12 more (it is nearly flat there);
+    # the far share adds 0.25 * (2/3 - 1/3) = 0.083 on top of 0.75 of that
+    one_scale = reward_terms(W, rho=rho, **common)["tracking"][0]
+    assert one_scale[3] - one_scale[4] < 0.13
+    assert got[3] - got[4] > 0.07 + 0.75 * (one_scale[3] - one_scale[4])
+    # a share of 0 is the single-scale term, bit for bit
+    np.testing.assert_array_equal(
+        reward_terms(RewardWeights(tracking_far_scale=0.3), rho=rho, **common)["tracking"],
+        reward_terms(W, rho=rho, **common)["tracking"])
+
+
 def _still_sim(points: np.ndarray, formation: fm.Formation, robots: np.ndarray,
                obstacles=(), **fields):
     """A sim whose leader sits at its path's end (it no longer moves), robots at ``robots``."""

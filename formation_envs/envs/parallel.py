@@ -80,7 +80,7 @@ class FormationParallelEnv(SimView, ParallelEnv):
     ======================  ==============================  ========  ======
     term                    value                           range     weight
     ======================  ==============================  ========  ======
-    ``tracking``            -w ρ̂ / (1 + ρ̂)                  [-w, 0]   1
+    ``tracking``            -w ρ̂ / (1 + ρ̂)  (one scale)    [-w, 0]   1
     ``formation``           -w e / (1 + e)  (shared)        [-w, 0]   1
     ``progress``            +w Δℓ0 / (c0 dt)  (shared)      [0, w]    1
     ``control``             -w (â0² + â1²) / 2              [-w, 0]   0.1
@@ -91,6 +91,10 @@ class FormationParallelEnv(SimView, ParallelEnv):
     ``robot_collision``     -w while g <= 0                 {-w, 0}   10
     ``intervention``        -w min(1, |â - â_safe| / 2√2)   [-w, 0]   0
     ======================  ==============================  ========  ======
+
+    With ``rewards.tracking_far_share`` β > 0 the tracking term puts β of its weight on
+    a second, coarser scale (``tracking_far_scale``, 1 m), which keeps a slope far from
+    the reference (``RewardWeights``).
 
     With ``safety="barrier"``, ``control`` and ``smoothness`` read the certificate's
     controls â_safe, and ``intervention`` how far it moved the commanded â (0 without
