@@ -35,7 +35,7 @@ REWARD_TERMS: tuple[str, ...] = (
     "intervention",
 )
 
-#: The scales packed after the weights (:func:`packed_weights`).
+#: The scales and shares packed after the weights (:func:`packed_weights`).
 REWARD_SCALES: tuple[str, ...] = ("tracking_scale", "safety_distance", "tracking_far_scale",
                                    "tracking_far_share")
 #: Where each weight and scale sits in :func:`packed_weights`' array, by name: the kernels
@@ -52,7 +52,7 @@ def effort_scale(config: ScenarioConfig) -> np.ndarray:
 
 def packed_weights(weights: RewardWeights) -> np.ndarray:
     """The kernel's ``(14,)`` array, laid out as :data:`W`: the weights in
-    :data:`REWARD_TERMS` order, then the scales :data:`REWARD_SCALES`."""
+    :data:`REWARD_TERMS` order, then the scales and shares :data:`REWARD_SCALES`."""
     values = {**weights.weights, **{k: getattr(weights, k) for k in REWARD_SCALES}}
     return np.array([values[name] for name in W._fields])
 
