@@ -18,8 +18,8 @@ literals (every float as its shortest exact ``repr``; network weights as float32
   (:func:`formation_envs.expert.expert_robot`), or an SB3 PPO / A2C ``MlpPolicy`` actor
   (its layers' weights, the activation, ``VecNormalize``'s observation statistics) fed
   the observation of :func:`formation_envs.observations.observe_robot`, its action
-  clipped and mapped as :func:`formation_envs.actions.to_controls` maps it (direct or
-  residual mode);
+  clipped and mapped as :func:`formation_envs.actions.to_controls` maps it (direct,
+  residual or increment mode);
 * the step order of :func:`formation_envs.sim._step_chunk`: the box, the wheel-speed
   diamond, ``rps``'s own ``create_unicycle_barrier_certificate_with_boundary`` when the
   config has ``safety="barrier"``, the box and the diamond again, then
@@ -646,6 +646,9 @@ def policy_controls(obs):
     u = np.clip(network(obs), -1.0, 1.0) * SCALE
     if ACTION_MODE == "residual":  # Algorithm III.1 of the observation the network saw
         base = np.array([expert(o) for o in obs.astype(OBS_DTYPE).astype(np.float64)])
+        u = np.clip(base + RESIDUAL_SCALE * u, -SCALE, SCALE)
+    elif ACTION_MODE == "increment":  # a change of the last command the network saw
+        base = obs.astype(OBS_DTYPE).astype(np.float64)[:, O_ACT:O_ACT + 2]
         u = np.clip(base + RESIDUAL_SCALE * u, -SCALE, SCALE)
     return np.array([wheel_saturate(float(a), float(b)) for a, b in u])
 

@@ -20,7 +20,18 @@ is instead a bounded correction of Algorithm III.1's controls
         \odot (v_{max}, \omega_{max})\big),
 
 so :math:`a = 0` is the paper's controller and :math:`\beta` (``residual_scale``)
-bounds how far a learned policy may move away from it (docs/method.md §7).
+bounds how far a learned policy may move away from it (docs/method.md §7). With
+``action_mode="increment"`` the same bounded correction is applied to the robot's last
+commanded controls :math:`u_{t-1}` (the observation's ``last_action``, 0 after a reset)
+instead, with no controller in the loop:
+
+.. math::
+
+    u_t = \operatorname{sat}\big(u_{t-1} + \beta\,\operatorname{clip}(a, -1, 1)
+        \odot (v_{max}, \omega_{max})\big),
+
+so :math:`a = 0` holds the controls and no policy can switch them by more than
+:math:`\beta` of the limits in one step (:func:`to_increments` is its inverse).
 
 With a wheel speed limit (``wheel_speed_limit``, the Robotarium preset) both modes then
 scale the controls into the differential drive's diamond
@@ -44,17 +55,26 @@ from .observations import ObservationLayout
 class _Mapping:
     """What the action mapping of one config needs, computed once per config."""
 
-    __slots__ = ("beta", "config", "half_base", "layout", "params", "residual", "scale",
-                 "wheel_limit")
+    __slots__ = ("beta", "config", "half_base", "increment", "last", "layout", "params",
+                 "residual", "scale", "wheel_limit")
 
     def __init__(self, config: ScenarioConfig) -> None:
         self.config = config  # keeps the id used as the cache key alive
         self.scale = config.action_scale
         self.residual = config.action_mode == "residual"
+        self.increment = config.action_mode == "increment"
         self.beta = config.residual_scale
         self.wheel_limit, self.half_base = config.wheel_limit, config.half_base
-        self.layout = ObservationLayout.from_config(config) if self.residual else None
+        self.layout = (ObservationLayout.from_config(config)
+                       if self.residual or self.increment else None)
         self.params = ExpertParams.from_config(config) if self.residual else None
+        #: the observation's slice of the last commanded controls (increment mode)
+        self.last = self.layout["last_action"] if self.increment else None
+
+    @property
+    def needs_observations(self) -> bool:
+        """True where the controls depend on the robots' observations."""
+        return self.residual or self.increment
 
 
 _MAPPINGS: dict[int, _Mapping] = {}
@@ -93,24 +113,41 @@ def _mapping(config: ScenarioConfig) -> _Mapping:
     return got
 
 
+def _observations(observations: np.ndarray | None, shape: tuple[int, ...], mp: _Mapping
+                  ) -> np.ndarray:
+    """The observations a residual or increment mapping reads, float64, checked."""
+    if observations is None:
+        what = ("compute Algorithm III.1's controls" if mp.residual
+                else "read the last commanded controls")
+        raise ValueError(f"observations: action_mode={mp.config.action_mode!r} needs the "
+                         f"robots' observations to {what}")
+    obs = np.asarray(observations, dtype=np.float64)
+    if obs.shape[:-1] != shape[:-1] or obs.shape[-1] != mp.layout.size:
+        raise ValueError(f"observations: expected shape {(*shape[:-1], mp.layout.size)} "
+                         f"(the actions' leading shape, one robot's observation), got "
+                         f"{obs.shape}")
+    return obs
+
+
 def to_controls(actions: np.ndarray, config: ScenarioConfig,
                 observations: np.ndarray | None = None) -> np.ndarray:
     """Physical controls (v [m/s], omega [rad/s]) ``(..., 2)`` of normalised actions
     ``(..., 2)``: clipped to ``[-1, 1]``, times ``(v_max, omega_max)``; with
     ``config.action_mode="residual"`` that is a correction, scaled by ``residual_scale``,
-    added to Algorithm III.1's controls for ``observations`` and saturated (module
-    docstring). Non-finite entries stay non-finite (the simulator refuses them, or
-    zeroes and counts them).
+    added to Algorithm III.1's controls for ``observations`` and saturated, and with
+    ``"increment"`` the same correction added to the last commanded controls that
+    ``observations`` hold (module docstring). Non-finite entries stay non-finite (the
+    simulator refuses them, or zeroes and counts them).
 
     Args:
         actions: ``(..., 2)`` normalised actions.
         config: The scenario (limits, action mode).
         observations: ``(..., D)`` the robots' raw (unnormalised) observations, with the
-            same leading shape; needed by the residual mode only.
+            same leading shape; needed by the residual and increment modes only.
 
     Raises:
-        ValueError: non-numeric actions, unlimited control limits, or a residual mode
-            without observations.
+        ValueError: non-numeric actions, unlimited control limits, or a residual or
+            increment mode without observations.
     """
     try:
         a = np.asarray(actions, dtype=np.float64)
@@ -122,15 +159,10 @@ def to_controls(actions: np.ndarray, config: ScenarioConfig,
     a = np.ascontiguousarray(a)
     out = np.empty(a.shape)
     bad = _scale_actions(a.reshape(-1, 2), mp.scale[0], mp.scale[1], out.reshape(-1, 2))
-    if mp.residual:
-        if observations is None:
-            raise ValueError("observations: action_mode='residual' needs the robots' "
-                             "observations to compute Algorithm III.1's controls")
-        obs = np.asarray(observations, dtype=np.float64)
-        if obs.shape[:-1] != a.shape[:-1]:
-            raise ValueError(f"observations: expected a leading shape {a.shape[:-1]} like the "
-                             f"actions', got {obs.shape}")
-        base = expert_controls(mp.layout.unpack(obs), mp.params)
+    if mp.needs_observations:
+        obs = _observations(observations, a.shape, mp)
+        base = (expert_controls(mp.layout.unpack(obs), mp.params) if mp.residual
+                else obs[..., mp.last])
         out = np.clip(base + mp.beta * out, -mp.scale, mp.scale)
         if bad:  # NaN/inf stay non-finite: the simulator refuses them, or zeroes and counts them
             nonfinite = ~np.isfinite(a)
@@ -156,7 +188,7 @@ class ControlBuffer:
         mp = _mapping(config)
         self._config = config
         #: True where a call is the plain scaling (no residual mode, no wheel limit).
-        self.plain = not mp.residual and not math.isfinite(mp.wheel_limit)
+        self.plain = not mp.needs_observations and not math.isfinite(mp.wheel_limit)
         self._v_max, self._omega_max = float(mp.scale[0]), float(mp.scale[1])
         #: ``(*shape, 2)`` float64: the normalised actions, written by the caller.
         self.actions = np.zeros((*shape, 2))
@@ -167,7 +199,8 @@ class ControlBuffer:
         return type(self), (self._config, self.actions.shape[:-1])  # fresh views, fresh buffers
 
     def __call__(self, observations: np.ndarray | None = None) -> np.ndarray:
-        """Physical controls of :attr:`actions` (``observations``: the residual mode's)."""
+        """Physical controls of :attr:`actions` (``observations``: the residual and
+        increment modes')."""
         if self.plain:
             _scale_actions(self._actions_2d, self._v_max, self._omega_max, self._controls_2d)
             return self._controls
@@ -181,4 +214,24 @@ def to_actions(controls: np.ndarray, config: ScenarioConfig) -> np.ndarray:
     return np.clip(np.asarray(controls, dtype=np.float64) / _mapping(config).scale, -1.0, 1.0)
 
 
-__all__ = ["ControlBuffer", "to_actions", "to_controls"]
+def to_increments(controls: np.ndarray, config: ScenarioConfig,
+                  observations: np.ndarray) -> np.ndarray:
+    """Normalised actions ``(..., 2)`` of the increment mode that steer towards the
+    physical controls ``controls`` from the last commanded ones in ``observations``:
+    :math:`a = \\operatorname{clip}((u - u_{t-1}) / (\\beta\\,(v_{max}, \\omega_{max})), -1, 1)`,
+    the inverse of :func:`to_controls` where the change fits in one step.
+
+    Raises:
+        ValueError: a config whose ``action_mode`` is not ``"increment"``, or observations
+            of the wrong shape.
+    """
+    mp = _mapping(config)
+    if not mp.increment:
+        raise ValueError(f"action_mode: to_increments needs 'increment', got "
+                         f"{config.action_mode!r}")
+    u = np.asarray(controls, dtype=np.float64)
+    obs = _observations(observations, u.shape, mp)
+    return np.clip((u - obs[..., mp.last]) / (mp.beta * mp.scale), -1.0, 1.0)
+
+
+__all__ = ["ControlBuffer", "to_actions", "to_controls", "to_increments"]

@@ -255,7 +255,7 @@ class ObservationConfig:
 #: The scenario splits: nominal training conditions and held-out test conditions.
 SPLITS: tuple[str, ...] = ("train", "test")
 #: How the env views read an action (``ScenarioConfig.action_mode``).
-ACTION_MODES: tuple[str, ...] = ("direct", "residual")
+ACTION_MODES: tuple[str, ...] = ("direct", "residual", "increment")
 
 #: Held-out conditions shared by every scenario's ``"test"`` split
 #: (:mod:`formation_envs.scenarios`): headings anywhere, a wider start spread, measurement
@@ -566,8 +566,14 @@ class ScenarioConfig:
             robot's own, measured observation),
             :math:`u = \\mathrm{sat}(u_{III.1} + \\beta\\, a \\odot (v_{max}, \\omega_{max}))`,
             so ``a = 0`` is the paper's controller (:mod:`formation_envs.actors`).
+            ``"increment"``: a bounded change of the robot's last commanded controls
+            :math:`u_{t-1}` (the observation's ``last_action``, 0 after a reset),
+            :math:`u_t = \\mathrm{sat}(u_{t-1} + \\beta\\, a \\odot (v_{max}, \\omega_{max}))`,
+            so ``a = 0`` holds the controls and a policy cannot switch them faster than
+            :math:`\\beta` of the limits per step (no expert in the loop).
         residual_scale: :math:`\\beta`, the residual's reach as a fraction of the control
-            limits, in (0, 2] (``action_mode="residual"`` only) [1].
+            limits, in (0, 2]: around Algorithm III.1's controls (``"residual"``) or around
+            the last command, the largest change per step (``"increment"``) [1].
         noise: Measurement and actuation noise (:class:`NoiseConfig`; default none).
         disturbance: ``(vx, vy)`` constant drift [m/s] added to every robot's world
             velocity, :math:`\\dot x_i = v_i(\\cos\\varphi_i, \\sin\\varphi_i) + d`
