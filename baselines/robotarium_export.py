@@ -19,7 +19,7 @@ literals (every float as its shortest exact ``repr``; network weights as float32
   (its layers' weights, the activation, ``VecNormalize``'s observation statistics) fed
   the observation of :func:`formation_envs.observations.observe_robot`, its action
   clipped and mapped as :func:`formation_envs.actions.to_controls` maps it (direct,
-  residual or increment mode);
+  residual, increment or lowpass mode);
 * the step order of :func:`formation_envs.sim._step_chunk`: the box, the wheel-speed
   diamond, ``rps``'s own ``create_unicycle_barrier_certificate_with_boundary`` when the
   config has ``safety="barrier"``, the box and the diamond again, then
@@ -647,9 +647,10 @@ def policy_controls(obs):
     if ACTION_MODE == "residual":  # Algorithm III.1 of the observation the network saw
         base = np.array([expert(o) for o in obs.astype(OBS_DTYPE).astype(np.float64)])
         u = np.clip(base + RESIDUAL_SCALE * u, -SCALE, SCALE)
-    elif ACTION_MODE == "increment":  # a change of the last command the network saw
+    elif ACTION_MODE in ("increment", "lowpass"):  # from the last command the network saw
         base = obs.astype(OBS_DTYPE).astype(np.float64)[:, O_ACT:O_ACT + 2]
-        u = np.clip(base + RESIDUAL_SCALE * u, -SCALE, SCALE)
+        step = u - base if ACTION_MODE == "lowpass" else u
+        u = np.clip(base + RESIDUAL_SCALE * step, -SCALE, SCALE)
     return np.array([wheel_saturate(float(a), float(b)) for a, b in u])
 
 

@@ -31,7 +31,18 @@ instead, with no controller in the loop:
         \odot (v_{max}, \omega_{max})\big),
 
 so :math:`a = 0` holds the controls and no policy can switch them by more than
-:math:`\beta` of the limits in one step (:func:`to_increments` is its inverse).
+:math:`\beta` of the limits in one step. With ``action_mode="lowpass"`` the action is the
+control the robot is steered towards, through a first-order filter of share
+:math:`\beta \in (0, 1]`:
+
+.. math::
+
+    u_t = \operatorname{sat}\big(u_{t-1} + \beta\,(\operatorname{clip}(a, -1, 1)
+        \odot (v_{max}, \omega_{max}) - u_{t-1})\big),
+
+so :math:`\beta = 1` is the direct mode and a policy that alternates its action every
+step moves the controls by :math:`\beta/(2 - \beta)` of that swing only.
+:func:`actions_towards` inverts both modes.
 
 With a wheel speed limit (``wheel_speed_limit``, the Robotarium preset) both modes then
 scale the controls into the differential drive's diamond
@@ -55,26 +66,26 @@ from .observations import ObservationLayout
 class _Mapping:
     """What the action mapping of one config needs, computed once per config."""
 
-    __slots__ = ("beta", "config", "half_base", "increment", "last", "layout", "params",
-                 "residual", "scale", "wheel_limit")
+    __slots__ = ("beta", "config", "half_base", "increment", "last", "layout", "lowpass",
+                 "params", "residual", "scale", "wheel_limit")
 
     def __init__(self, config: ScenarioConfig) -> None:
         self.config = config  # keeps the id used as the cache key alive
         self.scale = config.action_scale
         self.residual = config.action_mode == "residual"
         self.increment = config.action_mode == "increment"
+        self.lowpass = config.action_mode == "lowpass"
         self.beta = config.residual_scale
         self.wheel_limit, self.half_base = config.wheel_limit, config.half_base
-        self.layout = (ObservationLayout.from_config(config)
-                       if self.residual or self.increment else None)
+        self.layout = ObservationLayout.from_config(config) if self.needs_observations else None
         self.params = ExpertParams.from_config(config) if self.residual else None
-        #: the observation's slice of the last commanded controls (increment mode)
-        self.last = self.layout["last_action"] if self.increment else None
+        #: the observation's slice of the last commanded controls (increment, lowpass)
+        self.last = self.layout["last_action"] if self.increment or self.lowpass else None
 
     @property
     def needs_observations(self) -> bool:
         """True where the controls depend on the robots' observations."""
-        return self.residual or self.increment
+        return self.residual or self.increment or self.lowpass
 
 
 _MAPPINGS: dict[int, _Mapping] = {}
@@ -115,7 +126,7 @@ def _mapping(config: ScenarioConfig) -> _Mapping:
 
 def _observations(observations: np.ndarray | None, shape: tuple[int, ...], mp: _Mapping
                   ) -> np.ndarray:
-    """The observations a residual or increment mapping reads, float64, checked."""
+    """The observations a residual, increment or lowpass mapping reads, float64, checked."""
     if observations is None:
         what = ("compute Algorithm III.1's controls" if mp.residual
                 else "read the last commanded controls")
@@ -136,18 +147,19 @@ def to_controls(actions: np.ndarray, config: ScenarioConfig,
     ``config.action_mode="residual"`` that is a correction, scaled by ``residual_scale``,
     added to Algorithm III.1's controls for ``observations`` and saturated, and with
     ``"increment"`` the same correction added to the last commanded controls that
-    ``observations`` hold (module docstring). Non-finite entries stay non-finite (the
+    ``observations`` hold, and with ``"lowpass"`` those controls moved the share
+    ``residual_scale`` of the way to the action's (module docstring). Non-finite entries stay non-finite (the
     simulator refuses them, or zeroes and counts them).
 
     Args:
         actions: ``(..., 2)`` normalised actions.
         config: The scenario (limits, action mode).
         observations: ``(..., D)`` the robots' raw (unnormalised) observations, with the
-            same leading shape; needed by the residual and increment modes only.
+            same leading shape; needed by the residual, increment and lowpass modes only.
 
     Raises:
-        ValueError: non-numeric actions, unlimited control limits, or a residual or
-            increment mode without observations.
+        ValueError: non-numeric actions, unlimited control limits, or a residual,
+            increment or lowpass mode without observations.
     """
     try:
         a = np.asarray(actions, dtype=np.float64)
@@ -163,7 +175,8 @@ def to_controls(actions: np.ndarray, config: ScenarioConfig,
         obs = _observations(observations, a.shape, mp)
         base = (expert_controls(mp.layout.unpack(obs), mp.params) if mp.residual
                 else obs[..., mp.last])
-        out = np.clip(base + mp.beta * out, -mp.scale, mp.scale)
+        step = out - base if mp.lowpass else out
+        out = np.clip(base + mp.beta * step, -mp.scale, mp.scale)
         if bad:  # NaN/inf stay non-finite: the simulator refuses them, or zeroes and counts them
             nonfinite = ~np.isfinite(a)
             out[nonfinite] = a[nonfinite]
@@ -199,8 +212,8 @@ class ControlBuffer:
         return type(self), (self._config, self.actions.shape[:-1])  # fresh views, fresh buffers
 
     def __call__(self, observations: np.ndarray | None = None) -> np.ndarray:
-        """Physical controls of :attr:`actions` (``observations``: the residual and
-        increment modes')."""
+        """Physical controls of :attr:`actions` (``observations``: the residual,
+        increment and lowpass modes')."""
         if self.plain:
             _scale_actions(self._actions_2d, self._v_max, self._omega_max, self._controls_2d)
             return self._controls
@@ -214,24 +227,27 @@ def to_actions(controls: np.ndarray, config: ScenarioConfig) -> np.ndarray:
     return np.clip(np.asarray(controls, dtype=np.float64) / _mapping(config).scale, -1.0, 1.0)
 
 
-def to_increments(controls: np.ndarray, config: ScenarioConfig,
-                  observations: np.ndarray) -> np.ndarray:
-    """Normalised actions ``(..., 2)`` of the increment mode that steer towards the
-    physical controls ``controls`` from the last commanded ones in ``observations``:
-    :math:`a = \\operatorname{clip}((u - u_{t-1}) / (\\beta\\,(v_{max}, \\omega_{max})), -1, 1)`,
-    the inverse of :func:`to_controls` where the change fits in one step.
+def actions_towards(controls: np.ndarray, config: ScenarioConfig,
+                    observations: np.ndarray) -> np.ndarray:
+    """Normalised actions ``(..., 2)`` of the increment or lowpass mode that steer towards
+    the physical controls ``controls`` from the last commanded ones :math:`u_{t-1}` in
+    ``observations``, the inverse of :func:`to_controls` where the controls can be
+    reached in one step:
+    :math:`a = \\operatorname{clip}((u - c\\,u_{t-1}) / (\\beta\\,(v_{max}, \\omega_{max})), -1, 1)`
+    with :math:`c = 1` (increment) or :math:`c = 1 - \\beta` (lowpass).
 
     Raises:
-        ValueError: a config whose ``action_mode`` is not ``"increment"``, or observations
-            of the wrong shape.
+        ValueError: a config whose ``action_mode`` is neither, or observations of the
+            wrong shape.
     """
     mp = _mapping(config)
-    if not mp.increment:
-        raise ValueError(f"action_mode: to_increments needs 'increment', got "
+    if not (mp.increment or mp.lowpass):
+        raise ValueError(f"action_mode: actions_towards needs 'increment' or 'lowpass', got "
                          f"{config.action_mode!r}")
     u = np.asarray(controls, dtype=np.float64)
-    obs = _observations(observations, u.shape, mp)
-    return np.clip((u - obs[..., mp.last]) / (mp.beta * mp.scale), -1.0, 1.0)
+    last = _observations(observations, u.shape, mp)[..., mp.last]
+    keep = (1.0 - mp.beta) * last if mp.lowpass else last
+    return np.clip((u - keep) / (mp.beta * mp.scale), -1.0, 1.0)
 
 
-__all__ = ["ControlBuffer", "to_actions", "to_controls", "to_increments"]
+__all__ = ["ControlBuffer", "actions_towards", "to_actions", "to_controls"]

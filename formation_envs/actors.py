@@ -20,7 +20,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from .actions import to_actions, to_controls, to_increments
+from .actions import actions_towards, to_actions, to_controls
 from .config import ScenarioConfig
 from .expert import ExpertParams, expert_controls
 from .observations import ObservationLayout
@@ -99,8 +99,9 @@ class ExpertPolicy:
     ``VecNormalize``, whose observations it unnormalises) — it computes the
     paper's controller from the observation alone and returns normalised
     actions like the env's (``u / (v_max, omega_max)``, clipped to [-1, 1]; zeros in
-    the residual action mode, where ``a = 0`` is this controller; in the increment mode
-    the step towards it from the last command, as far as ``residual_scale`` allows;
+    the residual action mode, where ``a = 0`` is this controller; in the increment and
+    lowpass modes the action that steers the last command towards it, as far as one step
+    allows;
     float32, or float64 for float64 observations):
 
     * one robot's observation ``(D,)`` -> ``(2,)``; a batch ``(N, D)`` -> ``(N, 2)``;
@@ -165,8 +166,8 @@ class ExpertPolicy:
             obs = obs.reshape(*lead, self.m, self.layout.size)
         if self.config.action_mode == "residual":  # the paper's controller is a = 0
             action = np.zeros((*obs.shape[:-1], 2))
-        elif self.config.action_mode == "increment":  # steps towards it from the last command
-            action = to_increments(self.controls(obs), self.config, obs)
+        elif self.config.action_mode in ("increment", "lowpass"):  # steered from the last command
+            action = actions_towards(self.controls(obs), self.config, obs)
         else:
             action = to_actions(self.controls(obs), self.config)
         if self.joint:

@@ -255,7 +255,7 @@ class ObservationConfig:
 #: The scenario splits: nominal training conditions and held-out test conditions.
 SPLITS: tuple[str, ...] = ("train", "test")
 #: How the env views read an action (``ScenarioConfig.action_mode``).
-ACTION_MODES: tuple[str, ...] = ("direct", "residual", "increment")
+ACTION_MODES: tuple[str, ...] = ("direct", "residual", "increment", "lowpass")
 
 #: Held-out conditions shared by every scenario's ``"test"`` split
 #: (:mod:`formation_envs.scenarios`): headings anywhere, a wider start spread, measurement
@@ -570,10 +570,14 @@ class ScenarioConfig:
             :math:`u_{t-1}` (the observation's ``last_action``, 0 after a reset),
             :math:`u_t = \\mathrm{sat}(u_{t-1} + \\beta\\, a \\odot (v_{max}, \\omega_{max}))`,
             so ``a = 0`` holds the controls and a policy cannot switch them faster than
-            :math:`\\beta` of the limits per step (no expert in the loop).
+            :math:`\\beta` of the limits per step (no expert in the loop). ``"lowpass"``:
+            the controls steered towards the action's through a first-order filter,
+            :math:`u_t = \\mathrm{sat}(u_{t-1} + \\beta\\,(a \\odot (v_{max}, \\omega_{max}) - u_{t-1}))`
+            (:mod:`formation_envs.actions`).
         residual_scale: :math:`\\beta`, the residual's reach as a fraction of the control
             limits, in (0, 2]: around Algorithm III.1's controls (``"residual"``) or around
-            the last command, the largest change per step (``"increment"``) [1].
+            the last command, the largest change per step (``"increment"``); with
+            ``"lowpass"`` the filter's share of the new action, in (0, 1] [1].
         noise: Measurement and actuation noise (:class:`NoiseConfig`; default none).
         disturbance: ``(vx, vy)`` constant drift [m/s] added to every robot's world
             velocity, :math:`\\dot x_i = v_i(\\cos\\varphi_i, \\sin\\varphi_i) + d`
@@ -682,6 +686,10 @@ class ScenarioConfig:
         val.choice("action_mode", self.action_mode, list(ACTION_MODES))
         set_(self, "residual_scale", val.real("residual_scale", self.residual_scale,
                                               low=0.0, high=2.0, low_inclusive=False))
+        if self.action_mode == "lowpass" and self.residual_scale > 1.0:
+            raise ValueError(f"residual_scale: must lie in (0, 1] with action_mode='lowpass' "
+                             f"(the filter's share of the new action), got "
+                             f"{self.residual_scale:g}")
         drift = val.array("disturbance", self.disturbance, (2,))
         if np.hypot(*drift) > 10.0:
             raise ValueError(f"disturbance: |d| must be <= 10 m/s, got {np.hypot(*drift):g}")

@@ -16,7 +16,7 @@ def _actions(m: int) -> np.ndarray:
     return np.random.default_rng(0).uniform(-1, 1, (STEPS, m, 2)).astype(np.float32)
 
 
-@pytest.mark.parametrize("action_mode", ["direct", "residual", "increment"])
+@pytest.mark.parametrize("action_mode", ["direct", "residual", "increment", "lowpass"])
 @pytest.mark.parametrize("name", ["triangle_obstacle", "square_figure_eight"])
 def test_all_views_agree(name, action_mode):
     kw = {"action_mode": action_mode}

@@ -74,16 +74,16 @@ def test_step_result_robot_means_match_each_array(name, precision):
         np.testing.assert_array_equal(value, plain.astype(precision))
 
 
-@pytest.mark.parametrize("mode", ["direct", "residual", "increment", "robotarium"])
+@pytest.mark.parametrize("mode", ["direct", "residual", "increment", "lowpass", "robotarium"])
 def test_parallel_env_step_is_the_plain_path(mode):
     """A ParallelEnv step (the control buffer's one compiled scaling call, the dict
     displays) gives what the plain code gives on a twin simulator: the controls of
-    ``to_controls`` on the stacked actions (with the residual and increment modes'
+    ``to_controls`` on the stacked actions (with the residual, increment and lowpass modes'
     observations), the step's rewards by agent, fresh observation arrays equal to ``observe``, and the
     actions written (out of the box, NaN with ``invalid_actions="zero"``, lists) as
     numpy would convert them."""
     kwargs = dict(invalid_actions="zero")
-    if mode in ("residual", "increment"):
+    if mode in ("residual", "increment", "lowpass"):
         kwargs["action_mode"] = mode
     if mode == "robotarium":
         kwargs["preset"] = "robotarium"
@@ -100,7 +100,7 @@ def test_parallel_env_step_is_the_plain_path(mode):
         actions = {agent: (a[i].tolist() if k % 5 == 1 else a[i])
                    for i, agent in enumerate(env.possible_agents)}
         obs, rewards, terms, truncs, infos = env.step(actions)
-        base = twin.observe() if mode in ("residual", "increment") else None
+        base = twin.observe() if mode in ("residual", "increment", "lowpass") else None
         result = twin.step(to_controls(a.astype(np.float64)[None], env.config, base))
         np.testing.assert_array_equal(env.sim.pose, twin.pose)
         np.testing.assert_array_equal(env.sim.applied, twin.applied)

@@ -366,3 +366,20 @@ def test_procedural_preset_refits_the_spec_and_applies_overrides_on_top():
     par = parallel_env(scenarios.get("procedural"), preset="robotarium")
     assert par.config.procedural.unit == pytest.approx(presets.PROCEDURAL_SCALE)
     par.close()
+
+
+@pytest.mark.parametrize("name", ["triangle", "triangle_obstacle", "line_sine"])
+def test_the_rewards_length_scales_follow_the_similarity(name):
+    """Every length scale of the reward (both tracking scales, the safety distance) is
+    multiplied by the similarity's k, read here off the geometry: the ratio of the
+    distances between the first two starts. (Overrides given with the preset apply on top,
+    in the arena's units, so the defaults are what is scaled.)"""
+    base = scenarios.get(name)
+    pre = scenarios.get(name, preset="robotarium")
+    a, b = np.asarray(base.initial_poses)[:2, :2], np.asarray(pre.initial_poses)[:2, :2]
+    k = np.linalg.norm(b[1] - b[0]) / np.linalg.norm(a[1] - a[0])
+    assert 0.0 < k < 1.0
+    for field in ("tracking_scale", "tracking_far_scale", "safety_distance"):
+        assert getattr(pre.rewards, field) == pytest.approx(k * getattr(base.rewards, field),
+                                                            rel=1e-9), field
+    assert pre.rewards.tracking_far_share == base.rewards.tracking_far_share  # not a length

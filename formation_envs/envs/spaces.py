@@ -3,8 +3,8 @@
 **Action mapping.** Each robot's action :math:`a \\in [-1, 1]^2` (``float32``) maps
 onto the control limits by :func:`formation_envs.actions.to_controls`, the one place
 that mapping is written (with ``action_mode="residual"``, as a bounded correction of
-Algorithm III.1's controls for the robots' current observations; with ``"increment"``, of
-their last commands). Non-finite actions
+Algorithm III.1's controls for the robots' current observations; with ``"increment"`` and
+``"lowpass"``, of their last commands). Non-finite actions
 raise ``ValueError`` (or, with ``invalid_actions="zero"``, are replaced by 0 and
 counted in ``info["invalid_actions"]``).
 """
@@ -38,14 +38,14 @@ def decode_actions(sim: FormationSim, actions: np.ndarray) -> np.ndarray:
     """Normalised actions ``(B, m, 2)`` to physical controls (v [m/s], omega [rad/s]),
     with :func:`formation_envs.actions.to_controls`. Shape and finiteness are checked once,
     by ``sim.step`` (non-finite entries stay non-finite here). In the residual action
-    and increment modes the base controls come from ``sim.observe()`` (float64, the
+    increment and lowpass modes the base controls come from ``sim.observe()`` (float64, the
     measured state the robots observe now, with their last commands: the same
     observations the rollout loop gives an actor).
 
     Raises:
         ValueError: non-numeric actions, or a last axis other than 2.
     """
-    if sim.config.action_mode in ("residual", "increment"):
+    if sim.config.action_mode in ("residual", "increment", "lowpass"):
         return to_controls(actions, sim.config, sim.observe())
     return to_controls(actions, sim.config)
 
