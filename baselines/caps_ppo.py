@@ -30,7 +30,6 @@ The hyperparameters (``hyperparams`` of the config, beside PPO's): ``caps_tempor
 
 from __future__ import annotations
 
-import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -40,6 +39,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.utils import explained_variance
 from torch.nn import functional as F
+
+from formation_envs.validation import nonnegative, positive
 
 #: Added under the square root of each distance, so its gradient is finite at 0.
 _DISTANCE_EPS = 1e-12
@@ -87,18 +88,6 @@ class CAPSRolloutBuffer(RolloutBuffer):
                                   self.to_torch(self.next_valid[batch_inds].flatten()))
 
 
-def _coefficient(name: str, value: Any, positive: bool = False) -> float:
-    """A finite CAPS hyperparameter, ``>= 0`` (``> 0`` if ``positive``)."""
-    bound = "> 0" if positive else ">= 0"
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"hyperparams.{name}: expected a number {bound}, got {value!r}") from None
-    if not math.isfinite(x) or x < 0 or (positive and x == 0):
-        raise ValueError(f"hyperparams.{name}: expected a finite number {bound}, got {value!r}")
-    return x
-
-
 def _distance(a: th.Tensor, b: th.Tensor) -> th.Tensor:
     """Row-wise Euclidean distance, differentiable at 0."""
     return th.sqrt(((a - b) ** 2).sum(dim=-1) + _DISTANCE_EPS)
@@ -125,9 +114,9 @@ class CAPSPPO(PPO):
         if kwargs.get("rollout_buffer_class") is not None:
             raise ValueError("hyperparams.rollout_buffer_class: ppo_caps uses its own "
                              "(CAPSRolloutBuffer)")
-        self.caps_temporal = _coefficient("caps_temporal", caps_temporal)
-        self.caps_spatial = _coefficient("caps_spatial", caps_spatial)
-        self.caps_sigma = _coefficient("caps_sigma", caps_sigma, positive=True)
+        self.caps_temporal = nonnegative("hyperparams.caps_temporal", caps_temporal)
+        self.caps_spatial = nonnegative("hyperparams.caps_spatial", caps_spatial)
+        self.caps_sigma = positive("hyperparams.caps_sigma", caps_sigma)
         kwargs["rollout_buffer_class"] = CAPSRolloutBuffer
         super().__init__(*args, **kwargs)
 

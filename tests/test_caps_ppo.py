@@ -128,10 +128,10 @@ def test_temporal_term_smooths_the_action_map():
 
 
 @pytest.mark.parametrize("key,value,message", [
-    ("caps_temporal", -0.1, "caps_temporal: expected a finite number >= 0"),
-    ("caps_spatial", float("nan"), "caps_spatial: expected a finite number >= 0"),
-    ("caps_sigma", 0.0, "caps_sigma: expected a finite number > 0"),
-    ("caps_sigma", "wide", "caps_sigma: expected a number > 0"),
+    ("caps_temporal", -0.1, r"hyperparams.caps_temporal: must lie in \[0, inf\), got -0.1"),
+    ("caps_spatial", float("nan"), "hyperparams.caps_spatial: expected a finite number, got nan"),
+    ("caps_sigma", 0.0, r"hyperparams.caps_sigma: must lie in \(0, inf\), got 0"),
+    ("caps_sigma", "wide", "hyperparams.caps_sigma: expected a real number, got 'wide'"),
 ])
 def test_bad_caps_settings_name_the_field(key, value, message):
     env = FormationSB3VecEnv("triangle", num_envs=1)
