@@ -35,13 +35,14 @@ REWARD_TERMS: tuple[str, ...] = (
     "intervention",
 )
 
-#: The scales and shares packed after the weights (:func:`packed_weights`).
-REWARD_SCALES: tuple[str, ...] = ("tracking_scale", "safety_distance", "tracking_far_scale",
-                                   "tracking_far_share")
+#: The terms' shape parameters (length scales [m], the far share) packed after the weights
+#: (:func:`packed_weights`).
+REWARD_SHAPE: tuple[str, ...] = ("tracking_scale", "safety_distance", "tracking_far_scale",
+                                  "tracking_far_share")
 #: Where each weight and scale sits in :func:`packed_weights`' array, by name: the kernels
 #: read ``w[W.obstacle_margin]``, ``w[W.tracking_scale]``; one table for both sides.
-W = namedtuple("RewardSlots", REWARD_TERMS + REWARD_SCALES)(*range(len(REWARD_TERMS)
-                                                                  + len(REWARD_SCALES)))
+W = namedtuple("RewardSlots", REWARD_TERMS + REWARD_SHAPE)(*range(len(REWARD_TERMS)
+                                                                 + len(REWARD_SHAPE)))
 
 
 def effort_scale(config: ScenarioConfig) -> np.ndarray:
@@ -52,8 +53,8 @@ def effort_scale(config: ScenarioConfig) -> np.ndarray:
 
 def packed_weights(weights: RewardWeights) -> np.ndarray:
     """The kernel's ``(14,)`` array, laid out as :data:`W`: the weights in
-    :data:`REWARD_TERMS` order, then the scales and shares :data:`REWARD_SCALES`."""
-    values = {**weights.weights, **{k: getattr(weights, k) for k in REWARD_SCALES}}
+    :data:`REWARD_TERMS` order, then the shape parameters :data:`REWARD_SHAPE`."""
+    values = {**weights.weights, **{k: getattr(weights, k) for k in REWARD_SHAPE}}
     return np.array([values[name] for name in W._fields])
 
 
