@@ -170,3 +170,47 @@ def test_robotarium_refusals(tmp_path, capsys):
     # a run trained without the preset
     assert export.main(["--policy", RUN, "--format", "robotarium", "--out", str(out)]) == 2
     assert "preset=robotarium" in capsys.readouterr().err and not out.exists()
+
+
+@pytest.mark.parametrize("mode", ["increment", "lowpass"])
+def test_robotarium_script_maps_actions_from_the_last_command(tmp_path, monkeypatch, capsys,
+                                                              mode):
+    """A (barely trained) network in the increment or lowpass mode, exported: on the exact-arc
+    stand-in its script gives the package's trajectory under the same model, so the script
+    reads the actions from the last command as formation_envs.actions does."""
+    pytest.importorskip("stable_baselines3")
+    from baselines import train
+    from baselines.policies import load_actor, policy_config
+    from baselines.runs import read_run_file
+
+    run = tmp_path / "run"
+    assert train.main(["--algo", "ppo", "--hp", "n_steps=32", "--hp", "batch_size=48",
+                       "--n-envs", "1", "--timesteps", "64", "--run-dir", str(run),
+                       "--scenario", "triangle", "--set", "preset=robotarium",
+                       "--set", "init_position_noise=0.02", "--set", "init_heading_noise=0.5",
+                       "--set", "safety=none", "--set", f"action_mode={mode}",
+                       "--set", "residual_scale=0.5", "--eval-episodes", "0",
+                       "--no-progress"]) == 0
+    script = tmp_path / "experiment.py"
+    assert export.main(["--policy", str(run), "--format", "robotarium", "--out", str(script),
+                        "--quiet"]) == 0
+    robotarium = types.ModuleType("rps.robotarium")
+    robotarium.Robotarium = _ExactArcs
+    monkeypatch.setitem(sys.modules, "rps", types.ModuleType("rps"))
+    monkeypatch.setitem(sys.modules, "rps.robotarium", robotarium)
+    spec = importlib.util.spec_from_file_location("exported_experiment", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = tmp_path / "trajectory.npz"
+    assert module.main(["--no-figure", "--trajectory", str(out), "--max-iterations", "60"]) == 0
+    capsys.readouterr()
+    got = np.load(out)
+    saved = read_run_file(str(run))
+    config = scenarios.get(saved["scenario"], **saved["overrides"])
+    actor, info = load_actor(str(run), config)
+    config = with_overrides(policy_config(config, info), init_position_noise=0.0,
+                            init_heading_noise=0.0)
+    assert config.action_mode == mode
+    ours = simulate(config, actor, steps=len(got["poses"]) - 1, seed=0)
+    np.testing.assert_allclose(got["poses"][..., :2], ours.poses[..., :2], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(got["controls"], ours.controls[:-1], rtol=0, atol=1e-5)
