@@ -115,6 +115,18 @@ class _ExactArcs:
         print("No errors in your simulation! (stand-in)")
 
 
+def _load_on_exact_arcs(path, monkeypatch) -> types.ModuleType:
+    """The exported script ``path`` imported with :class:`_ExactArcs` in place of rps."""
+    robotarium = types.ModuleType("rps.robotarium")
+    robotarium.Robotarium = _ExactArcs
+    monkeypatch.setitem(sys.modules, "rps", types.ModuleType("rps"))
+    monkeypatch.setitem(sys.modules, "rps.robotarium", robotarium)
+    spec = importlib.util.spec_from_file_location("exported_experiment", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.mark.parametrize("scenario", ["triangle_obstacle", "square_figure_eight", "procedural"])
 def test_robotarium_script_reproduces_the_package_on_exact_arcs(tmp_path, monkeypatch, capsys,
                                                                  scenario):
@@ -123,13 +135,7 @@ def test_robotarium_script_reproduces_the_package_on_exact_arcs(tmp_path, monkey
     procedural, the task of seed 4 with its path as the exported spline)."""
     extra = ("--task-seed", "4") if scenario == "procedural" else ()
     path = _export_expert(tmp_path, scenario, "--set", "safety=none", *extra)  # no certificate
-    robotarium = types.ModuleType("rps.robotarium")
-    robotarium.Robotarium = _ExactArcs
-    monkeypatch.setitem(sys.modules, "rps", types.ModuleType("rps"))
-    monkeypatch.setitem(sys.modules, "rps.robotarium", robotarium)
-    spec = importlib.util.spec_from_file_location("exported_experiment", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _load_on_exact_arcs(path, monkeypatch)
     out = tmp_path / "trajectory.npz"
     assert module.main(["--no-figure", "--trajectory", str(out)]) == 0
     assert "No errors" in capsys.readouterr().out
@@ -194,13 +200,7 @@ def test_robotarium_script_maps_actions_from_the_last_command(tmp_path, monkeypa
     script = tmp_path / "experiment.py"
     assert export.main(["--policy", str(run), "--format", "robotarium", "--out", str(script),
                         "--quiet"]) == 0
-    robotarium = types.ModuleType("rps.robotarium")
-    robotarium.Robotarium = _ExactArcs
-    monkeypatch.setitem(sys.modules, "rps", types.ModuleType("rps"))
-    monkeypatch.setitem(sys.modules, "rps.robotarium", robotarium)
-    spec = importlib.util.spec_from_file_location("exported_experiment", script)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _load_on_exact_arcs(script, monkeypatch)
     out = tmp_path / "trajectory.npz"
     assert module.main(["--no-figure", "--trajectory", str(out), "--max-iterations", "60"]) == 0
     capsys.readouterr()
