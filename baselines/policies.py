@@ -100,7 +100,7 @@ class PolicyInfo:
         action_mode: The action interface the model was trained with (its run's
             ``action_mode`` override; ``"direct"`` by default), applied when it is
             evaluated (:func:`policy_config`).
-        residual_scale: Its ``residual_scale`` (``action_mode="residual"`` only).
+        residual_scale: Its ``residual_scale`` (the modes other than ``"direct"`` only).
         observation: Its observation slots (the run's ``observation`` overrides among
             :data:`OBSERVATION_INTERFACE`; ``None`` without them), applied when it is
             evaluated (:func:`policy_config`): a model trained with padded slots keeps
@@ -177,9 +177,9 @@ def _with_observation(config: ScenarioConfig, observation: dict[str, Any] | None
 
 def policy_config(config: ScenarioConfig, info: PolicyInfo) -> ScenarioConfig:
     """``config`` with the interface of the policy ``info`` describes: a model trained with
-    ``action_mode="residual"`` keeps reading its actions as residuals when it is evaluated
-    on another config of the same scenario (the task is unchanged), and a model trained
-    with other observation slots (padded ones, say) keeps them."""
+    ``action_mode="residual"`` (or ``"increment"``, ``"lowpass"``) keeps reading its actions
+    so when it is evaluated on another config of the same scenario (the task is unchanged),
+    and a model trained with other observation slots (padded ones, say) keeps them."""
     config = _with_observation(config, info.observation)
     changes: dict[str, Any] = {"action_mode": info.action_mode}
     if info.residual_scale is not None:

@@ -124,6 +124,12 @@ def _mapping(config: ScenarioConfig) -> _Mapping:
     return got
 
 
+def needs_observations(config: ScenarioConfig) -> bool:
+    """True where ``config``'s action mode maps actions from the robots' observations
+    (residual, increment, lowpass): :func:`to_controls` then needs them."""
+    return _mapping(config).needs_observations
+
+
 def _observations(observations: np.ndarray | None, shape: tuple[int, ...], mp: _Mapping
                   ) -> np.ndarray:
     """The observations a residual, increment or lowpass mapping reads, float64, checked."""
@@ -250,4 +256,4 @@ def actions_towards(controls: np.ndarray, config: ScenarioConfig,
     return np.clip((u - keep) / (mp.beta * mp.scale), -1.0, 1.0)
 
 
-__all__ = ["ControlBuffer", "actions_towards", "to_actions", "to_controls"]
+__all__ = ["ControlBuffer", "actions_towards", "needs_observations", "to_actions", "to_controls"]

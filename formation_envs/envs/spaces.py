@@ -16,7 +16,7 @@ import math
 import numpy as np
 from gymnasium import spaces
 
-from ..actions import to_controls
+from ..actions import needs_observations, to_controls
 from ..config import ScenarioConfig
 from ..observations import ObservationLayout
 from ..sim import FormationSim
@@ -45,7 +45,7 @@ def decode_actions(sim: FormationSim, actions: np.ndarray) -> np.ndarray:
     Raises:
         ValueError: non-numeric actions, or a last axis other than 2.
     """
-    if sim.config.action_mode in ("residual", "increment", "lowpass"):
+    if needs_observations(sim.config):
         return to_controls(actions, sim.config, sim.observe())
     return to_controls(actions, sim.config)
 
