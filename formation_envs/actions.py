@@ -154,8 +154,8 @@ def to_controls(actions: np.ndarray, config: ScenarioConfig,
     added to Algorithm III.1's controls for ``observations`` and saturated, and with
     ``"increment"`` the same correction added to the last commanded controls that
     ``observations`` hold, and with ``"lowpass"`` those controls moved the share
-    ``residual_scale`` of the way to the action's (module docstring). Non-finite entries stay non-finite (the
-    simulator refuses them, or zeroes and counts them).
+    ``residual_scale`` of the way to the action's (module docstring). Non-finite entries
+    stay non-finite (the simulator refuses them, or zeroes and counts them).
 
     Args:
         actions: ``(..., 2)`` normalised actions.
@@ -206,7 +206,8 @@ class ControlBuffer:
     def __init__(self, config: ScenarioConfig, shape: tuple[int, ...]) -> None:
         mp = _mapping(config)
         self._config = config
-        #: True where a call is the plain scaling (no residual mode, no wheel limit).
+        #: True where a call is the plain scaling (no mode that reads the observations,
+        #: no wheel limit).
         self.plain = not mp.needs_observations and not math.isfinite(mp.wheel_limit)
         self._v_max, self._omega_max = float(mp.scale[0]), float(mp.scale[1])
         #: ``(*shape, 2)`` float64: the normalised actions, written by the caller.

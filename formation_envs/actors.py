@@ -101,8 +101,7 @@ class ExpertPolicy:
     actions like the env's (``u / (v_max, omega_max)``, clipped to [-1, 1]; zeros in
     the residual action mode, where ``a = 0`` is this controller; in the increment and
     lowpass modes the action that steers the last command towards it, as far as one step
-    allows;
-    float32, or float64 for float64 observations):
+    allows; float32, or float64 for float64 observations):
 
     * one robot's observation ``(D,)`` -> ``(2,)``; a batch ``(N, D)`` -> ``(N, 2)``;
     * the ParallelEnv's observation dict ``{agent: (D,)}`` -> ``{agent: (2,)}``

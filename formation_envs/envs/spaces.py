@@ -4,9 +4,8 @@
 onto the control limits by :func:`formation_envs.actions.to_controls`, the one place
 that mapping is written (with ``action_mode="residual"``, as a bounded correction of
 Algorithm III.1's controls for the robots' current observations; with ``"increment"`` and
-``"lowpass"``, of their last commands). Non-finite actions
-raise ``ValueError`` (or, with ``invalid_actions="zero"``, are replaced by 0 and
-counted in ``info["invalid_actions"]``).
+``"lowpass"``, of their last commands). Non-finite actions raise ``ValueError`` (or, with
+``invalid_actions="zero"``, are replaced by 0 and counted in ``info["invalid_actions"]``).
 """
 
 from __future__ import annotations
@@ -37,8 +36,8 @@ def action_box(copies: int = 1) -> spaces.Box:
 def decode_actions(sim: FormationSim, actions: np.ndarray) -> np.ndarray:
     """Normalised actions ``(B, m, 2)`` to physical controls (v [m/s], omega [rad/s]),
     with :func:`formation_envs.actions.to_controls`. Shape and finiteness are checked once,
-    by ``sim.step`` (non-finite entries stay non-finite here). In the residual action
-    increment and lowpass modes the base controls come from ``sim.observe()`` (float64, the
+    by ``sim.step`` (non-finite entries stay non-finite here). In the residual, increment
+    and lowpass action modes the base controls come from ``sim.observe()`` (float64, the
     measured state the robots observe now, with their last commands: the same
     observations the rollout loop gives an actor).
 
