@@ -42,7 +42,7 @@ control the robot is steered towards, through a first-order filter of share
 
 so :math:`\beta = 1` is the direct mode and a policy that alternates its action every
 step moves the controls by :math:`\beta/(2 - \beta)` of that swing only.
-:func:`actions_towards` inverts both modes.
+:func:`actions_towards` inverts every mode.
 
 With a wheel speed limit (``wheel_speed_limit``, the Robotarium preset) both modes then
 scale the controls into the differential drive's diamond
@@ -235,26 +235,41 @@ def to_actions(controls: np.ndarray, config: ScenarioConfig) -> np.ndarray:
 
 
 def actions_towards(controls: np.ndarray, config: ScenarioConfig,
-                    observations: np.ndarray) -> np.ndarray:
-    """Normalised actions ``(..., 2)`` of the increment or lowpass mode that steer towards
-    the physical controls ``controls`` from the last commanded ones :math:`u_{t-1}` in
-    ``observations``, the inverse of :func:`to_controls` where the controls can be
-    reached in one step:
-    :math:`a = \\operatorname{clip}((u - c\\,u_{t-1}) / (\\beta\\,(v_{max}, \\omega_{max})), -1, 1)`
-    with :math:`c = 1` (increment) or :math:`c = 1 - \\beta` (lowpass).
+                    observations: np.ndarray | None = None) -> np.ndarray:
+    """Normalised actions ``(..., 2)`` that steer towards the physical controls
+    ``controls`` in ``config``'s action mode: the inverse of :func:`to_controls` wherever
+    the controls can be reached in one step, clipped to ``[-1, 1]`` elsewhere,
+
+    .. math::
+
+        a = \\operatorname{clip}\\big((u - c\\,b(o)) / (s\\,(v_{max}, \\omega_{max})), -1, 1\\big)
+
+    with :math:`b = 0, s = 1` in the direct mode (:func:`to_actions`),
+    :math:`b = u_{III.1}(o), c = 1, s = \\beta` in the residual mode (so Algorithm III.1's
+    own controls give :math:`a = 0`), and :math:`b = u_{t-1}, s = \\beta` with :math:`c = 1`
+    (increment) or :math:`c = 1 - \\beta` (lowpass).
+
+    Args:
+        controls: ``(..., 2)`` physical controls (v [m/s], omega [rad/s]).
+        config: The scenario (limits, action mode).
+        observations: ``(..., D)`` the robots' raw observations; needed by the residual,
+            increment and lowpass modes only.
 
     Raises:
-        ValueError: a config whose ``action_mode`` is neither, or observations of the
-            wrong shape.
+        ValueError: a residual, increment or lowpass mode without observations, or
+            observations of the wrong shape.
     """
     mp = _mapping(config)
-    if not (mp.increment or mp.lowpass):
-        raise ValueError(f"action_mode: actions_towards needs 'increment' or 'lowpass', got "
-                         f"{config.action_mode!r}")
     u = np.asarray(controls, dtype=np.float64)
-    last = _observations(observations, u.shape, mp)[..., mp.last]
-    keep = (1.0 - mp.beta) * last if mp.lowpass else last
-    return np.clip((u - keep) / (mp.beta * mp.scale), -1.0, 1.0)
+    if not mp.needs_observations:
+        return to_actions(u, config)
+    obs = _observations(observations, u.shape, mp)
+    if mp.residual:
+        base = expert_controls(mp.layout.unpack(obs), mp.params)
+    else:
+        last = obs[..., mp.last]
+        base = (1.0 - mp.beta) * last if mp.lowpass else last
+    return np.clip((u - base) / (mp.beta * mp.scale), -1.0, 1.0)
 
 
 __all__ = ["ControlBuffer", "actions_towards", "needs_observations", "to_actions", "to_controls"]

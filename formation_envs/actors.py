@@ -20,7 +20,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from .actions import actions_towards, to_actions, to_controls
+from .actions import actions_towards, to_controls
 from .config import ScenarioConfig
 from .expert import ExpertParams, expert_controls
 from .observations import ObservationLayout
@@ -163,12 +163,7 @@ class ExpertPolicy:
                 raise ValueError(f"observation: expected a last axis of {self.m * self.layout.size} "
                                  f"(joint view), got shape {obs.shape}")
             obs = obs.reshape(*lead, self.m, self.layout.size)
-        if self.config.action_mode == "residual":  # the paper's controller is a = 0
-            action = np.zeros((*obs.shape[:-1], 2))
-        elif self.config.action_mode in ("increment", "lowpass"):  # steered from the last command
-            action = actions_towards(self.controls(obs), self.config, obs)
-        else:
-            action = to_actions(self.controls(obs), self.config)
+        action = actions_towards(self.controls(obs), self.config, obs)
         if self.joint:
             action = action.reshape(*lead, 2 * self.m)
         return action.astype(out_dtype), state

@@ -7,6 +7,7 @@ import pytest
 
 import formation_envs as fe
 from formation_envs import scenarios
+from formation_envs.actions import to_actions
 from formation_envs.actors import (
     RANDOM_SEED_OFFSET,
     Actor,
@@ -15,7 +16,6 @@ from formation_envs.actors import (
     RandomPolicy,
     ZeroPolicy,
     actor_controls,
-    to_actions,
     to_controls,
 )
 from formation_envs.sim import make_sim

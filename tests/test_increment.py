@@ -139,8 +139,8 @@ def test_increment_mode_needs_observations_of_the_right_shape():
         to_controls(np.zeros((3, 2)), cfg)
     with pytest.raises(ValueError, match="observations: expected shape"):
         to_controls(np.zeros((3, 2)), cfg, np.zeros((3, 7)))
-    with pytest.raises(ValueError, match="action_mode: actions_towards needs 'increment'"):
-        actions_towards(np.zeros((3, 2)), scenarios.get("triangle"), np.zeros((3, 30)))
+    with pytest.raises(ValueError, match="last commanded controls"):
+        actions_towards(np.zeros((3, 2)), cfg)
 
 
 def test_increment_and_lowpass_scales_are_validated():

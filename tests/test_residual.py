@@ -16,6 +16,7 @@ from test_expert_oracle import F64, oracle_controls, random_states
 
 import formation_envs as fe
 from formation_envs import scenarios
+from formation_envs.actions import actions_towards
 from formation_envs.actors import ExpertPolicy, FunctionPolicy, to_controls
 from formation_envs.envs.spaces import decode_actions
 from formation_envs.sim import FormationSim
@@ -36,6 +37,24 @@ def test_residual_controls_are_the_paper_law_plus_the_scaled_action(name):
     np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-9)
     # the correction is bounded by beta times the limits
     assert np.all(np.abs(got - np.clip(base, -scale, scale)) <= beta * scale + 1e-6)
+
+
+@pytest.mark.parametrize("name", ["triangle", "triangle_obstacle"])
+def test_actions_towards_in_residual_mode_is_the_scaled_distance_from_the_paper_law(name):
+    beta = 0.3
+    cfg = scenarios.get(name, **F64, action_mode="residual", residual_scale=beta)
+    states = random_states(cfg, 8, seed=3 + len(name))
+    base, _, _ = oracle_controls(cfg, *states)
+    sim = FormationSim(cfg, num_envs=8, seed=0)
+    sim.set_state(*states)
+    obs = sim.observe()
+    scale = np.array([cfg.v_max, cfg.omega_max])
+    target = base + np.random.default_rng(4).uniform(-0.6, 0.6, base.shape) * beta * scale
+    got = actions_towards(target, cfg, obs)
+    np.testing.assert_allclose(got, np.clip((target - base) / (beta * scale), -1, 1),
+                               rtol=1e-6, atol=1e-9)
+    # the paper's own controls are a = 0
+    np.testing.assert_allclose(actions_towards(base, cfg, obs), 0.0, atol=1e-6)
 
 
 def test_zero_residual_is_the_expert_in_the_env():
