@@ -18,7 +18,10 @@
 # obstacles; with 8 robots (octagon_circle) that one learned nothing in 10 M robot-steps.
 # Around an obstacle (triangle_obstacle) that one learned nothing within 15 minutes, and
 # this file's copies and epochs on ppo.yaml there controlled bang-bang
-# (results/probes/README.md): use ppo.yaml there. On procedural its +-0.25 m starts are
+# (results/probes/README.md): use ppo.yaml there. With the returns left unscaled
+# (-o vecnormalize.norm_reward=false) and --set obstacle_jitter=0.5 this file learns there on
+# every seed within 15 minutes, but no seed met every bound of issue 18's item 2 (results/
+# probes/README.md, fourth session of 2026-12-25). On procedural its +-0.25 m starts are
 # refused before training, as ppo.yaml's are.
 # The schedule decays over `timesteps`: --max-minutes does not lift it here (it does for
 # a constant learning rate), so a wall-time budget stops the run early at the most.
