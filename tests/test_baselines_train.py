@@ -220,7 +220,7 @@ def test_sigterm_saves_a_checkpoint(tmp_path):
             "-o", "checkpoint.every=32"]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONPATH": os.getcwd()})
-    deadline = time.time() + 60
+    deadline = time.time() + 180  # a loaded CI worker can take over a minute to the first one
     while not list_checkpoints(str(run / "checkpoints")) and time.time() < deadline:
         time.sleep(0.1)
     proc.send_signal(signal.SIGTERM)
